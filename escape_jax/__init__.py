@@ -1,0 +1,40 @@
+"""escape_jax: when does a spacecraft under small tangential thrust reach escape speed?
+
+Importing escape_jax enables 64-bit floats in JAX (`jax_enable_x64`): every result is
+float64, and `solve` refuses to run if they are switched off again.
+"""
+
+import importlib.metadata
+
+import jax
+
+
+jax.config.update("jax_enable_x64", True)
+
+from ._battin import battin as battin, EPS_BATTIN_MAX as EPS_BATTIN_MAX  # noqa: E402
+from ._bodies import BODIES as BODIES, body_mu as body_mu, MU_EARTH as MU_EARTH  # noqa: E402
+from ._model import (  # noqa: E402
+    AbstractFormulation as AbstractFormulation,
+    ArcLength as ArcLength,
+    Cartesian as Cartesian,
+)
+from ._result import (  # noqa: E402
+    EscapeResult as EscapeResult,
+    FIELDS as FIELDS,
+    QUANTITIES as QUANTITIES,
+    relative_error as relative_error,
+    Status as Status,
+)
+from ._solve import (  # noqa: E402
+    DEFAULT_MAX_STEPS as DEFAULT_MAX_STEPS,
+    EscapeSolveError as EscapeSolveError,
+    estimated_revolutions as estimated_revolutions,
+    estimated_steps as estimated_steps,
+    solve as solve,
+)
+
+
+try:
+    __version__ = importlib.metadata.version("escape_jax")
+except importlib.metadata.PackageNotFoundError:  # running from a source tree
+    __version__ = "0.0.0"

@@ -1,0 +1,69 @@
+"""Battin's approximate closed forms for the escape spiral.
+
+Battin, R. H., *An Introduction to the Mathematics and Methods of Astrodynamics*,
+revised edition, AIAA, 1999 (the tangential-thrust escape spiral), in the form used by
+the seed document (Okhitina, MIPT 2016). With $q = 20\\varepsilon^2$, dimensionless:
+
+$$R = q^{-1/4},\\quad S = \\frac{1 - q^{1/4}}{2\\varepsilon},\\quad
+T = \\frac{1 - q^{1/8}}{\\varepsilon},\\quad \\frac{\\Delta v}{v_0} = 1 - q^{1/8},\\quad
+N = \\frac{1 - \\sqrt{20}\\,\\varepsilon}{8\\pi\\varepsilon}.$$
+"""
+
+import jax.numpy as jnp
+from jaxtyping import Array, ArrayLike, Float
+
+from ._bodies import MU_EARTH
+from ._inputs import as_inputs, eps_of
+from ._result import EscapeResult, Status
+
+
+EPS_BATTIN_MAX = 1.0 / jnp.sqrt(20.0).item()
+"""Battin's forms give zero or negative values for `eps >= 1/sqrt(20)`."""
+
+
+def battin_dimensionless(eps: Float[Array, "*batch"]) -> dict[str, Array]:
+    """Battin's forms in units of `r0`, `sqrt(mu/r0)` and `sqrt(r0^3/mu)`."""
+    q = 20.0 * eps**2
+    q8 = q**0.125
+    return {
+        "path": (1.0 - q8**2) / (2.0 * eps),
+        "radius": 1.0 / q8**2,
+        "time": (1.0 - q8) / eps,
+        "delta_v": 1.0 - q8,
+        "revolutions": (1.0 - jnp.sqrt(20.0) * eps) / (8.0 * jnp.pi * eps),
+    }
+
+
+def battin(a: ArrayLike, r0: ArrayLike, mu: ArrayLike = MU_EARTH) -> EscapeResult:
+    """Battin's closed forms, as an `EscapeResult` in SI units.
+
+    **Arguments:** as for `escape_jax.solve`.
+
+    **Returns:** an `EscapeResult`. `flight_path_angle` is NaN (the forms assume a
+    circular spiral). Where `eps >= 1/sqrt(20)` the forms stop making sense (zero or
+    negative time): those elements are NaN with `status == Status.outside_validity`.
+    Invalid inputs have `status == Status.invalid_input` (a scalar raises `ValueError`).
+    """
+    a, r0, mu, bad = as_inputs(a, r0, mu, throw=None)
+    eps = eps_of(a, r0, mu)
+    valid = eps < EPS_BATTIN_MAX
+    safe = jnp.where(valid & ~bad, eps, 0.1)
+    dimless = battin_dimensionless(safe)
+    v0 = jnp.sqrt(mu / r0)
+    scale = {
+        "path": r0,
+        "radius": r0,
+        "time": r0 / v0,
+        "delta_v": v0,
+        "revolutions": jnp.ones_like(r0),
+    }
+    status = jnp.where(bad, Status.invalid_input, jnp.where(valid, 0, Status.outside_validity))
+    keep = status == 0
+    values = {k: jnp.where(keep, dimless[k] * scale[k], jnp.nan) for k in dimless}
+    return EscapeResult(
+        eps=jnp.where(bad, jnp.nan, eps),
+        flight_path_angle=jnp.full(eps.shape, jnp.nan, dtype=jnp.float64),
+        status=status.astype(jnp.int32),
+        num_steps=jnp.zeros(eps.shape, jnp.int32),
+        **values,
+    )

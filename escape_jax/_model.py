@@ -1,0 +1,182 @@
+"""Dimensionless equations of motion.
+
+Lengths are in units of `r0`, speeds of `v0 = sqrt(mu/r0)`, times of
+`sqrt(r0^3/mu)`; then `mu = r0 = 1`, the thrust acceleration is `eps = a r0^2/mu`, and
+every output depends on `eps` alone.
+
+Two independent formulations are provided:
+
+- `ArcLength`: the seed's system, arc length as the independent variable. Thrust along
+  the velocity adds energy at the rate `eps` per unit path, so
+  `v^2 = 2 eps s + 2/R - 1` exactly and escape happens at the exact path
+  `S = 1/(2 eps)`. The system is integrated over the fixed interval, normalised to
+  `sigma = s/S in [0, 1]` so that every trajectory of a batch ends at the same point.
+- `Cartesian`: Newton's equations in the plane with time as the independent variable,
+  stopped by an event at zero specific energy. A cross-check that shares no algebra
+  with the seed's system.
+"""
+
+import abc
+
+import diffrax as dfx
+import equinox as eqx
+import jax.numpy as jnp
+import optimistix as optx
+from jaxtyping import Array, Float, Scalar
+
+from ._result import Status
+
+
+# Columns of the kernel's output: dimensionless results, then bookkeeping.
+COLUMNS = ("path", "radius", "time", "revolutions", "flight_path_angle", "num_steps", "code")
+# Status codes a formulation can report, carried as floats in the kernel's output.
+CODE_OK = float(Status.ok)
+CODE_MAX_STEPS = float(Status.max_steps_reached)
+CODE_FAILED = float(Status.solver_failed)
+CODE_NO_ESCAPE = float(Status.no_escape)
+
+
+def _code(result: dfx.RESULTS) -> Scalar:
+    # A terminating event is how the Cartesian run succeeds.
+    return jnp.where(
+        (result == dfx.RESULTS.successful) | (result == dfx.RESULTS.event_occurred),
+        CODE_OK,
+        jnp.where(result == dfx.RESULTS.max_steps_reached, CODE_MAX_STEPS, CODE_FAILED),
+    )
+
+
+class AbstractFormulation(eqx.Module):
+    """A way of integrating the dimensionless escape problem for one `eps`."""
+
+    steps_per_revolution: eqx.AbstractClassVar[float]
+
+    @abc.abstractmethod
+    def solve_one(
+        self,
+        eps: Scalar,
+        solver: dfx.AbstractSolver,
+        controller: dfx.AbstractStepSizeController,
+        max_steps: int,
+    ) -> Float[Array, " 7"]:
+        """Dimensionless results in the order of `COLUMNS`, as one float64 vector."""
+
+
+def arc_length_vector_field(sigma, state, eps):
+    """The seed's system in `sigma = s/S`; `state = (R, y, T, theta)`, `y = dR/ds`."""
+    radius, y, _, _ = state
+    path = 0.5 / eps
+    w = 2.0 * eps * path * sigma - 1.0  # 2 eps s - 1
+    v2 = w + 2.0 / radius  # v^2, exact energy integral
+    one_minus_y2 = jnp.maximum(1.0 - y * y, 0.0)
+    return path * jnp.stack(
+        [
+            y,
+            one_minus_y2 / radius * (w + 1.0 / radius) / v2,
+            1.0 / jnp.sqrt(v2),
+            jnp.sqrt(one_minus_y2) / radius,
+        ]
+    )
+
+
+class ArcLength(AbstractFormulation):
+    """The seed's arc-length system on the fixed interval up to `S = 1/(2 eps)`."""
+
+    # Measured with Dopri8 at rtol = atol = 1e-13: about 10 steps per revolution at
+    # eps = 1e-5 (38,110 steps); the budget estimate keeps a margin above that.
+    steps_per_revolution = 16.0
+
+    def solve_one(self, eps, solver, controller, max_steps):
+        sol = dfx.diffeqsolve(
+            dfx.ODETerm(arc_length_vector_field),
+            solver,
+            t0=0.0,
+            t1=1.0,
+            dt0=None,
+            y0=jnp.array([1.0, 0.0, 0.0, 0.0]),
+            args=eps,
+            saveat=dfx.SaveAt(t1=True),
+            stepsize_controller=controller,
+            max_steps=max_steps,
+            adjoint=dfx.ForwardMode(),
+            throw=False,
+        )
+        radius, y, time, theta = sol.ys[-1]
+        return jnp.stack(
+            [
+                0.5 / eps,
+                radius,
+                time,
+                theta / (2.0 * jnp.pi),
+                jnp.arcsin(y),
+                sol.stats["num_steps"].astype(jnp.float64),
+                _code(sol.result),
+            ]
+        )
+
+
+def cartesian_vector_field(t, state, eps):
+    """Planar two-body motion with thrust `eps` along the velocity.
+
+    `state = (x, y, vx, vy, s, theta)`; `s` is the arc length and `theta` the polar
+    angle, both integrated as quadratures.
+    """
+    x, y, vx, vy, _, _ = state
+    r2 = x * x + y * y
+    r = jnp.sqrt(r2)
+    v = jnp.sqrt(vx * vx + vy * vy)
+    k = -1.0 / (r2 * r)
+    return jnp.stack(
+        [vx, vy, k * x + eps * vx / v, k * y + eps * vy / v, v, (x * vy - y * vx) / r2]
+    )
+
+
+def _specific_energy(t, y, args, **kwargs):
+    # diffrax calls event functions with keyword arguments `t, y, args`.
+    x, y, vx, vy, _, _ = y
+    return 0.5 * (vx * vx + vy * vy) - 1.0 / jnp.sqrt(x * x + y * y)
+
+
+class Cartesian(AbstractFormulation):
+    """Time-domain Cartesian integration, stopped by an event at zero energy.
+
+    The time bound is `1/eps`: the characteristic velocity to escape is below `v0`, so
+    escape always happens before it (`Status.no_escape` otherwise).
+    """
+
+    root_finder: optx.AbstractRootFinder = optx.Newton(rtol=1e-14, atol=1e-14)
+    # Measured with Dopri8 at rtol = atol = 1e-13: about 53 steps per revolution at
+    # eps = 1e-5 (209,544 steps).
+    steps_per_revolution = 80.0
+
+    def solve_one(self, eps, solver, controller, max_steps):
+        sol = dfx.diffeqsolve(
+            dfx.ODETerm(cartesian_vector_field),
+            solver,
+            t0=0.0,
+            t1=1.0 / eps,
+            dt0=None,
+            y0=jnp.array([1.0, 0.0, 0.0, 1.0, 0.0, 0.0]),
+            args=eps,
+            saveat=dfx.SaveAt(t1=True),
+            stepsize_controller=controller,
+            event=dfx.Event(_specific_energy, self.root_finder, direction=True),
+            max_steps=max_steps,
+            adjoint=dfx.ForwardMode(),
+            throw=False,
+        )
+        x, y, vx, vy, path, theta = sol.ys[-1]
+        r = jnp.sqrt(x * x + y * y)
+        v = jnp.sqrt(vx * vx + vy * vy)
+        code = _code(sol.result)
+        code = jnp.where((code == CODE_OK) & ~sol.event_mask, CODE_NO_ESCAPE, code)
+        return jnp.stack(
+            [
+                path,
+                r,
+                sol.ts[-1],
+                theta / (2.0 * jnp.pi),
+                jnp.arcsin((x * vx + y * vy) / (r * v)),
+                sol.stats["num_steps"].astype(jnp.float64),
+                code,
+            ]
+        )

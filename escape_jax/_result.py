@@ -1,0 +1,115 @@
+"""The one result type that every path returns, and the per-element status codes."""
+
+import enum
+
+import equinox as eqx
+import jax.numpy as jnp
+import numpy as np
+from jaxtyping import Array, Float, Int
+
+
+QUANTITIES = ("path", "radius", "time", "delta_v", "revolutions")
+"""The five quantities the seed compares with Battin's closed forms."""
+
+FIELDS = (*QUANTITIES, "flight_path_angle")
+"""Every physical output of a solve, in SI units (angles in radians)."""
+
+
+class Status(enum.IntEnum):
+    """Per-element status of a solve. `0` means the element holds a result."""
+
+    ok = 0
+    max_steps_reached = 1
+    invalid_input = 2
+    solver_failed = 3
+    no_escape = 4
+    budget_exceeded = 5
+    outside_validity = 6
+
+    @property
+    def message(self) -> str:
+        return _MESSAGES[self]
+
+
+_MESSAGES = {
+    Status.ok: "ok",
+    Status.max_steps_reached: (
+        "the integrator reached max_steps before escape; the truncated result was "
+        "discarded (raise `max_steps`)"
+    ),
+    Status.invalid_input: "a, r0 and mu must be positive and finite",
+    Status.solver_failed: "the ODE solver failed (step size collapsed or non-finite state)",
+    Status.no_escape: "the Cartesian run reached its time bound without reaching escape",
+    Status.budget_exceeded: (
+        "eps is so small that the revolutions needed exceed the step budget "
+        "(raise `max_steps`)"
+    ),
+    Status.outside_validity: (
+        "Battin's closed forms do not apply for eps >= 1/sqrt(20) ~ 0.2236 "
+        "(they give zero or negative values)"
+    ),
+}
+
+
+class EscapeResult(eqx.Module):
+    """Escape conditions for one or many `(a, r0, mu)`, in SI units.
+
+    Every field has the broadcast shape of the inputs. Elements whose `status` is not
+    `Status.ok` hold NaN in every physical field: a failed or truncated integration is
+    never returned as a number.
+
+    **Fields:**
+
+    - `eps`: $a r_0^2/\\mu$, thrust acceleration over local gravity at $r_0$.
+    - `path`: arc length flown until escape, m.
+    - `radius`: distance from the body's centre at escape, m.
+    - `time`: time of flight, s.
+    - `delta_v`: characteristic velocity $a t$, m/s.
+    - `revolutions`: polar angle swept over $2\\pi$.
+    - `flight_path_angle`: angle of the velocity above the local horizontal, rad.
+    - `status`: a `Status` code per element.
+    - `num_steps`: integrator steps taken (0 for closed forms).
+    """
+
+    eps: Float[Array, "*batch"]
+    path: Float[Array, "*batch"]
+    radius: Float[Array, "*batch"]
+    time: Float[Array, "*batch"]
+    delta_v: Float[Array, "*batch"]
+    revolutions: Float[Array, "*batch"]
+    flight_path_angle: Float[Array, "*batch"]
+    status: Int[Array, "*batch"]
+    num_steps: Int[Array, "*batch"]
+
+    @property
+    def shape(self) -> tuple[int, ...]:
+        return jnp.shape(self.eps)
+
+    @property
+    def ok(self) -> Array:
+        """Boolean mask: True where the element holds a result."""
+        return self.status == Status.ok
+
+    def messages(self) -> np.ndarray:
+        """The status of every element as text (a NumPy array of str)."""
+        codes = np.asarray(self.status)
+        return np.vectorize(lambda c: Status(int(c)).message, otypes=[object])(codes)
+
+    def to_dict(self) -> dict[str, np.ndarray]:
+        """Every field as a NumPy array (for CSV, JSON or pandas)."""
+        return {
+            name: np.asarray(getattr(self, name))
+            for name in ("eps", *FIELDS, "status", "num_steps")
+        }
+
+
+def relative_error(numeric: EscapeResult, approximate: EscapeResult) -> dict[str, Array]:
+    """The seed's relative error `(numeric - approximate) / numeric` per quantity.
+
+    NaN wherever either side has no value (for example Battin's forms at
+    `eps >= 1/sqrt(20)`).
+    """
+    return {
+        q: (getattr(numeric, q) - getattr(approximate, q)) / getattr(numeric, q)
+        for q in QUANTITIES
+    }

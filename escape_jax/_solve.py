@@ -1,0 +1,202 @@
+"""`solve`: validation, eps, scheduling of batches, the diffrax call, rescaling to SI."""
+
+import math
+
+import diffrax as dfx
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jaxtyping import Array, ArrayLike, Float
+
+from ._bodies import MU_EARTH
+from ._inputs import as_inputs, eps_of
+from ._model import COLUMNS, AbstractFormulation, ArcLength
+from ._result import EscapeResult, Status
+
+
+DEFAULT_RTOL = 1e-13
+DEFAULT_ATOL = 1e-13
+DEFAULT_MAX_STEPS = 2**24
+DEFAULT_BUCKET_SIZE = 512
+
+_COL = {name: i for i, name in enumerate(COLUMNS)}
+
+
+class EscapeSolveError(RuntimeError):
+    """An integration did not reach escape; no result is returned for it."""
+
+
+def estimated_revolutions(eps: ArrayLike) -> Array:
+    """Revolutions to escape, from the exact solution's asymptote `1/(8 pi eps)`."""
+    return 1.0 / (8.0 * jnp.pi * jnp.asarray(eps)) + 1.0
+
+
+def estimated_steps(eps: ArrayLike, formulation: AbstractFormulation = ArcLength()) -> Array:
+    """A conservative estimate of the integrator steps at the default tolerances."""
+    return formulation.steps_per_revolution * estimated_revolutions(eps) + 100.0
+
+
+@eqx.filter_jit
+def _solve_bucket(
+    eps: Float[Array, " bucket"],
+    formulation: AbstractFormulation,
+    solver: dfx.AbstractSolver,
+    controller: dfx.AbstractStepSizeController,
+    max_steps: int,
+) -> Float[Array, "bucket 7"]:
+    def run(e):
+        return jax.vmap(lambda x: formulation.solve_one(x, solver, controller, max_steps))(e)
+
+    # Every output depends on one scalar per trajectory, so forward mode is the cheap
+    # derivative: one tangent solve gives d(output)/d(eps) for the whole bucket. The
+    # rule is linear in the tangent, so JAX transposes it for reverse mode (`grad`).
+    @jax.custom_jvp
+    def kernel(e):
+        return run(e)
+
+    @kernel.defjvp
+    def kernel_jvp(primals, tangents):
+        (e,), (de,) = primals, tangents
+        out, dout_de = jax.jvp(run, (e,), (jnp.ones_like(e),))
+        return out, dout_de * de[:, None]
+
+    return kernel(eps)
+
+
+def _bucket_shapes(n: int, bucket_size: int) -> list[tuple[int, int]]:
+    """Split `n` sorted items into `(start, padded_size)` buckets of few distinct sizes."""
+    out = []
+    for start in range(0, n, bucket_size):
+        rest = min(bucket_size, n - start)
+        out.append((start, min(bucket_size, 1 << (rest - 1).bit_length())))
+    return out
+
+
+def _run_buckets(work: Float[Array, " n"], bucket_size: int, config) -> Float[Array, "n 7"]:
+    n = work.shape[0]
+    if n == 0:
+        return jnp.zeros((0, len(COLUMNS)))
+    chunks = []
+    for start, size in _bucket_shapes(n, bucket_size):
+        chunk = work[start : start + size]
+        count = chunk.shape[0]
+        if count < size:  # pad with the last value: same lockstep length, same shape
+            chunk = jnp.concatenate([chunk, jnp.broadcast_to(chunk[-1], (size - count,))])
+        chunks.append(_solve_bucket(chunk, *config)[:count])
+    return jnp.concatenate(chunks)
+
+
+def _budget_message(eps: float, formulation, max_steps: int) -> str:
+    revs = float(estimated_revolutions(eps))
+    steps = float(estimated_steps(eps, formulation))
+    return (
+        f"eps={eps:.6g} needs about {revs:,.0f} revolutions, roughly {steps:,.0f} "
+        f"integrator steps, over the step budget max_steps={max_steps:,}. Pass "
+        f"max_steps={2 ** math.ceil(math.log2(steps)):,} (CLI: --max-steps) to raise it; "
+        "run time grows like 1/eps."
+    )
+
+
+def solve(
+    a: ArrayLike,
+    r0: ArrayLike,
+    mu: ArrayLike = MU_EARTH,
+    *,
+    formulation: AbstractFormulation = ArcLength(),
+    solver: dfx.AbstractSolver = dfx.Dopri8(),
+    rtol: float = DEFAULT_RTOL,
+    atol: float = DEFAULT_ATOL,
+    controller: dfx.AbstractStepSizeController | None = None,
+    max_steps: int = DEFAULT_MAX_STEPS,
+    throw: bool | None = None,
+    bucket_size: int = DEFAULT_BUCKET_SIZE,
+) -> EscapeResult:
+    """Escape conditions of the tangential-thrust spiral from a circular orbit.
+
+    A spacecraft on a circular orbit of radius `r0` about a body of gravitational
+    parameter `mu` thrusts with constant acceleration `a` along its velocity until its
+    specific energy reaches zero. The dimensionless problem depends on
+    $\\varepsilon = a r_0^2/\\mu$ alone; it is integrated once per distinct `eps` and
+    rescaled to SI.
+
+    **Arguments:**
+
+    - `a`: thrust acceleration, m/s^2. Scalar or array.
+    - `r0`: radius of the initial circular orbit, m. Broadcastable against `a`.
+    - `mu`: gravitational parameter, m^3/s^2 (default: Earth's). See `BODIES`.
+    - `formulation`: `ArcLength()` (the seed's system, default) or `Cartesian()`.
+    - `solver`: a diffrax solver (default `diffrax.Dopri8()`).
+    - `rtol`, `atol`: tolerances of the default PID controller (dimensionless state).
+    - `controller`: a diffrax step-size controller; overrides `rtol`/`atol`.
+    - `max_steps`: the step budget per trajectory. A request whose estimated step count
+      (about 16 per revolution, and revolutions grow like `1/(8 pi eps)`) exceeds it is
+      refused; an integration that hits it is discarded.
+    - `throw`: `True` raises on any invalid input or failed element; `False` reports a
+      per-element `status` instead; `None` (default) raises for scalar input only.
+    - `bucket_size`: trajectories per compiled batch (sorted by eps).
+
+    **Returns:** an `EscapeResult` of the broadcast shape of the inputs.
+
+    Differentiable with `jax.grad`, `jax.jvp`, `jax.jacfwd` with respect to `a`, `r0`
+    and `mu` (forward sensitivities through the integrator).
+    """
+    a, r0, mu, bad = as_inputs(a, r0, mu, throw=throw)
+    raise_now = throw if throw is not None else a.shape == ()
+    if controller is None:
+        controller = dfx.PIDController(rtol=rtol, atol=atol)
+    if not (isinstance(max_steps, int) and max_steps > 0):
+        raise ValueError(f"max_steps must be a positive integer, got max_steps={max_steps!r}")
+    if not (isinstance(bucket_size, int) and bucket_size > 0):
+        raise ValueError(
+            f"bucket_size must be a positive integer, got bucket_size={bucket_size!r}"
+        )
+    config = (formulation, solver, controller, max_steps)
+
+    eps = eps_of(a, r0, mu)
+    flat_eps = eps.reshape(-1)
+    over = jnp.where(bad, False, estimated_steps(eps, formulation) > max_steps).reshape(-1)
+    skip = bad.reshape(-1) | over
+    work = jnp.where(skip, 1.0, flat_eps)  # solved cheaply, then discarded
+    concrete = not isinstance(work, jax.core.Tracer)
+    if concrete and raise_now and bool(over.any()):
+        first = float(flat_eps[jnp.argmax(over)])
+        raise ValueError(_budget_message(first, formulation, max_steps))
+    if concrete:  # solve each distinct eps once, in sorted buckets
+        unique, inverse = np.unique(np.asarray(work), return_inverse=True)
+        out = _run_buckets(jnp.asarray(unique), bucket_size, config)[inverse.reshape(-1)]
+    else:  # traced (jit, grad, vmap): sort, keep every element
+        order = jnp.argsort(jax.lax.stop_gradient(work))
+        out = _run_buckets(work[order], bucket_size, config)[jnp.argsort(order)]
+
+    code = out[:, _COL["code"]].astype(jnp.int32)
+    status = jnp.where(bad.reshape(-1), Status.invalid_input, code)
+    status = jnp.where(over, Status.budget_exceeded, status).reshape(eps.shape)
+    ok = status == Status.ok
+    if raise_now:
+        if concrete and not bool(ok.all()):
+            flat_status = np.asarray(status).reshape(-1)
+            i = int(np.argmax(flat_status != Status.ok))
+            raise EscapeSolveError(
+                f"no result for eps={float(flat_eps[i]):.6g}: "
+                f"{Status(int(flat_status[i])).message}"
+            )
+        elif not concrete:
+            out = eqx.error_if(out, ~ok.all(), "escape_jax.solve: an element failed")
+
+    def col(name):
+        return jnp.where(ok, out[:, _COL[name]].reshape(eps.shape), jnp.nan)
+
+    v0 = jnp.sqrt(mu / r0)
+    time = col("time") * r0 / v0
+    return EscapeResult(
+        eps=jnp.where(bad, jnp.nan, eps),
+        path=col("path") * r0,
+        radius=col("radius") * r0,
+        time=time,
+        delta_v=a * time,
+        revolutions=col("revolutions"),
+        flight_path_angle=col("flight_path_angle"),
+        status=status.astype(jnp.int32),
+        num_steps=out[:, _COL["num_steps"]].reshape(eps.shape).astype(jnp.int32),
+    )
