@@ -39,7 +39,7 @@ def _as_float_array(name: str, value) -> Array:
 def _describe_bad(name: str, arr: np.ndarray, bad: np.ndarray) -> str:
     idx = np.argwhere(bad)[0]
     where = f"{name}" if arr.ndim == 0 else f"{name}[{', '.join(map(str, idx))}]"
-    value = arr[tuple(idx)]
+    value = arr[tuple(idx)].item()
     count = "" if arr.size == 1 else f" ({int(bad.sum())} of {arr.size} elements invalid)"
     return f"{name} must be positive and finite, got {where}={value!r}{count}"
 

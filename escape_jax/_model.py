@@ -51,14 +51,22 @@ class AbstractFormulation(eqx.Module):
     steps_per_revolution: eqx.AbstractClassVar[float]
 
     @abc.abstractmethod
-    def solve_one(
+    def integrate(
         self,
         eps: Scalar,
         solver: dfx.AbstractSolver,
         controller: dfx.AbstractStepSizeController,
         max_steps: int,
-    ) -> Float[Array, " 7"]:
-        """Dimensionless results in the order of `COLUMNS`, as one float64 vector."""
+        saveat: dfx.SaveAt = dfx.SaveAt(t1=True),
+    ) -> dfx.Solution:
+        """The diffrax solution of one dimensionless trajectory up to escape."""
+
+    @abc.abstractmethod
+    def outputs(self, eps: Scalar, sol: dfx.Solution) -> Float[Array, " 7"]:
+        """Dimensionless results at escape in the order of `COLUMNS`."""
+
+    def solve_one(self, eps, solver, controller, max_steps) -> Float[Array, " 7"]:
+        return self.outputs(eps, self.integrate(eps, solver, controller, max_steps))
 
 
 def arc_length_vector_field(sigma, state, eps):
@@ -85,8 +93,8 @@ class ArcLength(AbstractFormulation):
     # eps = 1e-5 (38,110 steps); the budget estimate keeps a margin above that.
     steps_per_revolution = 16.0
 
-    def solve_one(self, eps, solver, controller, max_steps):
-        sol = dfx.diffeqsolve(
+    def integrate(self, eps, solver, controller, max_steps, saveat=dfx.SaveAt(t1=True)):
+        return dfx.diffeqsolve(
             dfx.ODETerm(arc_length_vector_field),
             solver,
             t0=0.0,
@@ -94,12 +102,14 @@ class ArcLength(AbstractFormulation):
             dt0=None,
             y0=jnp.array([1.0, 0.0, 0.0, 0.0]),
             args=eps,
-            saveat=dfx.SaveAt(t1=True),
+            saveat=saveat,
             stepsize_controller=controller,
             max_steps=max_steps,
             adjoint=dfx.ForwardMode(),
             throw=False,
         )
+
+    def outputs(self, eps, sol):
         radius, y, time, theta = sol.ys[-1]
         return jnp.stack(
             [
@@ -130,7 +140,8 @@ def cartesian_vector_field(t, state, eps):
     )
 
 
-def _specific_energy(t, y, args, **kwargs):
+def specific_energy(t, y, args, **kwargs):
+    """`v^2/2 - 1/r` of a Cartesian state: zero at escape."""
     # diffrax calls event functions with keyword arguments `t, y, args`.
     x, y, vx, vy, _, _ = y
     return 0.5 * (vx * vx + vy * vy) - 1.0 / jnp.sqrt(x * x + y * y)
@@ -148,8 +159,8 @@ class Cartesian(AbstractFormulation):
     # eps = 1e-5 (209,544 steps).
     steps_per_revolution = 80.0
 
-    def solve_one(self, eps, solver, controller, max_steps):
-        sol = dfx.diffeqsolve(
+    def integrate(self, eps, solver, controller, max_steps, saveat=dfx.SaveAt(t1=True)):
+        return dfx.diffeqsolve(
             dfx.ODETerm(cartesian_vector_field),
             solver,
             t0=0.0,
@@ -157,13 +168,15 @@ class Cartesian(AbstractFormulation):
             dt0=None,
             y0=jnp.array([1.0, 0.0, 0.0, 1.0, 0.0, 0.0]),
             args=eps,
-            saveat=dfx.SaveAt(t1=True),
+            saveat=saveat,
             stepsize_controller=controller,
-            event=dfx.Event(_specific_energy, self.root_finder, direction=True),
+            event=dfx.Event(specific_energy, self.root_finder, direction=True),
             max_steps=max_steps,
             adjoint=dfx.ForwardMode(),
             throw=False,
         )
+
+    def outputs(self, eps, sol):
         x, y, vx, vy, path, theta = sol.ys[-1]
         r = jnp.sqrt(x * x + y * y)
         v = jnp.sqrt(vx * vx + vy * vy)

@@ -11,7 +11,7 @@ from jaxtyping import Array, ArrayLike, Float
 
 from ._bodies import MU_EARTH
 from ._inputs import as_inputs, eps_of
-from ._model import COLUMNS, AbstractFormulation, ArcLength
+from ._model import AbstractFormulation, ArcLength, COLUMNS
 from ._result import EscapeResult, Status
 
 

@@ -1,0 +1,25 @@
+"""Parsing of quantities with units on the command line (`7000km`, `0.005`, `5 mm/s^2`)."""
+
+import math
+import re
+
+
+LENGTH_UNITS = {"m": 1.0, "km": 1e3, "au": 1.495978707e11}  # IAU 2012 astronomical unit
+ACCELERATION_UNITS = {"m/s^2": 1.0, "m/s2": 1.0, "mm/s^2": 1e-3, "mm/s2": 1e-3}
+MU_UNITS = {"m^3/s^2": 1.0, "m3/s2": 1.0, "km^3/s^2": 1e9, "km3/s2": 1e9}
+
+_NUMBER = re.compile(r"^\s*([-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?|[-+]?(?:inf|nan))\s*(.*?)\s*$")
+
+
+def parse_quantity(text: str, units: dict[str, float], what: str) -> float:
+    """`"7000km"` -> `7e6`. A bare number is in SI units. Raises `ValueError`."""
+    match = _NUMBER.match(text)
+    if not match:
+        raise ValueError(f"{what}: cannot read {text!r} as a number")
+    number, unit = float(match.group(1)), match.group(2).lower()
+    if unit and unit not in units:
+        raise ValueError(f"{what}: unknown unit {unit!r} in {text!r}; use one of {', '.join(units)}")
+    value = number * units.get(unit, 1.0)
+    if not math.isfinite(value) or value <= 0:
+        raise ValueError(f"{what} must be positive and finite, got {what}={text!r}")
+    return value

@@ -1,0 +1,81 @@
+"""The `escape-jax` command: JSON contract, table, and one-line errors."""
+
+import json
+import shutil
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+import escape_jax as ej
+from escape_jax.cli import main
+
+
+def run_json(capsys, *argv):
+    assert main(list(argv)) == 0
+    return json.loads(capsys.readouterr().out)
+
+
+def test_solve_json_contract_dimensionless(capsys):
+    out = run_json(capsys, "solve", "--a", "0.01", "--r0", "1", "--mu", "1", "--json")
+    assert out["eps"] == 0.01
+    keys = {"path", "radius", "time", "delta_v", "revolutions", "flight_path_angle"}
+    assert set(out["numeric"]) == keys and set(out["battin"]) == keys
+    assert set(out["relative_error"]) == set(ej.QUANTITIES)
+    num = ej.solve(0.01, 1.0, 1.0)
+    for k in keys:
+        assert out["numeric"][k] == float(getattr(num, k))
+    assert out["battin"]["flight_path_angle"] is None
+    np.testing.assert_allclose(out["relative_error"]["path"], 20**0.25 * 0.1, rtol=1e-12)
+
+
+def test_solve_json_units_and_body(capsys):
+    km = run_json(capsys, "solve", "--a", "0.005", "--r0", "7000km", "--json")
+    si = run_json(capsys, "solve", "--a", "0.005", "--r0", "7e6", "--body", "Earth", "--json")
+    assert km == si
+    assert km["inputs"]["r0"] == 7.0e6 and km["inputs"]["mu"] == ej.MU_EARTH
+    mars = run_json(capsys, "solve", "--a", "0.005", "--r0", "7000km", "--body", "mars",
+                    "--json")
+    assert mars["inputs"]["mu"] == ej.BODIES["mars"]
+
+
+def test_outside_battin_validity(capsys):
+    out = run_json(capsys, "solve", "--a", "0.5", "--r0", "1", "--mu", "1", "--json")
+    assert out["battin_valid"] is False
+    assert all(v is None for v in out["battin"].values())
+    assert main(["solve", "--a", "0.5", "--r0", "1", "--mu", "1"]) == 0
+    assert "do not apply here" in capsys.readouterr().out
+
+
+def test_table(capsys):
+    assert main(["solve", "--a", "0.005", "--r0", "7000km"]) == 0
+    text = capsys.readouterr().out
+    for word in ("numeric", "Battin", "rel. error", "revolutions N", "km", "m/s", " d)"):
+        assert word in text
+
+
+@pytest.mark.parametrize(
+    "argv, message",
+    [
+        (["--a", "-1", "--r0", "1", "--mu", "1"], "a must be positive and finite, got a='-1'"),
+        (["--a", "0.01", "--r0", "7000 parsecs"], "r0: unknown unit 'parsecs'"),
+        (["--a", "0.01", "--r0", "1", "--body", "vulcan"], "unknown body 'vulcan'"),
+        (["--a", "1e-9", "--r0", "1", "--mu", "1"], "revolutions"),
+    ],
+)
+def test_errors_are_one_line(capsys, argv, message):
+    assert main(["solve", *argv]) == 2
+    err = capsys.readouterr().err
+    assert message in err
+    assert err.count("\n") == 1 and "Traceback" not in err
+
+
+def test_console_script_installed():
+    exe = shutil.which("escape-jax") or shutil.which("escape-jax", path=sys.prefix + "/bin")
+    assert exe is not None
+    proc = subprocess.run([exe, "solve", "--a", "0", "--r0", "1", "--mu", "1"],
+                          capture_output=True, text=True)
+    assert proc.returncode == 2
+    assert proc.stderr.strip() == "escape-jax solve: error: a must be positive and finite, " \
+                                  "got a='0'"

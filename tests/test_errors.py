@@ -1,0 +1,85 @@
+"""Bad input gets a clear error naming the argument and its value; batches report status."""
+
+import jax
+import numpy as np
+import pytest
+
+import escape_jax as ej
+
+
+@pytest.mark.parametrize("value", [0.0, -1.0, float("nan"), float("inf")])
+@pytest.mark.parametrize("name", ["a", "r0", "mu"])
+def test_bad_scalar_names_argument_and_value(name, value):
+    args = {"a": 0.01, "r0": 1.0, "mu": 1.0}
+    args[name] = value
+    pattern = rf"{name} must be positive and finite, got {name}={value!r}"
+    with pytest.raises(ValueError, match=pattern.replace("(", r"\(").replace(")", r"\)")):
+        ej.solve(**args)
+    with pytest.raises(ValueError, match=name):
+        ej.battin(**args)
+
+
+def test_wrong_shapes():
+    with pytest.raises(ValueError, match=r"must broadcast .* a\(2,\), r0\(3,\), mu\(\)"):
+        ej.solve(np.ones(2), np.ones(3), 1.0)
+    with pytest.raises(ValueError, match="a must be a number or an array, got a="):
+        ej.solve([[1.0, 2.0], [3.0]], 1.0, 1.0)
+    with pytest.raises(ValueError, match="r0 must be real numbers, got r0='far'"):
+        ej.solve(0.01, "far", 1.0)
+
+
+def test_batch_reports_status_and_keeps_good_elements():
+    a = np.array([0.01, -1.0, np.nan, 0.2])
+    r = ej.solve(a, 1.0, 1.0)
+    status = np.asarray(r.status)
+    assert list(status) == [ej.Status.ok, ej.Status.invalid_input, ej.Status.invalid_input,
+                            ej.Status.ok]
+    assert np.all(np.isnan(np.asarray(r.radius)[1:3]))
+    good = ej.solve(np.array([0.01, 0.2]), 1.0, 1.0)
+    np.testing.assert_array_equal(np.asarray(r.radius)[[0, 3]], good.radius)
+    assert list(r.messages())[1] == ej.Status.invalid_input.message
+
+
+def test_batch_with_throw_raises_naming_element():
+    with pytest.raises(ValueError, match=r"a must be positive and finite, got a\[1\]=-1.0 "
+                                         r"\(1 of 3 elements invalid\)"):
+        ej.solve(np.array([0.01, -1.0, 0.2]), 1.0, 1.0, throw=True)
+
+
+def test_step_budget_is_refused_with_revolutions_and_how_to_raise():
+    with pytest.raises(ValueError, match=r"eps=1e-09 needs about 39,788,737 revolutions.*"
+                                         r"max_steps=16,777,216.*Pass max_steps="):
+        ej.solve(1e-9, 1.0, 1.0)
+    r = ej.solve(np.array([1e-9, 0.01]), 1.0, 1.0)
+    assert list(np.asarray(r.status)) == [ej.Status.budget_exceeded, ej.Status.ok]
+
+
+def test_truncated_integration_is_never_returned():
+    import diffrax as dfx
+
+    # A controller forced to tiny steps hits max_steps: no number comes back.
+    slow = dfx.PIDController(rtol=1e-13, atol=1e-13, dtmax=1e-4)
+    with pytest.raises(ej.EscapeSolveError, match="max_steps"):
+        ej.solve(1.0, 1.0, 1.0, controller=slow, max_steps=300)
+    r = ej.solve(np.array([1.0]), 1.0, 1.0, controller=slow, max_steps=300)
+    assert int(r.status[0]) == ej.Status.max_steps_reached
+    assert np.isnan(float(r.radius[0]))
+
+
+def test_bad_options():
+    with pytest.raises(ValueError, match="max_steps must be a positive integer, got "
+                                         "max_steps=0"):
+        ej.solve(0.01, 1.0, 1.0, max_steps=0)
+    with pytest.raises(ValueError, match="bucket_size must be a positive integer"):
+        ej.solve(0.01, 1.0, 1.0, bucket_size=-2)
+    with pytest.raises(ValueError, match="unknown body 'vulcan'; known bodies: "):
+        ej.body_mu("vulcan")
+
+
+def test_refuses_float32():
+    jax.config.update("jax_enable_x64", False)
+    try:
+        with pytest.raises(RuntimeError, match="64-bit floats are disabled"):
+            ej.solve(0.01, 1.0, 1.0)
+    finally:
+        jax.config.update("jax_enable_x64", True)
