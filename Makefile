@@ -18,6 +18,7 @@ run: $(STAMP)
 
 test: $(STAMP)
 	$(BIN)/ruff check escape_jax tests benchmarks
+	$(BIN)/ruff format --check escape_jax tests benchmarks
 	$(BIN)/python -m pytest -q
 
 bench: $(STAMP)

@@ -28,10 +28,13 @@ from escape_jax._reference import scipy_escape
 
 
 def errors(test: ej.EscapeResult, ref: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
-    out = {q: np.abs(np.asarray(getattr(test, q)) / ref[q] - 1)
-           for q in ("radius", "time", "revolutions")}
-    out["flight_path_angle"] = np.abs(np.asarray(test.flight_path_angle) -
-                                      ref["flight_path_angle"])
+    out = {
+        q: np.abs(np.asarray(getattr(test, q)) / ref[q] - 1)
+        for q in ("radius", "time", "revolutions")
+    }
+    out["flight_path_angle"] = np.abs(
+        np.asarray(test.flight_path_angle) - ref["flight_path_angle"]
+    )
     return out
 
 
@@ -49,12 +52,17 @@ def main():
     default = ej.solve(eps, 1.0, 1.0)
     t_default = time.perf_counter() - t0
     tight = ej.solve(eps, 1.0, 1.0, rtol=1e-15, atol=1e-15, max_steps=2**26)
-    cart = ej.solve(eps, 1.0, 1.0, formulation=ej.Cartesian(), rtol=1e-14, atol=1e-14,
-                    max_steps=2**26)
-    refs = {"arc_length_1e-15": errors(default, as_ref(tight)),
-            "cartesian_1e-14": errors(default, as_ref(cart))}
-    sc = {q: np.full(eps.shape, np.nan) for q in ("radius", "time", "revolutions",
-                                                    "flight_path_angle")}
+    cart = ej.solve(
+        eps, 1.0, 1.0, formulation=ej.Cartesian(), rtol=1e-14, atol=1e-14, max_steps=2**26
+    )
+    refs = {
+        "arc_length_1e-15": errors(default, as_ref(tight)),
+        "cartesian_1e-14": errors(default, as_ref(cart)),
+    }
+    sc = {
+        q: np.full(eps.shape, np.nan)
+        for q in ("radius", "time", "revolutions", "flight_path_angle")
+    }
     for i, e in enumerate(eps):
         if e >= args.scipy_min:
             ref = scipy_escape(float(e))
@@ -71,14 +79,22 @@ def main():
         for err in refs.values():
             rel = max(err[q][i] for q in ("radius", "time", "revolutions"))
             cells.append(f"{rel:11.1e} | {err['flight_path_angle'][i]:9.1e}")
-        print(f"{e:9.2e} {int(default.num_steps[i]):8d} " + " ".join(f"{c:>26}" for c in cells))
-    worst = {name: {q: float(np.nanmax(v)) for q, v in err.items()}
-             for name, err in refs.items()}
+        print(
+            f"{e:9.2e} {int(default.num_steps[i]):8d} "
+            + " ".join(f"{c:>26}" for c in cells)
+        )
+    worst = {
+        name: {q: float(np.nanmax(v)) for q, v in err.items()} for name, err in refs.items()
+    }
     print("worst over the range:", json.dumps(worst, indent=1))
-    out = {"machine": platform.platform(), "processor": platform.processor(),
-           "eps": eps.tolist(), "num_steps": np.asarray(default.num_steps).tolist(),
-           "errors": {n: {q: v.tolist() for q, v in e.items()} for n, e in refs.items()},
-           "worst": worst}
+    out = {
+        "machine": platform.platform(),
+        "processor": platform.processor(),
+        "eps": eps.tolist(),
+        "num_steps": np.asarray(default.num_steps).tolist(),
+        "errors": {n: {q: v.tolist() for q, v in e.items()} for n, e in refs.items()},
+        "worst": worst,
+    }
     with open("benchmarks/results/accuracy.json", "w") as f:
         json.dump(out, f, indent=1)
 

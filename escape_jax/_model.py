@@ -28,7 +28,15 @@ from ._result import Status
 
 
 # Columns of the kernel's output: dimensionless results, then bookkeeping.
-COLUMNS = ("path", "radius", "time", "revolutions", "flight_path_angle", "num_steps", "code")
+COLUMNS = (
+    "path",
+    "radius",
+    "time",
+    "revolutions",
+    "flight_path_angle",
+    "num_steps",
+    "code",
+)
 # Status codes a formulation can report, carried as floats in the kernel's output.
 CODE_OK = float(Status.ok)
 CODE_MAX_STEPS = float(Status.max_steps_reached)

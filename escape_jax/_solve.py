@@ -32,7 +32,9 @@ def estimated_revolutions(eps: ArrayLike) -> Array:
     return 1.0 / (8.0 * jnp.pi * jnp.asarray(eps)) + 1.0
 
 
-def estimated_steps(eps: ArrayLike, formulation: AbstractFormulation = ArcLength()) -> Array:
+def estimated_steps(
+    eps: ArrayLike, formulation: AbstractFormulation = ArcLength()
+) -> Array:
     """A conservative estimate of the integrator steps at the default tolerances."""
     return formulation.steps_per_revolution * estimated_revolutions(eps) + 100.0
 
@@ -46,7 +48,9 @@ def _solve_bucket(
     max_steps: int,
 ) -> Float[Array, "bucket 7"]:
     def run(e):
-        return jax.vmap(lambda x: formulation.solve_one(x, solver, controller, max_steps))(e)
+        return jax.vmap(lambda x: formulation.solve_one(x, solver, controller, max_steps))(
+            e
+        )
 
     # Every output depends on one scalar per trajectory, so forward mode is the cheap
     # derivative: one tangent solve gives d(output)/d(eps) for the whole bucket. The
@@ -146,7 +150,9 @@ def solve(
     if controller is None:
         controller = dfx.PIDController(rtol=rtol, atol=atol)
     if not (isinstance(max_steps, int) and max_steps > 0):
-        raise ValueError(f"max_steps must be a positive integer, got max_steps={max_steps!r}")
+        raise ValueError(
+            f"max_steps must be a positive integer, got max_steps={max_steps!r}"
+        )
     if not (isinstance(bucket_size, int) and bucket_size > 0):
         raise ValueError(
             f"bucket_size must be a positive integer, got bucket_size={bucket_size!r}"

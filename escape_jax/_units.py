@@ -8,7 +8,9 @@ LENGTH_UNITS = {"m": 1.0, "km": 1e3, "au": 1.495978707e11}  # IAU 2012 astronomi
 ACCELERATION_UNITS = {"m/s^2": 1.0, "m/s2": 1.0, "mm/s^2": 1e-3, "mm/s2": 1e-3}
 MU_UNITS = {"m^3/s^2": 1.0, "m3/s2": 1.0, "km^3/s^2": 1e9, "km3/s2": 1e9}
 
-_NUMBER = re.compile(r"^\s*([-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?|[-+]?(?:inf|nan))\s*(.*?)\s*$")
+_NUMBER = re.compile(
+    r"^\s*([-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?|[-+]?(?:inf|nan))\s*(.*?)\s*$"
+)
 
 
 def parse_quantity(text: str, units: dict[str, float], what: str) -> float:
@@ -18,7 +20,9 @@ def parse_quantity(text: str, units: dict[str, float], what: str) -> float:
         raise ValueError(f"{what}: cannot read {text!r} as a number")
     number, unit = float(match.group(1)), match.group(2).lower()
     if unit and unit not in units:
-        raise ValueError(f"{what}: unknown unit {unit!r} in {text!r}; use one of {', '.join(units)}")
+        raise ValueError(
+            f"{what}: unknown unit {unit!r} in {text!r}; use one of {', '.join(units)}"
+        )
     value = number * units.get(unit, 1.0)
     if not math.isfinite(value) or value <= 0:
         raise ValueError(f"{what} must be positive and finite, got {what}={text!r}")

@@ -67,7 +67,12 @@ def _cmd_solve(args) -> int:
     mu, body = _mu_from_args(args)
     formulation = Cartesian() if args.formulation == "cartesian" else ArcLength()
     num = solve(
-        a, r0, mu, formulation=formulation, rtol=args.rtol, atol=args.atol,
+        a,
+        r0,
+        mu,
+        formulation=formulation,
+        rtol=args.rtol,
+        atol=args.atol,
         max_steps=args.max_steps,
     )
     bat = battin(a, r0, mu)
@@ -92,13 +97,17 @@ def _cmd_solve(args) -> int:
         f"Tangential thrust a = {a:g} m/s^2 from a circular orbit r0 = {r0 / 1e3:,.3f} km"
         f" ({body}, mu = {mu:.10g} m^3/s^2)"
     )
-    print(f"eps = a r0^2/mu = {eps:.6e}    v0 = {v0:,.3f} m/s    steps: {int(num.num_steps):,}")
+    print(
+        f"eps = a r0^2/mu = {eps:.6e}    v0 = {v0:,.3f} m/s    steps: {int(num.num_steps):,}"
+    )
     print()
     print(f"{'quantity':<19}{'numeric':>34}{'Battin':>34}{'rel. error':>14}")
     for k in FIELDS:
         err = rel[k] if k in rel else float("nan")
-        print(f"{_LABELS[k]:<19}{_fmt(k, getattr(num, k)):>34}{_fmt(k, getattr(bat, k)):>34}"
-              f"{_pct(err):>14}")
+        print(
+            f"{_LABELS[k]:<19}{_fmt(k, getattr(num, k)):>34}{_fmt(k, getattr(bat, k)):>34}"
+            f"{_pct(err):>14}"
+        )
     print()
     print("relative error = (numeric - Battin) / numeric")
     if not battin_valid:
@@ -139,7 +148,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--a", required=True, help="thrust acceleration, m/s^2 (or mm/s^2)")
     p.add_argument("--r0", required=True, help="initial orbit radius: m, km or au (7000km)")
     _add_body_options(p)
-    p.add_argument("--formulation", choices=("arc-length", "cartesian"), default="arc-length")
+    p.add_argument(
+        "--formulation", choices=("arc-length", "cartesian"), default="arc-length"
+    )
     p.add_argument("--rtol", type=float, default=1e-13)
     p.add_argument("--atol", type=float, default=1e-13)
     p.add_argument("--max-steps", type=int, default=2**24, dest="max_steps")

@@ -32,11 +32,14 @@ def test_solve_json_contract_dimensionless(capsys):
 
 def test_solve_json_units_and_body(capsys):
     km = run_json(capsys, "solve", "--a", "0.005", "--r0", "7000km", "--json")
-    si = run_json(capsys, "solve", "--a", "0.005", "--r0", "7e6", "--body", "Earth", "--json")
+    si = run_json(
+        capsys, "solve", "--a", "0.005", "--r0", "7e6", "--body", "Earth", "--json"
+    )
     assert km == si
     assert km["inputs"]["r0"] == 7.0e6 and km["inputs"]["mu"] == ej.MU_EARTH
-    mars = run_json(capsys, "solve", "--a", "0.005", "--r0", "7000km", "--body", "mars",
-                    "--json")
+    mars = run_json(
+        capsys, "solve", "--a", "0.005", "--r0", "7000km", "--body", "mars", "--json"
+    )
     assert mars["inputs"]["mu"] == ej.BODIES["mars"]
 
 
@@ -58,7 +61,10 @@ def test_table(capsys):
 @pytest.mark.parametrize(
     "argv, message",
     [
-        (["--a", "-1", "--r0", "1", "--mu", "1"], "a must be positive and finite, got a='-1'"),
+        (
+            ["--a", "-1", "--r0", "1", "--mu", "1"],
+            "a must be positive and finite, got a='-1'",
+        ),
         (["--a", "0.01", "--r0", "7000 parsecs"], "r0: unknown unit 'parsecs'"),
         (["--a", "0.01", "--r0", "1", "--body", "vulcan"], "unknown body 'vulcan'"),
         (["--a", "1e-9", "--r0", "1", "--mu", "1"], "revolutions"),
@@ -74,8 +80,11 @@ def test_errors_are_one_line(capsys, argv, message):
 def test_console_script_installed():
     exe = shutil.which("escape-jax") or shutil.which("escape-jax", path=sys.prefix + "/bin")
     assert exe is not None
-    proc = subprocess.run([exe, "solve", "--a", "0", "--r0", "1", "--mu", "1"],
-                          capture_output=True, text=True)
+    proc = subprocess.run(
+        [exe, "solve", "--a", "0", "--r0", "1", "--mu", "1"], capture_output=True, text=True
+    )
     assert proc.returncode == 2
-    assert proc.stderr.strip() == "escape-jax solve: error: a must be positive and finite, " \
-                                  "got a='0'"
+    assert (
+        proc.stderr.strip() == "escape-jax solve: error: a must be positive and finite, "
+        "got a='0'"
+    )

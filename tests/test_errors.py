@@ -32,8 +32,12 @@ def test_batch_reports_status_and_keeps_good_elements():
     a = np.array([0.01, -1.0, np.nan, 0.2])
     r = ej.solve(a, 1.0, 1.0)
     status = np.asarray(r.status)
-    assert list(status) == [ej.Status.ok, ej.Status.invalid_input, ej.Status.invalid_input,
-                            ej.Status.ok]
+    assert list(status) == [
+        ej.Status.ok,
+        ej.Status.invalid_input,
+        ej.Status.invalid_input,
+        ej.Status.ok,
+    ]
     assert np.all(np.isnan(np.asarray(r.radius)[1:3]))
     good = ej.solve(np.array([0.01, 0.2]), 1.0, 1.0)
     np.testing.assert_array_equal(np.asarray(r.radius)[[0, 3]], good.radius)
@@ -41,14 +45,20 @@ def test_batch_reports_status_and_keeps_good_elements():
 
 
 def test_batch_with_throw_raises_naming_element():
-    with pytest.raises(ValueError, match=r"a must be positive and finite, got a\[1\]=-1.0 "
-                                         r"\(1 of 3 elements invalid\)"):
+    with pytest.raises(
+        ValueError,
+        match=r"a must be positive and finite, got a\[1\]=-1.0 "
+        r"\(1 of 3 elements invalid\)",
+    ):
         ej.solve(np.array([0.01, -1.0, 0.2]), 1.0, 1.0, throw=True)
 
 
 def test_step_budget_is_refused_with_revolutions_and_how_to_raise():
-    with pytest.raises(ValueError, match=r"eps=1e-09 needs about 39,788,737 revolutions.*"
-                                         r"max_steps=16,777,216.*Pass max_steps="):
+    with pytest.raises(
+        ValueError,
+        match=r"eps=1e-09 needs about 39,788,737 revolutions.*"
+        r"max_steps=16,777,216.*Pass max_steps=",
+    ):
         ej.solve(1e-9, 1.0, 1.0)
     r = ej.solve(np.array([1e-9, 0.01]), 1.0, 1.0)
     assert list(np.asarray(r.status)) == [ej.Status.budget_exceeded, ej.Status.ok]
@@ -67,8 +77,9 @@ def test_truncated_integration_is_never_returned():
 
 
 def test_bad_options():
-    with pytest.raises(ValueError, match="max_steps must be a positive integer, got "
-                                         "max_steps=0"):
+    with pytest.raises(
+        ValueError, match="max_steps must be a positive integer, got max_steps=0"
+    ):
         ej.solve(0.01, 1.0, 1.0, max_steps=0)
     with pytest.raises(ValueError, match="bucket_size must be a positive integer"):
         ej.solve(0.01, 1.0, 1.0, bucket_size=-2)

@@ -47,8 +47,12 @@ def test_zero_energy_at_end_of_cartesian_run():
 def test_formulations_agree(arc, cartesian):
     assert np.all(np.asarray(arc.status) == ej.Status.ok)
     assert np.all(np.asarray(cartesian.status) == ej.Status.ok)
-    assert_close(dimensionless(arc, EPS, 1.0, 1.0), dimensionless(cartesian, EPS, 1.0, 1.0),
-                 rtol=1e-9, angle_atol=1e-9)
+    assert_close(
+        dimensionless(arc, EPS, 1.0, 1.0),
+        dimensionless(cartesian, EPS, 1.0, 1.0),
+        rtol=1e-9,
+        angle_atol=1e-9,
+    )
 
 
 @pytest.mark.parametrize("i", range(len(EPS)))
@@ -64,8 +68,12 @@ def test_seed_case_against_cartesian():
     num = ej.solve(a, r0)
     ref = ej.solve(a, r0, formulation=ej.Cartesian(), rtol=1e-14, atol=1e-14)
     assert 64 < float(num.revolutions) < 66
-    assert_close(dimensionless(num, a, r0, ej.MU_EARTH), dimensionless(ref, a, r0, ej.MU_EARTH),
-                 rtol=1e-10, angle_atol=1e-10)
+    assert_close(
+        dimensionless(num, a, r0, ej.MU_EARTH),
+        dimensionless(ref, a, r0, ej.MU_EARTH),
+        rtol=1e-10,
+        angle_atol=1e-10,
+    )
 
 
 def test_scaling_law():
@@ -94,8 +102,9 @@ def test_small_eps_limit():
     r = ej.solve(np.array([1e-5, 1e-4]), 1.0, 1.0)
     assert np.all(np.asarray(r.delta_v) < 1.0)
     assert np.all(np.diff(np.asarray(r.delta_v)) < 0)  # approaches v0 as eps decreases
-    np.testing.assert_allclose(r.revolutions, 1 / (8 * np.pi * np.array([1e-5, 1e-4])),
-                               rtol=2e-3)
+    np.testing.assert_allclose(
+        r.revolutions, 1 / (8 * np.pi * np.array([1e-5, 1e-4])), rtol=2e-3
+    )
 
 
 def test_batch_equals_loop_of_single_solves():
@@ -105,8 +114,9 @@ def test_batch_equals_loop_of_single_solves():
     for idx in np.ndindex(eps.shape):
         single = ej.solve(float(eps[idx]), 1.0, 1.0)
         for name in ("radius", "time", "revolutions", "flight_path_angle"):
-            np.testing.assert_allclose(getattr(batch, name)[idx], getattr(single, name),
-                                       rtol=1e-12, atol=0)
+            np.testing.assert_allclose(
+                getattr(batch, name)[idx], getattr(single, name), rtol=1e-12, atol=0
+            )
 
 
 def test_duplicates_and_broadcasting():
