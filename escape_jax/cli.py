@@ -98,7 +98,8 @@ def _cmd_solve(args) -> int:
         f" ({body}, mu = {mu:.10g} m^3/s^2)"
     )
     print(
-        f"eps = a r0^2/mu = {eps:.6e}    v0 = {v0:,.3f} m/s    steps: {int(num.num_steps):,}"
+        f"eps = a r0^2/mu = {eps:.6e}    v0 = {v0:,.3f} m/s"
+        f"    integrator steps: {int(num.num_steps):,}"
     )
     print()
     print(f"{'quantity':<19}{'numeric':>34}{'Battin':>34}{'rel. error':>14}")
