@@ -10,6 +10,7 @@ import numpy as np
 from jaxtyping import Array, ArrayLike, Float
 
 from ._bodies import MU_EARTH
+from ._fast import fast_solve
 from ._inputs import as_inputs, eps_of
 from ._model import AbstractFormulation, ArcLength, COLUMNS
 from ._result import EscapeResult, Status
@@ -39,19 +40,37 @@ def estimated_steps(
     return formulation.steps_per_revolution * estimated_revolutions(eps) + 100.0
 
 
+class _DiffraxRun(eqx.Module):
+    """The integrator of record: `diffrax.diffeqsolve` vmapped over a bucket."""
+
+    formulation: AbstractFormulation
+    solver: dfx.AbstractSolver
+    controller: dfx.AbstractStepSizeController
+    max_steps: int = eqx.field(static=True)
+
+    def __call__(self, eps: Float[Array, " bucket"]) -> Float[Array, "bucket 7"]:
+        return jax.vmap(
+            lambda e: self.formulation.solve_one(
+                e, self.solver, self.controller, self.max_steps
+            )
+        )(eps)
+
+
+class _FastRun(eqx.Module):
+    """The lean batched Dopri8 of `_fast.py` (arc-length system, PID on rtol/atol)."""
+
+    rtol: float = eqx.field(static=True)
+    atol: float = eqx.field(static=True)
+    max_steps: int = eqx.field(static=True)
+
+    def __call__(self, eps: Float[Array, " bucket"]) -> Float[Array, "bucket 7"]:
+        return fast_solve(eps, self.rtol, self.atol, self.max_steps)
+
+
 @eqx.filter_jit
 def _solve_bucket(
-    eps: Float[Array, " bucket"],
-    formulation: AbstractFormulation,
-    solver: dfx.AbstractSolver,
-    controller: dfx.AbstractStepSizeController,
-    max_steps: int,
+    eps: Float[Array, " bucket"], run: eqx.Module
 ) -> Float[Array, "bucket 7"]:
-    def run(e):
-        return jax.vmap(lambda x: formulation.solve_one(x, solver, controller, max_steps))(
-            e
-        )
-
     # Every output depends on one scalar per trajectory, so forward mode is the cheap
     # derivative: one tangent solve gives d(output)/d(eps) for the whole bucket. The
     # rule is linear in the tangent, so JAX transposes it for reverse mode (`grad`).
@@ -77,7 +96,7 @@ def _bucket_shapes(n: int, bucket_size: int) -> list[tuple[int, int]]:
     return out
 
 
-def _run_buckets(work: Float[Array, " n"], bucket_size: int, config) -> Float[Array, "n 7"]:
+def _run_buckets(work: Float[Array, " n"], bucket_size: int, run) -> Float[Array, "n 7"]:
     n = work.shape[0]
     if n == 0:
         return jnp.zeros((0, len(COLUMNS)))
@@ -87,8 +106,31 @@ def _run_buckets(work: Float[Array, " n"], bucket_size: int, config) -> Float[Ar
         count = chunk.shape[0]
         if count < size:  # pad with the last value: same lockstep length, same shape
             chunk = jnp.concatenate([chunk, jnp.broadcast_to(chunk[-1], (size - count,))])
-        chunks.append(_solve_bucket(chunk, *config)[:count])
+        chunks.append(_solve_bucket(chunk, run)[:count])
     return jnp.concatenate(chunks)
+
+
+def _engine(engine, formulation, solver, controller, rtol, atol, max_steps) -> eqx.Module:
+    fast_ok = (
+        isinstance(formulation, ArcLength)
+        and type(solver) is dfx.Dopri8
+        and controller is None
+    )
+    if engine not in ("auto", "diffrax", "fast"):
+        raise ValueError(
+            f"engine must be 'auto', 'diffrax' or 'fast', got engine={engine!r}"
+        )
+    if engine == "fast" and not fast_ok:
+        raise ValueError(
+            "engine='fast' integrates the arc-length system with Dopri8 and the PID "
+            "controller on rtol/atol; use engine='diffrax' for formulation="
+            f"{formulation!r}, solver={solver!r}, controller={controller!r}"
+        )
+    if engine == "fast" or (engine == "auto" and fast_ok):
+        return _FastRun(float(rtol), float(atol), max_steps)
+    if controller is None:
+        controller = dfx.PIDController(rtol=rtol, atol=atol)
+    return _DiffraxRun(formulation, solver, controller, max_steps)
 
 
 def _budget_message(eps: float, formulation, max_steps: int) -> str:
@@ -115,6 +157,7 @@ def solve(
     max_steps: int = DEFAULT_MAX_STEPS,
     throw: bool | None = None,
     bucket_size: int = DEFAULT_BUCKET_SIZE,
+    engine: str = "auto",
 ) -> EscapeResult:
     """Escape conditions of the tangential-thrust spiral from a circular orbit.
 
@@ -139,6 +182,11 @@ def solve(
     - `throw`: `True` raises on any invalid input or failed element; `False` reports a
       per-element `status` instead; `None` (default) raises for scalar input only.
     - `bucket_size`: trajectories per compiled batch (sorted by eps).
+    - `engine`: `"diffrax"` runs `diffrax.diffeqsolve` (the integrator of record);
+      `"fast"` runs a lean batched Dopri8 with diffrax's tableau and error control,
+      several times faster on batches, for the arc-length system with the default
+      solver and PID controller; `"auto"` (default) picks `"fast"` when those are the
+      settings and `"diffrax"` otherwise.
 
     **Returns:** an `EscapeResult` of the broadcast shape of the inputs.
 
@@ -147,8 +195,6 @@ def solve(
     """
     a, r0, mu, bad = as_inputs(a, r0, mu, throw=throw)
     raise_now = throw if throw is not None else a.shape == ()
-    if controller is None:
-        controller = dfx.PIDController(rtol=rtol, atol=atol)
     if not (isinstance(max_steps, int) and max_steps > 0):
         raise ValueError(
             f"max_steps must be a positive integer, got max_steps={max_steps!r}"
@@ -157,7 +203,7 @@ def solve(
         raise ValueError(
             f"bucket_size must be a positive integer, got bucket_size={bucket_size!r}"
         )
-    config = (formulation, solver, controller, max_steps)
+    run = _engine(engine, formulation, solver, controller, rtol, atol, max_steps)
 
     eps = eps_of(a, r0, mu)
     flat_eps = eps.reshape(-1)
@@ -170,10 +216,10 @@ def solve(
         raise ValueError(_budget_message(first, formulation, max_steps))
     if concrete:  # solve each distinct eps once, in sorted buckets
         unique, inverse = np.unique(np.asarray(work), return_inverse=True)
-        out = _run_buckets(jnp.asarray(unique), bucket_size, config)[inverse.reshape(-1)]
+        out = _run_buckets(jnp.asarray(unique), bucket_size, run)[inverse.reshape(-1)]
     else:  # traced (jit, grad, vmap): sort, keep every element
         order = jnp.argsort(jax.lax.stop_gradient(work))
-        out = _run_buckets(work[order], bucket_size, config)[jnp.argsort(order)]
+        out = _run_buckets(work[order], bucket_size, run)[jnp.argsort(order)]
 
     code = out[:, _COL["code"]].astype(jnp.int32)
     status = jnp.where(bad.reshape(-1), Status.invalid_input, code)

@@ -170,3 +170,40 @@ def test_delta_v_monotone_and_bounded(log_eps, gap):
     dv = np.asarray(ej.solve(eps, 1.0, 1.0).delta_v)
     assert np.all((math.sqrt(2) - 1 < dv) & (dv < 1))
     assert dv[0] > dv[1]
+
+
+def test_fast_engine_matches_diffrax():
+    # The lean batched stepper against diffrax.diffeqsolve, the integrator of record.
+    eps = np.logspace(-4.5, 3, 12)
+    fast = ej.solve(eps, 1.0, 1.0, engine="fast")
+    ref = ej.solve(eps, 1.0, 1.0, engine="diffrax")
+    assert_close(
+        dimensionless(fast, eps, 1.0, 1.0),
+        dimensionless(ref, eps, 1.0, 1.0),
+        rtol=1e-12,
+        angle_atol=1e-12,
+    )
+    # Same method, same error control: the same number of steps, up to a few.
+    np.testing.assert_allclose(fast.num_steps, ref.num_steps, rtol=0.02, atol=3)
+
+
+def test_fast_engine_derivatives_match_diffrax():
+    eps = np.array([3e-3, 0.2])
+
+    def dv(e, engine):
+        return ej.solve(e, 1.0, 1.0, engine=engine).delta_v
+
+    _, t_fast = jax.jvp(lambda e: dv(e, "fast"), (eps,), (np.ones(2),))
+    _, t_ref = jax.jvp(lambda e: dv(e, "diffrax"), (eps,), (np.ones(2),))
+    np.testing.assert_allclose(t_fast, t_ref, rtol=1e-7)
+    g = jax.grad(lambda e: dv(e, "fast").sum())(eps)
+    np.testing.assert_allclose(g, t_fast, rtol=1e-12)
+
+
+def test_engine_choice_errors():
+    with pytest.raises(
+        ValueError, match="engine must be 'auto', 'diffrax' or 'fast', got engine='rk4'"
+    ):
+        ej.solve(0.1, 1.0, 1.0, engine="rk4")
+    with pytest.raises(ValueError, match="engine='fast' integrates the arc-length system"):
+        ej.solve(0.1, 1.0, 1.0, engine="fast", formulation=ej.Cartesian())

@@ -1,0 +1,122 @@
+"""A lean batched stepper for the seed's arc-length system.
+
+diffrax is the integrator of record. This is the same method written for the batch:
+Dormand-Prince 8(7) with diffrax's own tableau (`diffrax.Dopri8.tableau`), its error
+norm (RMS of `err / (atol + rtol max(|y0|, |y1|))`), its I-controller (safety 0.9,
+factors clipped to [1, 10] after an accepted step and [0.2, 0.9] after a rejected one,
+exponent 1/8), its initial step selection (Hairer, Norsett & Wanner, Sec. II.4) and its
+FSAL reuse, but on a struct-of-arrays state `[4, B]` with one step size per trajectory
+and none of the generic loop's bookkeeping. Each trajectory takes the steps diffrax
+would take for it alone, up to rounding; the test suite and `benchmarks/` check the
+agreement.
+
+It differentiates in forward mode (`lax.while_loop` supports `jvp`); `_solve` wraps it in
+the same custom JVP rule as the diffrax path, so `jax.grad` works too. As in diffrax, the
+step-size control is not differentiated.
+"""
+
+import diffrax as dfx
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jaxtyping import Array, Float
+
+from ._model import arc_length_vector_field, CODE_FAILED, CODE_MAX_STEPS, CODE_OK
+
+
+_TABLEAU = dfx.Dopri8.tableau
+_A = [np.asarray(row, dtype=np.float64) for row in _TABLEAU.a_lower]
+_C = np.asarray(_TABLEAU.c, dtype=np.float64)
+_B_SOL = np.asarray(_TABLEAU.b_sol, dtype=np.float64)
+_B_ERR = np.asarray(_TABLEAU.b_error, dtype=np.float64)
+_ERROR_ORDER = 8.0
+_SAFETY, _FACTORMIN, _FACTORMAX = 0.9, 0.2, 10.0
+assert _TABLEAU.fsal and _B_SOL[-1] == 0.0
+
+
+def _combine(coeffs, ks):
+    out = None
+    for coeff, k in zip(coeffs, ks):
+        if coeff != 0.0:
+            term = float(coeff) * k
+            out = term if out is None else out + term
+    return out
+
+
+def _rms(x):  # diffrax's default norm, per trajectory (over the state axis 0)
+    return jnp.sqrt(jnp.mean(x * x, axis=0))
+
+
+def _initial_step(f0, y0, eps, rtol, atol):
+    scale = atol + jnp.abs(y0) * rtol
+    d0, d1 = _rms(y0 / scale), _rms(f0 / scale)
+    small = (d0 < 1e-5) | (d1 < 1e-5)
+    h0 = jnp.where(small, 1e-6, 0.01 * d0 / jnp.where(small, 1.0, d1))
+    f1 = arc_length_vector_field(h0, y0 + h0 * f0, eps)
+    d2 = _rms((f1 - f0) / scale) / h0
+    max_d = jnp.maximum(d1, d2)
+    h1 = jnp.where(
+        max_d <= 1e-15, jnp.maximum(1e-6, h0 * 1e-3), (0.01 / max_d) ** (1 / _ERROR_ORDER)
+    )
+    return jnp.minimum(100 * h0, h1)
+
+
+def fast_solve(
+    eps: Float[Array, " batch"], rtol: float, atol: float, max_steps: int
+) -> Float[Array, "batch 7"]:
+    """Dimensionless escape values for a batch of eps, in the order of `COLUMNS`."""
+    batch = eps.shape[0]
+    y0 = jnp.broadcast_to(jnp.array([1.0, 0.0, 0.0, 0.0])[:, None], (4, batch))
+    sigma0 = jnp.zeros(batch)
+    f0 = arc_length_vector_field(sigma0, y0, eps)
+    h0 = jax.lax.stop_gradient(jnp.minimum(_initial_step(f0, y0, eps, rtol, atol), 1.0))
+
+    def cond(carry):
+        it, _, _, _, _, done, _ = carry
+        return (it < max_steps) & ~jnp.all(done)
+
+    def body(carry):
+        it, sigma, h, y, k0, done, steps = carry
+        ks = [k0]
+        for i in range(len(_A)):
+            yi = y + h * _combine(_A[i], ks)
+            ks.append(arc_length_vector_field(sigma + _C[i] * h, yi, eps))
+        y1 = y + h * _combine(_B_SOL, ks)
+        err = h * _combine(_B_ERR, ks)
+        scaled = _rms(err / (atol + jnp.maximum(jnp.abs(y), jnp.abs(y1)) * rtol))
+        scaled = jax.lax.stop_gradient(scaled)
+        keep = scaled < 1.0
+        finite = jnp.isfinite(scaled)
+        factor = jnp.clip(
+            _SAFETY * (1.0 / scaled) ** (1.0 / _ERROR_ORDER),
+            jnp.where(keep, 1.0, _FACTORMIN),
+            jnp.where(keep, _FACTORMAX, _SAFETY),
+        )
+        factor = jnp.where(finite, factor, _FACTORMIN)
+        active = ~done
+        accept = keep & active
+        last = h >= 1.0 - sigma
+        sigma_new = jnp.where(accept, jnp.where(last, 1.0, sigma + h), sigma)
+        y = jnp.where(accept, y1, y)
+        k0 = jnp.where(accept, ks[-1], k0)
+        h_new = jnp.where(active, jnp.minimum(h * factor, 1.0 - sigma_new), h)
+        done = done | (accept & last)
+        return it + 1, sigma_new, h_new, y, k0, done, steps + active
+
+    init = (0, sigma0, h0, y0, f0, jnp.zeros(batch, bool), jnp.zeros(batch, jnp.int32))
+    _, sigma, h, y, _, done, steps = jax.lax.while_loop(cond, body, init)
+    radius, yy, time, theta = y
+    finite = jnp.all(jnp.isfinite(y), axis=0)
+    code = jnp.where(done & finite, CODE_OK, jnp.where(finite, CODE_MAX_STEPS, CODE_FAILED))
+    return jnp.stack(
+        [
+            0.5 / eps,
+            radius,
+            time,
+            theta / (2.0 * jnp.pi),
+            jnp.arcsin(yy),
+            steps.astype(jnp.float64),
+            code,
+        ],
+        axis=1,
+    )
