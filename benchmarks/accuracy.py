@@ -32,9 +32,7 @@ def errors(test: ej.EscapeResult, ref: dict[str, np.ndarray]) -> dict[str, np.nd
         q: np.abs(np.asarray(getattr(test, q)) / ref[q] - 1)
         for q in ("radius", "time", "revolutions")
     }
-    out["flight_path_angle"] = np.abs(
-        np.asarray(test.flight_path_angle) - ref["flight_path_angle"]
-    )
+    out["flight_path_angle"] = np.abs(np.asarray(test.flight_path_angle) - ref["flight_path_angle"])
     return out
 
 
@@ -79,13 +77,8 @@ def main():
         for err in refs.values():
             rel = max(err[q][i] for q in ("radius", "time", "revolutions"))
             cells.append(f"{rel:11.1e} | {err['flight_path_angle'][i]:9.1e}")
-        print(
-            f"{e:9.2e} {int(default.num_steps[i]):8d} "
-            + " ".join(f"{c:>26}" for c in cells)
-        )
-    worst = {
-        name: {q: float(np.nanmax(v)) for q, v in err.items()} for name, err in refs.items()
-    }
+        print(f"{e:9.2e} {int(default.num_steps[i]):8d} " + " ".join(f"{c:>26}" for c in cells))
+    worst = {name: {q: float(np.nanmax(v)) for q, v in err.items()} for name, err in refs.items()}
     print("worst over the range:", json.dumps(worst, indent=1))
     out = {
         "machine": platform.platform(),

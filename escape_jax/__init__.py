@@ -13,6 +13,11 @@ jax.config.update("jax_enable_x64", True)
 
 from ._battin import battin as battin, EPS_BATTIN_MAX as EPS_BATTIN_MAX  # noqa: E402
 from ._bodies import BODIES as BODIES, body_mu as body_mu, MU_EARTH as MU_EARTH  # noqa: E402
+from ._boundary import (  # noqa: E402
+    Applicability as Applicability,
+    applicability as applicability,
+    Crossing as Crossing,
+)
 from ._model import (  # noqa: E402
     AbstractFormulation as AbstractFormulation,
     ArcLength as ArcLength,
@@ -32,6 +37,8 @@ from ._solve import (  # noqa: E402
     estimated_steps as estimated_steps,
     solve as solve,
 )
+from ._sweep import run_sweep as run_sweep, Sweep as Sweep  # noqa: E402
+from ._trajectory import trajectory as trajectory  # noqa: E402
 
 
 try:

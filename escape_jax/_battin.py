@@ -57,9 +57,7 @@ def battin(a: ArrayLike, r0: ArrayLike, mu: ArrayLike = MU_EARTH) -> EscapeResul
         "delta_v": v0,
         "revolutions": jnp.ones_like(r0),
     }
-    status = jnp.where(
-        bad, Status.invalid_input, jnp.where(valid, 0, Status.outside_validity)
-    )
+    status = jnp.where(bad, Status.invalid_input, jnp.where(valid, 0, Status.outside_validity))
     keep = status == 0
     values = {k: jnp.where(keep, dimless[k] * scale[k], jnp.nan) for k in dimless}
     return EscapeResult(

@@ -30,15 +30,9 @@ def _as_float_array(name: str, value) -> Array:
         try:
             arr = np.asarray(value)
         except (ValueError, TypeError) as exc:
-            raise ValueError(
-                f"{name} must be a number or an array, got {name}={value!r}"
-            ) from exc
-    if not (
-        jnp.issubdtype(arr.dtype, jnp.floating) or jnp.issubdtype(arr.dtype, jnp.integer)
-    ):
-        raise ValueError(
-            f"{name} must be real numbers, got {name}={value!r} (dtype {arr.dtype})"
-        )
+            raise ValueError(f"{name} must be a number or an array, got {name}={value!r}") from exc
+    if not (jnp.issubdtype(arr.dtype, jnp.floating) or jnp.issubdtype(arr.dtype, jnp.integer)):
+        raise ValueError(f"{name} must be real numbers, got {name}={value!r} (dtype {arr.dtype})")
     return jnp.asarray(arr, dtype=jnp.float64)
 
 
@@ -69,9 +63,7 @@ def as_inputs(
         shape = jnp.broadcast_shapes(*(x.shape for x in arrays))
     except ValueError:
         shapes = ", ".join(f"{n}{tuple(x.shape)}" for n, x in zip(_NAMES, arrays))
-        raise ValueError(
-            f"a, r0 and mu must broadcast to one shape, got shapes {shapes}"
-        ) from None
+        raise ValueError(f"a, r0 and mu must broadcast to one shape, got shapes {shapes}") from None
     raise_now = throw if throw is not None else shape == ()
     bad = jnp.zeros(shape, bool)
     for name, x in zip(_NAMES, arrays):
@@ -85,8 +77,6 @@ def as_inputs(
     return a, r0, mu, bad
 
 
-def eps_of(
-    a: Float[Array, "*batch"], r0: Float[Array, "*batch"], mu: Float[Array, "*batch"]
-):
+def eps_of(a: Float[Array, "*batch"], r0: Float[Array, "*batch"], mu: Float[Array, "*batch"]):
     """$\\varepsilon = a r_0^2 / \\mu$: thrust acceleration over local gravity at `r0`."""
     return a * r0**2 / mu

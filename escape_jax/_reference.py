@@ -25,9 +25,7 @@ def scipy_escape(eps: float, rtol: float = 1e-13, atol: float = 1e-13) -> dict[s
         ]
 
     path = 0.5 / eps
-    sol = solve_ivp(
-        rhs, (0.0, path), [1.0, 0.0, 0.0, 0.0], method="DOP853", rtol=rtol, atol=atol
-    )
+    sol = solve_ivp(rhs, (0.0, path), [1.0, 0.0, 0.0, 0.0], method="DOP853", rtol=rtol, atol=atol)
     if not sol.success:
         raise RuntimeError(f"scipy DOP853 failed at eps={eps}: {sol.message}")
     radius, y, time, theta = sol.y[:, -1]

@@ -41,8 +41,7 @@ _MESSAGES = {
     Status.solver_failed: "the ODE solver failed (step size collapsed or non-finite state)",
     Status.no_escape: "the Cartesian run reached its time bound without reaching escape",
     Status.budget_exceeded: (
-        "eps is so small that the revolutions needed exceed the step budget "
-        "(raise `max_steps`)"
+        "eps is so small that the revolutions needed exceed the step budget (raise `max_steps`)"
     ),
     Status.outside_validity: (
         "Battin's closed forms do not apply for eps >= 1/sqrt(20) ~ 0.2236 "
@@ -110,6 +109,5 @@ def relative_error(numeric: EscapeResult, approximate: EscapeResult) -> dict[str
     `eps >= 1/sqrt(20)`).
     """
     return {
-        q: (getattr(numeric, q) - getattr(approximate, q)) / getattr(numeric, q)
-        for q in QUANTITIES
+        q: (getattr(numeric, q) - getattr(approximate, q)) / getattr(numeric, q) for q in QUANTITIES
     }

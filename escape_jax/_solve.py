@@ -1,6 +1,7 @@
 """`solve`: validation, eps, scheduling of batches, the diffrax call, rescaling to SI."""
 
 import math
+from collections.abc import Sequence
 
 import diffrax as dfx
 import equinox as eqx
@@ -14,12 +15,16 @@ from ._fast import fast_solve
 from ._inputs import as_inputs, eps_of
 from ._model import AbstractFormulation, ArcLength, COLUMNS
 from ._result import EscapeResult, Status
+from ._schedule import run_sorted
 
 
 DEFAULT_RTOL = 1e-13
 DEFAULT_ATOL = 1e-13
 DEFAULT_MAX_STEPS = 2**24
-DEFAULT_BUCKET_SIZE = 512
+# Trajectories per bucket and device. On a CPU core, 128 keeps a bucket's Runge-Kutta
+# stages in cache (measured on the standard sweep: 64 -> 1.03 s, 128 -> 0.87 s,
+# 256 -> 1.10 s on two cores); a GPU wants thousands of lanes to fill it.
+DEFAULT_BUCKET_SIZE = {"cpu": 128, "gpu": 4096, "tpu": 4096}
 
 _COL = {name: i for i, name in enumerate(COLUMNS)}
 
@@ -33,9 +38,7 @@ def estimated_revolutions(eps: ArrayLike) -> Array:
     return 1.0 / (8.0 * jnp.pi * jnp.asarray(eps)) + 1.0
 
 
-def estimated_steps(
-    eps: ArrayLike, formulation: AbstractFormulation = ArcLength()
-) -> Array:
+def estimated_steps(eps: ArrayLike, formulation: AbstractFormulation = ArcLength()) -> Array:
     """A conservative estimate of the integrator steps at the default tolerances."""
     return formulation.steps_per_revolution * estimated_revolutions(eps) + 100.0
 
@@ -50,9 +53,7 @@ class _DiffraxRun(eqx.Module):
 
     def __call__(self, eps: Float[Array, " bucket"]) -> Float[Array, "bucket 7"]:
         return jax.vmap(
-            lambda e: self.formulation.solve_one(
-                e, self.solver, self.controller, self.max_steps
-            )
+            lambda e: self.formulation.solve_one(e, self.solver, self.controller, self.max_steps)
         )(eps)
 
 
@@ -67,59 +68,12 @@ class _FastRun(eqx.Module):
         return fast_solve(eps, self.rtol, self.atol, self.max_steps)
 
 
-@eqx.filter_jit
-def _solve_bucket(
-    eps: Float[Array, " bucket"], run: eqx.Module
-) -> Float[Array, "bucket 7"]:
-    # Every output depends on one scalar per trajectory, so forward mode is the cheap
-    # derivative: one tangent solve gives d(output)/d(eps) for the whole bucket. The
-    # rule is linear in the tangent, so JAX transposes it for reverse mode (`grad`).
-    @jax.custom_jvp
-    def kernel(e):
-        return run(e)
-
-    @kernel.defjvp
-    def kernel_jvp(primals, tangents):
-        (e,), (de,) = primals, tangents
-        out, dout_de = jax.jvp(run, (e,), (jnp.ones_like(e),))
-        return out, dout_de * de[:, None]
-
-    return kernel(eps)
-
-
-def _bucket_shapes(n: int, bucket_size: int) -> list[tuple[int, int]]:
-    """Split `n` sorted items into `(start, padded_size)` buckets of few distinct sizes."""
-    out = []
-    for start in range(0, n, bucket_size):
-        rest = min(bucket_size, n - start)
-        out.append((start, min(bucket_size, 1 << (rest - 1).bit_length())))
-    return out
-
-
-def _run_buckets(work: Float[Array, " n"], bucket_size: int, run) -> Float[Array, "n 7"]:
-    n = work.shape[0]
-    if n == 0:
-        return jnp.zeros((0, len(COLUMNS)))
-    chunks = []
-    for start, size in _bucket_shapes(n, bucket_size):
-        chunk = work[start : start + size]
-        count = chunk.shape[0]
-        if count < size:  # pad with the last value: same lockstep length, same shape
-            chunk = jnp.concatenate([chunk, jnp.broadcast_to(chunk[-1], (size - count,))])
-        chunks.append(_solve_bucket(chunk, run)[:count])
-    return jnp.concatenate(chunks)
-
-
 def _engine(engine, formulation, solver, controller, rtol, atol, max_steps) -> eqx.Module:
     fast_ok = (
-        isinstance(formulation, ArcLength)
-        and type(solver) is dfx.Dopri8
-        and controller is None
+        isinstance(formulation, ArcLength) and type(solver) is dfx.Dopri8 and controller is None
     )
     if engine not in ("auto", "diffrax", "fast"):
-        raise ValueError(
-            f"engine must be 'auto', 'diffrax' or 'fast', got engine={engine!r}"
-        )
+        raise ValueError(f"engine must be 'auto', 'diffrax' or 'fast', got engine={engine!r}")
     if engine == "fast" and not fast_ok:
         raise ValueError(
             "engine='fast' integrates the arc-length system with Dopri8 and the PID "
@@ -156,8 +110,9 @@ def solve(
     controller: dfx.AbstractStepSizeController | None = None,
     max_steps: int = DEFAULT_MAX_STEPS,
     throw: bool | None = None,
-    bucket_size: int = DEFAULT_BUCKET_SIZE,
+    bucket_size: int | None = None,
     engine: str = "auto",
+    devices: Sequence[jax.Device] | None = None,
 ) -> EscapeResult:
     """Escape conditions of the tangential-thrust spiral from a circular orbit.
 
@@ -181,12 +136,18 @@ def solve(
       refused; an integration that hits it is discarded.
     - `throw`: `True` raises on any invalid input or failed element; `False` reports a
       per-element `status` instead; `None` (default) raises for scalar input only.
-    - `bucket_size`: trajectories per compiled batch (sorted by eps).
+    - `bucket_size`: trajectories per compiled batch and device, sorted by eps
+      (default: 128 on CPU, 4096 on GPU).
     - `engine`: `"diffrax"` runs `diffrax.diffeqsolve` (the integrator of record);
       `"fast"` runs a lean batched Dopri8 with diffrax's tableau and error control,
       several times faster on batches, for the arc-length system with the default
       solver and PID controller; `"auto"` (default) picks `"fast"` when those are the
       settings and `"diffrax"` otherwise.
+    - `devices`: the local JAX devices to spread buckets over (default: all of the
+      default backend's, e.g. every host CPU device made with
+      `--xla_force_host_platform_device_count`, or the GPUs). Under `jax.distributed`
+      with several processes, every process must call `solve` with the same inputs:
+      the buckets are split between processes and the results gathered.
 
     **Returns:** an `EscapeResult` of the broadcast shape of the inputs.
 
@@ -196,13 +157,13 @@ def solve(
     a, r0, mu, bad = as_inputs(a, r0, mu, throw=throw)
     raise_now = throw if throw is not None else a.shape == ()
     if not (isinstance(max_steps, int) and max_steps > 0):
-        raise ValueError(
-            f"max_steps must be a positive integer, got max_steps={max_steps!r}"
-        )
+        raise ValueError(f"max_steps must be a positive integer, got max_steps={max_steps!r}")
+    if devices is None:
+        devices = jax.local_devices()
+    if bucket_size is None:
+        bucket_size = DEFAULT_BUCKET_SIZE.get(devices[0].platform, 1024)
     if not (isinstance(bucket_size, int) and bucket_size > 0):
-        raise ValueError(
-            f"bucket_size must be a positive integer, got bucket_size={bucket_size!r}"
-        )
+        raise ValueError(f"bucket_size must be a positive integer, got bucket_size={bucket_size!r}")
     run = _engine(engine, formulation, solver, controller, rtol, atol, max_steps)
 
     eps = eps_of(a, r0, mu)
@@ -216,10 +177,10 @@ def solve(
         raise ValueError(_budget_message(first, formulation, max_steps))
     if concrete:  # solve each distinct eps once, in sorted buckets
         unique, inverse = np.unique(np.asarray(work), return_inverse=True)
-        out = _run_buckets(jnp.asarray(unique), bucket_size, run)[inverse.reshape(-1)]
+        out = run_sorted(jnp.asarray(unique), run, bucket_size, devices)[inverse.reshape(-1)]
     else:  # traced (jit, grad, vmap): sort, keep every element
         order = jnp.argsort(jax.lax.stop_gradient(work))
-        out = _run_buckets(work[order], bucket_size, run)[jnp.argsort(order)]
+        out = run_sorted(work[order], run, bucket_size, devices)[jnp.argsort(order)]
 
     code = out[:, _COL["code"]].astype(jnp.int32)
     status = jnp.where(bad.reshape(-1), Status.invalid_input, code)
@@ -230,8 +191,7 @@ def solve(
             flat_status = np.asarray(status).reshape(-1)
             i = int(np.argmax(flat_status != Status.ok))
             raise EscapeSolveError(
-                f"no result for eps={float(flat_eps[i]):.6g}: "
-                f"{Status(int(flat_status[i])).message}"
+                f"no result for eps={float(flat_eps[i]):.6g}: {Status(int(flat_status[i])).message}"
             )
         elif not concrete:
             out = eqx.error_if(out, ~ok.all(), "escape_jax.solve: an element failed")

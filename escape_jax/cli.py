@@ -4,6 +4,7 @@ import argparse
 import json
 import math
 import sys
+from pathlib import Path
 
 import numpy as np
 
@@ -125,6 +126,157 @@ def _add_body_options(p: argparse.ArgumentParser) -> None:
     g.add_argument("--body", help="body by name (default earth); see `escape-jax bodies`")
 
 
+def _grid(spec, units, what):
+    lo, hi, n = spec
+    lo, hi = parse_quantity(lo, units, what), parse_quantity(hi, units, what)
+    try:
+        count = int(n)
+    except ValueError:
+        count = 0
+    if count < 1:
+        raise ValueError(f"{what}: the number of grid points must be a positive integer, got {n!r}")
+    return lo, hi, count
+
+
+def _read_pairs(path: str):
+    import csv
+
+    a, r0 = [], []
+    with open(path, newline="") as f:
+        reader = csv.DictReader(f)
+        if not reader.fieldnames or not {"a", "r0"} <= set(reader.fieldnames):
+            raise ValueError(f"--pairs {path}: needs a header with columns 'a' and 'r0'")
+        for line, row in enumerate(reader, start=2):
+            a.append(parse_quantity(row["a"], ACCELERATION_UNITS, f"a (line {line})"))
+            r0.append(parse_quantity(row["r0"], LENGTH_UNITS, f"r0 (line {line})"))
+    if not a:
+        raise ValueError(f"--pairs {path}: no pairs")
+    return np.array(a), np.array(r0)
+
+
+def _cmd_sweep(args) -> int:
+    import time
+
+    from ._sweep import run_sweep, Sweep
+
+    if args.coordinator:
+        import jax
+
+        jax.distributed.initialize(args.coordinator, args.num_processes, args.process_id)
+    mu, body = _mu_from_args(args)
+    options = {
+        "rtol": args.rtol,
+        "atol": args.atol,
+        "chunk_size": args.chunk_size,
+        "meta": {"body": body},
+    }
+    if args.pairs:
+        if args.a_log or args.a_lin or args.r0_log or args.r0_lin:
+            raise ValueError("give either --pairs or grids for a and r0, not both")
+        a, r0 = _read_pairs(args.pairs)
+        sweep = Sweep(a, r0, mu, **options)
+    else:
+        axes = []
+        for what, log, lin, units in (
+            ("a", args.a_log, args.a_lin, ACCELERATION_UNITS),
+            ("r0", args.r0_log, args.r0_lin, LENGTH_UNITS),
+        ):
+            if (log is None) == (lin is None):
+                raise ValueError(f"give exactly one of --{what}-log and --{what}-lin (or --pairs)")
+            lo, hi, n = _grid(log or lin, units, what)
+            axes.append(np.geomspace(lo, hi, n) if log else np.linspace(lo, hi, n))
+        sweep = Sweep.from_grid(*axes, mu, **options)
+    netcdf = None
+    if sweep.grid is not None and not args.no_netcdf:
+        netcdf = args.nc or str(Path(args.out).with_suffix(".nc"))
+    t0 = time.perf_counter()
+    import jax
+
+    writer = jax.process_index() == 0
+    table = run_sweep(
+        sweep,
+        args.out if writer else args.out + f".p{jax.process_index()}",
+        resume=args.resume,
+        netcdf=netcdf if writer else None,
+        progress=not args.no_progress and not args.json,
+    )
+    status = table["status"]
+    summary = {
+        "pairs": int(status.size),
+        "ok": int(np.sum(status == 0)),
+        "failed": int(np.sum(status != 0)),
+        "csv": str(args.out),
+        "netcdf": netcdf,
+        "seconds": time.perf_counter() - t0,
+    }
+    if args.json:
+        json.dump(summary, sys.stdout)
+        sys.stdout.write("\n")
+    else:
+        print(
+            f"{summary['ok']:,} of {summary['pairs']:,} pairs solved in "
+            f"{summary['seconds']:.1f} s; wrote {args.out}" + (f" and {netcdf}" if netcdf else "")
+        )
+        if summary["failed"]:
+            print(f"{summary['failed']:,} pairs have no result: see the status column")
+    return 0
+
+
+def _cmd_boundary(args) -> int:
+    from ._battin import EPS_BATTIN_MAX
+    from ._boundary import applicability
+
+    eps_range = (args.eps_min, args.eps_max if args.eps_max is not None else EPS_BATTIN_MAX)
+    result = applicability(args.quantity, args.tol, eps_range, rtol=args.rtol, atol=args.rtol)
+    mu, body = _mu_from_args(args)
+    r0 = parse_quantity(args.r0, LENGTH_UNITS, "r0") if args.r0 else None
+    if args.json:
+        out = {
+            "quantity": result.quantity,
+            "tol": result.tol,
+            "intervals": [list(iv) for iv in result.intervals],
+            "eps_range": list(result.eps_range),
+            "crossings": [
+                {
+                    "eps": c.eps,
+                    "quantity": c.quantity,
+                    "iterations": c.iterations,
+                    "newton_steps": c.newton_steps,
+                }
+                for c in result.crossings
+            ],
+        }
+        if r0 is not None:
+            out["r0"], out["mu"] = r0, mu
+            out["acceleration_intervals"] = [list(iv) for iv in result.acceleration(r0, mu)]
+        json.dump(out, sys.stdout)
+        sys.stdout.write("\n")
+        return 0
+    what = "every quantity" if args.quantity == "all" else args.quantity
+    print(
+        f"Where Battin's {what} is within {args.tol:g} of the numeric solution, "
+        f"|(numeric - Battin)/numeric| <= {args.tol:g},"
+    )
+    print(
+        f"searched over eps in [{eps_range[0]:.4g}, {eps_range[1]:.4g}]"
+        + (f"; as thrust for r0 = {r0 / 1e3:,.1f} km about {body}:" if r0 else ":")
+    )
+    if not result.intervals:
+        print("  nowhere in the range (empty set)")
+    for lo, hi in result.intervals:
+        line = f"  eps in [{lo:.10g}, {hi:.10g}]"
+        if r0:
+            k = mu / r0**2
+            line += f"    a in [{lo * k:.6g}, {hi * k:.6g}] m/s^2"
+        print(line)
+    for c in result.crossings:
+        print(
+            f"  crossing of {c.quantity} at eps = {c.eps:.12g} "
+            f"({c.iterations} iterations, {c.newton_steps} Newton steps)"
+        )
+    return 0
+
+
 def _cmd_bodies(args) -> int:
     from ._bodies import BODIES
 
@@ -149,14 +301,56 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--a", required=True, help="thrust acceleration, m/s^2 (or mm/s^2)")
     p.add_argument("--r0", required=True, help="initial orbit radius: m, km or au (7000km)")
     _add_body_options(p)
-    p.add_argument(
-        "--formulation", choices=("arc-length", "cartesian"), default="arc-length"
-    )
+    p.add_argument("--formulation", choices=("arc-length", "cartesian"), default="arc-length")
     p.add_argument("--rtol", type=float, default=1e-13)
     p.add_argument("--atol", type=float, default=1e-13)
     p.add_argument("--max-steps", type=int, default=2**24, dest="max_steps")
     p.add_argument("--json", action="store_true", help="print one JSON object, SI units")
     p.set_defaults(func=_cmd_solve)
+
+    p = sub.add_parser("sweep", help="many (a, r0) pairs: CSV and NetCDF, resumable")
+    g = p.add_argument_group("pairs: a grid for a and r0, or a CSV")
+    g.add_argument("--a-log", nargs=3, metavar=("LO", "HI", "N"), help="log-spaced a grid")
+    g.add_argument("--a-lin", nargs=3, metavar=("LO", "HI", "N"), help="linear a grid")
+    g.add_argument("--r0-log", nargs=3, metavar=("LO", "HI", "N"), help="log-spaced r0 grid")
+    g.add_argument("--r0-lin", nargs=3, metavar=("LO", "HI", "N"), help="linear r0 grid")
+    g.add_argument("--pairs", help="CSV with columns a, r0 (units as in `solve`)")
+    _add_body_options(p)
+    p.add_argument("--out", default="escape-sweep.csv", help="CSV to write")
+    p.add_argument("--nc", help="NetCDF to write for grids (default: --out with .nc)")
+    p.add_argument("--no-netcdf", action="store_true")
+    p.add_argument("--resume", action="store_true", help="finish an interrupted sweep")
+    p.add_argument("--rtol", type=float, default=1e-13)
+    p.add_argument("--atol", type=float, default=1e-13)
+    p.add_argument(
+        "--chunk-size",
+        type=int,
+        default=2048,
+        dest="chunk_size",
+        help="pairs per checkpoint",
+    )
+    p.add_argument("--no-progress", action="store_true")
+    p.add_argument("--json", action="store_true", help="print a JSON summary")
+    g = p.add_argument_group("several processes or machines (jax.distributed)")
+    g.add_argument("--coordinator", help="HOST:PORT of process 0")
+    g.add_argument("--num-processes", type=int)
+    g.add_argument("--process-id", type=int)
+    p.set_defaults(func=_cmd_sweep)
+
+    p = sub.add_parser("boundary", help="where Battin's forms are within a tolerance")
+    p.add_argument(
+        "--quantity",
+        required=True,
+        choices=("path", "radius", "time", "delta_v", "revolutions", "all"),
+    )
+    p.add_argument("--tol", required=True, type=float, help="e.g. 0.01 for 1%%")
+    p.add_argument("--eps-min", type=float, default=1e-7, dest="eps_min")
+    p.add_argument("--eps-max", type=float, default=None, dest="eps_max", help="default 1/sqrt(20)")
+    p.add_argument("--r0", help="also give the boundary as thrust a for this orbit radius")
+    _add_body_options(p)
+    p.add_argument("--rtol", type=float, default=1e-13)
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=_cmd_boundary)
 
     p = sub.add_parser("bodies", help="gravitational parameters known by name")
     p.add_argument("--json", action="store_true")
@@ -164,8 +358,22 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _enable_compilation_cache() -> None:
+    """Reuse compiled solvers across invocations (JAX's persistent compilation cache)."""
+    import os
+
+    import jax
+
+    default = Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "escape_jax"
+    path = os.environ.get("ESCAPE_JAX_CACHE_DIR", str(default / "xla"))
+    jax.config.update("jax_compilation_cache_dir", path)
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
+    jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
+
+
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    _enable_compilation_cache()
     try:
         return args.func(args)
     except (ValueError, RuntimeError) as exc:
@@ -173,8 +381,8 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     except BrokenPipeError:  # output piped into `head` and the like
         return 0
-    except KeyboardInterrupt:
-        print(f"escape-jax {args.command}: interrupted", file=sys.stderr)
+    except KeyboardInterrupt as exc:
+        print(f"escape-jax {args.command}: {exc or 'interrupted'}", file=sys.stderr)
         return 130
 
 

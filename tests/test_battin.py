@@ -17,9 +17,7 @@ def test_battin_by_hand_at_the_seed_case():
         "radius": r0 * v0 / k,
         "path": v0**2 / (2 * a) * (1 - k / v0),
         "time": v0 / a * (1 - (20 * a**2 * r0**2 / v0**4) ** 0.125),
-        "revolutions": v0**2
-        / (8 * math.pi * a * r0)
-        * (1 - math.sqrt(20) * a * r0 / v0**2),
+        "revolutions": v0**2 / (8 * math.pi * a * r0) * (1 - math.sqrt(20) * a * r0 / v0**2),
     }
     expected["delta_v"] = a * expected["time"]
     b = ej.battin(a, r0, mu)

@@ -32,14 +32,10 @@ def test_solve_json_contract_dimensionless(capsys):
 
 def test_solve_json_units_and_body(capsys):
     km = run_json(capsys, "solve", "--a", "0.005", "--r0", "7000km", "--json")
-    si = run_json(
-        capsys, "solve", "--a", "0.005", "--r0", "7e6", "--body", "Earth", "--json"
-    )
+    si = run_json(capsys, "solve", "--a", "0.005", "--r0", "7e6", "--body", "Earth", "--json")
     assert km == si
     assert km["inputs"]["r0"] == 7.0e6 and km["inputs"]["mu"] == ej.MU_EARTH
-    mars = run_json(
-        capsys, "solve", "--a", "0.005", "--r0", "7000km", "--body", "mars", "--json"
-    )
+    mars = run_json(capsys, "solve", "--a", "0.005", "--r0", "7000km", "--body", "mars", "--json")
     assert mars["inputs"]["mu"] == ej.BODIES["mars"]
 
 
@@ -85,6 +81,5 @@ def test_console_script_installed():
     )
     assert proc.returncode == 2
     assert (
-        proc.stderr.strip() == "escape-jax solve: error: a must be positive and finite, "
-        "got a='0'"
+        proc.stderr.strip() == "escape-jax solve: error: a must be positive and finite, got a='0'"
     )

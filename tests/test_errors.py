@@ -77,9 +77,7 @@ def test_truncated_integration_is_never_returned():
 
 
 def test_bad_options():
-    with pytest.raises(
-        ValueError, match="max_steps must be a positive integer, got max_steps=0"
-    ):
+    with pytest.raises(ValueError, match="max_steps must be a positive integer, got max_steps=0"):
         ej.solve(0.01, 1.0, 1.0, max_steps=0)
     with pytest.raises(ValueError, match="bucket_size must be a positive integer"):
         ej.solve(0.01, 1.0, 1.0, bucket_size=-2)

@@ -102,9 +102,7 @@ def test_small_eps_limit():
     r = ej.solve(np.array([1e-5, 1e-4]), 1.0, 1.0)
     assert np.all(np.asarray(r.delta_v) < 1.0)
     assert np.all(np.diff(np.asarray(r.delta_v)) < 0)  # approaches v0 as eps decreases
-    np.testing.assert_allclose(
-        r.revolutions, 1 / (8 * np.pi * np.array([1e-5, 1e-4])), rtol=2e-3
-    )
+    np.testing.assert_allclose(r.revolutions, 1 / (8 * np.pi * np.array([1e-5, 1e-4])), rtol=2e-3)
 
 
 def test_batch_equals_loop_of_single_solves():

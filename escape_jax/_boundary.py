@@ -1,0 +1,194 @@
+"""Where Battin's closed forms can be trusted: applicability intervals in eps.
+
+For a quantity and a tolerance, the set `{eps : |relative error(eps)| <= tol}` is found
+in two passes: a batched solve on a log grid brackets every crossing of `|err| = tol`,
+then all crossings are refined together by a safeguarded Newton iteration in `log eps`
+that uses the autodiff derivative (forward mode through the solver). A Newton step that
+leaves the current bracket, or does not shrink it fast enough, is replaced by bisection,
+so the iteration converges even where the ripple bends the error curve.
+"""
+
+import math
+from dataclasses import dataclass, field
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ._battin import battin, EPS_BATTIN_MAX
+from ._result import QUANTITIES, relative_error
+from ._solve import solve
+
+
+CHOICES = (*QUANTITIES, "all")
+
+
+@dataclass
+class Crossing:
+    """One refined crossing of `|relative error| = tol`."""
+
+    eps: float
+    quantity: str
+    iterations: int
+    newton_steps: int
+    bracket: tuple[float, float]
+
+
+@dataclass
+class Applicability:
+    """The eps intervals where `|relative error| <= tol`, and how they were found."""
+
+    quantity: str
+    tol: float
+    eps_range: tuple[float, float]
+    intervals: list[tuple[float, float]]
+    crossings: list[Crossing] = field(default_factory=list)
+    grid_points: int = 0
+
+    def acceleration(self, r0, mu) -> list[tuple[float, float]]:
+        """The intervals as thrust accelerations, `a = eps mu / r0^2`, m/s^2."""
+        k = float(mu) / float(r0) ** 2
+        return [(lo * k, hi * k) for lo, hi in self.intervals]
+
+
+def _check(quantity, tol, eps_range):
+    if quantity not in CHOICES:
+        raise ValueError(f"quantity must be one of {', '.join(CHOICES)}, got quantity={quantity!r}")
+    if not (isinstance(tol, (int, float)) and math.isfinite(tol) and tol > 0):
+        raise ValueError(f"tol must be a positive number, got tol={tol!r}")
+    lo, hi = eps_range
+    if not (0 < lo < hi and math.isfinite(hi)):
+        raise ValueError(
+            f"eps_range must be (lo, hi) with 0 < lo < hi, got eps_range={eps_range!r}"
+        )
+    if hi > EPS_BATTIN_MAX:
+        raise ValueError(
+            f"eps_range must end at or below 1/sqrt(20) = {EPS_BATTIN_MAX:.6g}, where "
+            f"Battin's forms stop making sense; got eps_range={eps_range!r}"
+        )
+
+
+def relative_errors(eps, **solve_kwargs) -> dict[str, jax.Array]:
+    """Battin's relative errors at dimensionless `eps` (differentiable in eps)."""
+    num = solve(eps, 1.0, 1.0, throw=False, **solve_kwargs)
+    return relative_error(num, battin(eps, 1.0, 1.0))
+
+
+def applicability(
+    quantity: str,
+    tol: float,
+    eps_range: tuple[float, float] = (1e-7, EPS_BATTIN_MAX),
+    *,
+    points_per_decade: int = 12,
+    xtol: float = 1e-10,
+    max_iterations: int = 60,
+    **solve_kwargs,
+) -> Applicability:
+    """The set of eps where Battin's `quantity` is within `tol` of the numeric solution.
+
+    **Arguments:**
+
+    - `quantity`: one of `path, radius, time, delta_v, revolutions`, or `all` (every
+      quantity at once: the intersection of their sets).
+    - `tol`: the tolerance on `|(numeric - Battin) / numeric|`, e.g. `0.01`.
+    - `eps_range`: where to look (default from 1e-7 to 1/sqrt(20)).
+    - `points_per_decade`: density of the bracketing grid. Crossings closer together
+      than the grid spacing can be missed; the ripple makes such pairs possible only
+      where `|err|` stays within the ripple amplitude of `tol`.
+    - `xtol`: the relative width in eps to which each crossing is refined.
+    - `solve_kwargs`: passed to `escape_jax.solve` (tolerances, budget, devices).
+
+    **Returns:** an `Applicability` with the `intervals` (a list of `(lo, hi)` in eps,
+    possibly empty, or the whole range) and the refined `crossings` with their
+    iteration counts.
+    """
+    _check(quantity, tol, eps_range)
+    lo, hi = map(float, eps_range)
+    n = max(2, int(math.ceil(points_per_decade * math.log10(hi / lo))) + 1)
+    grid = np.geomspace(lo, hi, n)
+    # Battin's forms are zero at exactly 1/sqrt(20): evaluate just inside the open end.
+    grid[-1] = min(grid[-1], EPS_BATTIN_MAX * (1 - 1e-12))
+    errs = relative_errors(grid, **solve_kwargs)
+    names = QUANTITIES if quantity == "all" else (quantity,)
+    table = np.stack([np.asarray(errs[q]) for q in names])  # [quantities, grid]
+    if np.any(~np.isfinite(table)):
+        bad = grid[np.any(~np.isfinite(table), axis=0)]
+        raise RuntimeError(f"no numeric solution at eps={bad[0]:.6g} (see escape_jax.solve)")
+    inside = np.abs(table) <= tol
+
+    # Every sign change of |err| - tol between neighbours, for each quantity.
+    brackets = []
+    for k, q in enumerate(names):
+        for i in np.nonzero(inside[k, 1:] != inside[k, :-1])[0]:
+            side = float(np.sign(table[k, i] if abs(table[k, i]) > tol else table[k, i + 1]))
+            brackets.append((q, side * tol, grid[i], grid[i + 1]))
+    crossings = _refine(brackets, xtol, max_iterations, solve_kwargs)
+
+    # Each quantity's membership is known at the low end and flips at each of its own
+    # crossings; the set is where every quantity is inside.
+    points = np.unique(np.concatenate([[lo, hi], [c.eps for c in crossings]]))
+    intervals: list[tuple[float, float]] = []
+    for left, right in zip(points[:-1], points[1:]):
+        ok = all(
+            inside[k, 0] ^ (sum(c.quantity == q and c.eps <= left for c in crossings) % 2 == 1)
+            for k, q in enumerate(names)
+        )
+        if ok and intervals and intervals[-1][1] == left:
+            intervals[-1] = (intervals[-1][0], float(right))
+        elif ok:
+            intervals.append((float(left), float(right)))
+    return Applicability(quantity, float(tol), (lo, hi), intervals, crossings, n)
+
+
+def _refine(brackets, xtol, max_iterations, solve_kwargs) -> list[Crossing]:
+    """Safeguarded Newton in log eps on `err(eps) - target`, all crossings at once."""
+    if not brackets:
+        return []
+    names = [b[0] for b in brackets]
+    target = np.array([b[1] for b in brackets])
+    lo = np.log(np.array([b[2] for b in brackets]))
+    hi = np.log(np.array([b[3] for b in brackets]))
+
+    def residual_and_slope(x):
+        eps = jnp.exp(jnp.asarray(x))
+
+        def f(e):
+            errs = relative_errors(e, **solve_kwargs)
+            return jnp.stack([errs[q][i] for i, q in enumerate(names)])
+
+        value, deps = jax.jvp(f, (eps,), (eps,))  # d/dlog(eps) = eps d/deps
+        return np.asarray(value) - target, np.asarray(deps)
+
+    f_lo, _ = residual_and_slope(lo)
+    x = 0.5 * (lo + hi)
+    iterations = np.zeros(len(brackets), int)
+    newton = np.zeros(len(brackets), int)
+    active = np.ones(len(brackets), bool)
+    for _ in range(max_iterations):
+        f, slope = residual_and_slope(x)
+        iterations += active
+        # Keep the bracket: the root lies where the residual changes sign.
+        same = np.sign(f) == np.sign(f_lo)
+        lo = np.where(active & same, x, lo)
+        f_lo = np.where(active & same, f, f_lo)
+        hi = np.where(active & ~same, x, hi)
+        width = hi - lo
+        step_newton = x - f / np.where(slope == 0, np.nan, slope)
+        ok = np.isfinite(step_newton) & (step_newton > lo) & (step_newton < hi)
+        converged = (width <= xtol) | (f == 0) | (ok & (np.abs(step_newton - x) <= 0.25 * xtol))
+        x_next = np.where(ok, step_newton, 0.5 * (lo + hi))
+        newton += active & ok
+        x = np.where(active & ~converged, x_next, x)
+        active &= ~converged
+        if not active.any():
+            break
+    return [
+        Crossing(
+            float(np.exp(x[i])),
+            names[i],
+            int(iterations[i]),
+            int(newton[i]),
+            (float(np.exp(lo[i])), float(np.exp(hi[i]))),
+        )
+        for i in range(len(brackets))
+    ]

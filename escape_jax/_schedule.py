@@ -1,0 +1,124 @@
+"""Scheduling a batch: sorted buckets, spread over local devices and processes.
+
+A vmapped adaptive solve runs in lockstep: a bucket takes as many iterations as its
+slowest trajectory, and the step count grows like 1/eps. So the work is deduplicated and
+sorted by eps (in `_solve`), cut into buckets of similar eps, and each group of buckets
+runs as one `shard_map` over the local devices, each device solving its own bucket with
+no communication. Buckets are padded to a few sizes (powers of two up to
+`bucket_size`), so one compiled function serves every bucket of a call and every call of
+the same size. Under `jax.distributed`, processes take alternate groups and the results
+are gathered.
+"""
+
+from collections.abc import Sequence
+from functools import cache
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jax.sharding import Mesh, PartitionSpec
+from jaxtyping import Array, Float
+
+from ._model import COLUMNS
+
+
+@eqx.filter_jit
+def solve_bucket(eps: Float[Array, " bucket"], run: eqx.Module) -> Float[Array, "bucket 7"]:
+    """One bucket through an engine, with the forward-mode derivative rule."""
+
+    # Every output depends on one scalar per trajectory, so forward mode is the cheap
+    # derivative: one tangent solve gives d(output)/d(eps) for the whole bucket. The
+    # rule is linear in the tangent, so JAX transposes it for reverse mode (`grad`).
+    @jax.custom_jvp
+    def kernel(e):
+        return run(e)
+
+    @kernel.defjvp
+    def kernel_jvp(primals, tangents):
+        (e,), (de,) = primals, tangents
+        out, dout_de = jax.jvp(run, (e,), (jnp.ones_like(e),))
+        return out, dout_de * de[:, None]
+
+    return kernel(eps)
+
+
+@cache
+def _sharded(devices: tuple[jax.Device, ...]):
+    mesh = Mesh(np.array(devices), ("batch",))
+
+    @eqx.filter_jit
+    def sharded(eps, run):
+        # check_vma=False: the bucket solve has no collectives, and diffrax's internals
+        # are not annotated for varying-manual-axes checking.
+        return jax.shard_map(
+            lambda e: solve_bucket(e, run),
+            mesh=mesh,
+            in_specs=PartitionSpec("batch"),
+            out_specs=PartitionSpec("batch"),
+            check_vma=False,
+        )(eps)
+
+    return sharded
+
+
+def groups(n: int, bucket_size: int, num_devices: int) -> list[tuple[int, int, int]]:
+    """Cut `n` sorted items into `(start, count, per_device)` groups of buckets.
+
+    A group is one bucket per device; `per_device` is a power of two up to `bucket_size`.
+    """
+    out = []
+    step = bucket_size * num_devices
+    for start in range(0, n, step):
+        count = min(step, n - start)
+        per_device = -(-count // num_devices)
+        out.append((start, count, min(bucket_size, 1 << (per_device - 1).bit_length())))
+    return out
+
+
+def run_group(
+    chunk: Float[Array, " count"], run: eqx.Module, per_device: int, devices
+) -> Float[Array, "count 7"]:
+    """Solve one sorted group, dealt round-robin so that devices get similar eps."""
+    num = len(devices)
+    count = chunk.shape[0]
+    size = per_device * num
+    padded = jnp.concatenate([chunk, jnp.broadcast_to(chunk[-1], (size - count,))])
+    dealt = padded.reshape(per_device, num).T.reshape(-1)  # device d: items d, d+num, ...
+    if num == 1:
+        out = solve_bucket(dealt, run)
+    else:
+        out = _sharded(tuple(devices))(dealt, run)
+    return out.reshape(num, per_device, -1).transpose(1, 0, 2).reshape(size, -1)[:count]
+
+
+def run_sorted(
+    work: Float[Array, " n"],
+    run: eqx.Module,
+    bucket_size: int,
+    devices: Sequence[jax.Device] | None = None,
+) -> Float[Array, "n 7"]:
+    """Solve every element of sorted `work`: groups over devices, then over processes."""
+    devices = list(jax.local_devices() if devices is None else devices)
+    n = work.shape[0]
+    if n == 0:
+        return jnp.zeros((0, len(COLUMNS)))
+    plan = groups(n, bucket_size, len(devices))
+    concrete = not isinstance(work, jax.core.Tracer)
+    procs, me = jax.process_count(), jax.process_index()
+    if procs > 1 and concrete:
+        from jax.experimental import multihost_utils
+
+        mine = np.zeros((n, len(COLUMNS)))
+        for g, (start, count, per_device) in enumerate(plan):
+            if g % procs == me:
+                chunk = work[start : start + count]
+                mine[start : start + count] = np.asarray(run_group(chunk, run, per_device, devices))
+        # Each element was solved by exactly one process; the others hold zeros.
+        return jnp.asarray(np.asarray(multihost_utils.process_allgather(mine)).sum(axis=0))
+    return jnp.concatenate(
+        [
+            run_group(work[start : start + count], run, per_device, devices)
+            for start, count, per_device in plan
+        ]
+    )

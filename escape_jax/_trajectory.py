@@ -1,0 +1,48 @@
+"""Dense trajectories for plots: the spiral in the orbit plane."""
+
+import diffrax as dfx
+import equinox as eqx
+import jax.numpy as jnp
+import numpy as np
+
+from ._bodies import MU_EARTH
+from ._inputs import as_inputs, eps_of
+from ._model import ArcLength
+from ._solve import DEFAULT_ATOL, DEFAULT_MAX_STEPS, DEFAULT_RTOL, estimated_revolutions
+
+
+@eqx.filter_jit
+def _dense(eps, ts, max_steps):
+    controller = dfx.PIDController(rtol=DEFAULT_RTOL, atol=DEFAULT_ATOL)
+    sol = ArcLength().integrate(eps, dfx.Dopri8(), controller, max_steps, dfx.SaveAt(ts=ts))
+    return sol.ys, sol.result == dfx.RESULTS.successful
+
+
+def trajectory(a, r0, mu=MU_EARTH, points_per_revolution: int = 200) -> dict[str, np.ndarray]:
+    """The escape spiral of one `(a, r0, mu)`, sampled along the path.
+
+    **Returns:** a dict of NumPy arrays in SI units: `s` (path), `x`, `y` (m, the start
+    on the +x axis, motion counter-clockwise), `r`, `theta` (rad), `t` (s), and
+    `flight_path_angle` (rad).
+    """
+    a, r0, mu, _ = as_inputs(a, r0, mu, throw=True)
+    if a.shape != ():
+        raise ValueError(f"trajectory takes one (a, r0, mu), got shape {a.shape}")
+    eps = eps_of(a, r0, mu)
+    n = int(min(2_000_000, max(400, points_per_revolution * float(estimated_revolutions(eps)))))
+    sigma = jnp.linspace(0.0, 1.0, n)
+    ys, ok = _dense(eps, sigma, DEFAULT_MAX_STEPS)
+    if not bool(ok):
+        raise RuntimeError(f"trajectory integration failed for eps={float(eps):.6g}")
+    radius, yy, time, theta = (np.asarray(c) for c in ys.T)
+    r0f, v0 = float(r0), float(jnp.sqrt(mu / r0))
+    r = radius * r0f
+    return {
+        "s": np.asarray(sigma) * float(0.5 / eps) * r0f,
+        "x": r * np.cos(theta),
+        "y": r * np.sin(theta),
+        "r": r,
+        "theta": theta,
+        "t": time * r0f / v0,
+        "flight_path_angle": np.arcsin(yy),
+    }

@@ -1,0 +1,162 @@
+"""matplotlib figures: the seed's study and the new results.
+
+Every function takes precomputed results (so one solve serves several figures), draws
+into the given Axes if any, and returns the matplotlib Figure.
+"""
+
+import matplotlib.pyplot as plt
+import numpy as np
+
+from ._result import EscapeResult, QUANTITIES, relative_error
+
+
+LABELS = {
+    "path": ("path to escape $S$", "km", 1e-3),
+    "radius": ("radius at escape $r$", "km", 1e-3),
+    "time": ("time to escape $t$", "days", 1 / 86400),
+    "delta_v": (r"characteristic velocity $\Delta v$", "km/s", 1e-3),
+    "revolutions": ("revolutions $N$", "", 1.0),
+}
+COLORS = {"path": "C0", "radius": "C1", "time": "C2", "delta_v": "C3", "revolutions": "C4"}
+
+
+def _figure(ax, **kwargs):
+    if ax is None:
+        fig, ax = plt.subplots(**kwargs)
+    return ax.figure, ax
+
+
+def plot_trajectory(traj: dict, *, title: str | None = None, ax=None):
+    """(i) The spiral in the orbit plane, km, with start and escape points."""
+    fig, ax = _figure(ax, figsize=(6.5, 6.5))
+    x, y = traj["x"] / 1e3, traj["y"] / 1e3
+    ax.plot(x, y, lw=0.6, color="C0", label="trajectory")
+    ax.plot(x[0], y[0], "o", color="C2", ms=7, label="start (circular orbit)")
+    ax.plot(x[-1], y[-1], "*", color="C3", ms=14, label="escape: $v = \\sqrt{2\\mu/r}$")
+    ax.plot(0, 0, "o", color="k", ms=4)
+    ax.set_aspect("equal")
+    ax.set_xlabel("x, km")
+    ax.set_ylabel("y, km")
+    ax.grid(alpha=0.3)
+    ax.legend(loc="upper left", fontsize=9)
+    ax.set_title(title or "Escape spiral under tangential thrust")
+    return fig
+
+
+def plot_revolutions(a, numeric: EscapeResult, battin: EscapeResult, *, ax=None):
+    """(ii) Revolutions to escape against the thrust acceleration, N(a)."""
+    fig, ax = _figure(ax, figsize=(7, 4.5))
+    ax.loglog(a, numeric.revolutions, "-", color="C4", label="numeric")
+    ax.loglog(a, battin.revolutions, "--", color="k", lw=1, label="Battin")
+    ax.set_xlabel("thrust acceleration $a$, m/s$^2$")
+    ax.set_ylabel("revolutions to escape $N$")
+    ax.grid(alpha=0.3, which="both")
+    ax.legend()
+    ax.set_title("Revolutions to escape, N(a)")
+    return fig
+
+
+def plot_quantity(quantity: str, a, numeric: EscapeResult, battin: EscapeResult, *, axes=None):
+    """(iii)-(vii) Numeric (solid) and Battin (dashed) against a; relative error below."""
+    if axes is None:
+        fig, axes = plt.subplots(
+            2, 1, figsize=(7, 6), sharex=True, gridspec_kw={"height_ratios": [2, 1]}
+        )
+    top, bottom = axes
+    fig = top.figure
+    name, unit, scale = LABELS[quantity]
+    num = np.asarray(getattr(numeric, quantity)) * scale
+    bat = np.asarray(getattr(battin, quantity)) * scale
+    color = COLORS[quantity]
+    top.loglog(a, num, "-", color=color, label="numeric")
+    top.loglog(a, bat, "--", color="k", lw=1, label="Battin")
+    top.set_ylabel(f"{name}, {unit}" if unit else name)
+    top.grid(alpha=0.3, which="both")
+    top.legend()
+    rel = np.asarray(relative_error(numeric, battin)[quantity]) * 100
+    bottom.semilogx(a, rel, color=color)
+    bottom.axhline(0, color="k", lw=0.5)
+    bottom.set_ylabel("relative error, %")
+    bottom.set_xlabel("thrust acceleration $a$, m/s$^2$")
+    bottom.grid(alpha=0.3, which="both")
+    top.set_title(f"{name[0].upper()}{name[1:]}: numeric and Battin")
+    return fig
+
+
+def plot_relative_errors(eps, numeric: EscapeResult, approximations: dict, *, ax=None):
+    """|relative error| of every quantity against eps, for each approximation given.
+
+    `approximations` maps a label (`"Battin"`, `"corrected"`) to an `EscapeResult`.
+    """
+    fig, ax = _figure(ax, figsize=(7.5, 5))
+    styles = ["-", "--", ":"]
+    for (label, approx), style in zip(approximations.items(), styles):
+        rel = relative_error(numeric, approx)
+        for q in QUANTITIES:
+            ax.loglog(
+                eps,
+                np.abs(np.asarray(rel[q])),
+                style,
+                color=COLORS[q],
+                label=f"{q} ({label})",
+            )
+    ax.axvline(1 / np.sqrt(20), color="grey", lw=0.8, ls="-.")
+    ax.text(1 / np.sqrt(20), ax.get_ylim()[0], r" $1/\sqrt{20}$", color="grey", va="bottom")
+    ax.set_xlabel(r"$\varepsilon = a r_0^2/\mu$")
+    ax.set_ylabel("|relative error|")
+    ax.grid(alpha=0.3, which="both")
+    ax.legend(fontsize=8, ncol=2)
+    ax.set_title("How far the closed forms are from the numeric solution")
+    return fig
+
+
+def plot_sweep_heatmap(a, r0, values, *, label: str, log: bool = True, ax=None):
+    """A heat map over the (r0, a) plane, e.g. a relative error from a sweep."""
+    from matplotlib.colors import LogNorm
+
+    fig, ax = _figure(ax, figsize=(7.5, 5.5))
+    values = np.asarray(values)
+    norm = LogNorm() if log else None
+    mesh = ax.pcolormesh(
+        np.asarray(r0) / 1e3,
+        a,
+        np.abs(values) if log else values,
+        shading="nearest",
+        norm=norm,
+        cmap="viridis",
+    )
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_xlabel("initial orbit radius $r_0$, km")
+    ax.set_ylabel("thrust acceleration $a$, m/s$^2$")
+    fig.colorbar(mesh, ax=ax, label=label)
+    ax.set_title(label)
+    return fig
+
+
+def plot_boundary(r0, boundaries: dict, *, body: str = "Earth", mu: float, ax=None):
+    """The applicability boundary in the (r0, a) plane: `a* = eps* mu / r0^2`.
+
+    `boundaries` maps a label (e.g. `"delta_v 5%"`) to a list of eps intervals; each
+    interval's ends become lines of slope -2 in log-log. The band between them (where
+    Battin's form is within the tolerance) is shaded.
+    """
+    fig, ax = _figure(ax, figsize=(7.5, 5.5))
+    r0 = np.asarray(r0, float)
+    k = mu / r0**2
+    for i, (label, intervals) in enumerate(boundaries.items()):
+        color = f"C{i}"
+        if not intervals:
+            ax.plot([], [], color=color, ls=":", label=f"{label}: nowhere in range")
+        for j, (lo, hi) in enumerate(intervals):
+            ax.fill_between(r0 / 1e3, lo * k, hi * k, color=color, alpha=0.15)
+            ax.plot(r0 / 1e3, hi * k, color=color, label=label if j == 0 else None)
+            ax.plot(r0 / 1e3, lo * k, color=color, lw=0.8, ls="--")
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_xlabel("initial orbit radius $r_0$, km")
+    ax.set_ylabel("thrust acceleration $a$, m/s$^2$")
+    ax.grid(alpha=0.3, which="both")
+    ax.legend(fontsize=8)
+    ax.set_title(f"Where Battin's forms hold ({body}): shaded = within tolerance")
+    return fig

@@ -1,0 +1,89 @@
+"""Sharding: two host CPU devices in one process, and two processes joined by
+jax.distributed, each give the same results as one device."""
+
+import json
+import os
+import socket
+import subprocess
+import sys
+
+import numpy as np
+
+import escape_jax as ej
+
+
+EPS = np.geomspace(1e-3, 3.0, 300)
+
+SCRIPT = """
+import json, sys
+import jax
+if len(sys.argv) > 1:
+    jax.config.update("jax_cpu_collectives_implementation", "gloo")
+    jax.distributed.initialize(sys.argv[1], int(sys.argv[2]), int(sys.argv[3]))
+import numpy as np
+import escape_jax as ej
+eps = np.geomspace(1e-3, 3.0, 300)
+r = ej.solve(eps, 1.0, 1.0, bucket_size=16)
+g = jax.grad(lambda e: ej.solve(e, 1.0, 1.0, bucket_size=16).radius.sum())(eps[::50])
+print(json.dumps({"devices": len(jax.devices()), "local": len(jax.local_devices()),
+                  "processes": jax.process_count(), "radius": np.asarray(r.radius).tolist(),
+                  "status": np.asarray(r.status).tolist(), "grad": np.asarray(g).tolist()}))
+"""
+
+
+def _env(devices):
+    env = dict(os.environ)
+    env["XLA_FLAGS"] = f"--xla_force_host_platform_device_count={devices}"
+    env["JAX_PLATFORMS"] = "cpu"
+    return env
+
+
+def _reference():
+    r = ej.solve(EPS, 1.0, 1.0, bucket_size=16)
+    import jax
+
+    g = jax.grad(lambda e: ej.solve(e, 1.0, 1.0, bucket_size=16).radius.sum())(EPS[::50])
+    return np.asarray(r.radius), np.asarray(g)
+
+
+def test_two_host_devices_match_one():
+    out = subprocess.run(
+        [sys.executable, "-c", SCRIPT],
+        env=_env(2),
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    assert out.returncode == 0, out.stderr[-2000:]
+    res = json.loads(out.stdout.strip().splitlines()[-1])
+    assert res["devices"] == 2 and res["local"] == 2
+    radius, grad = _reference()
+    np.testing.assert_allclose(res["radius"], radius, rtol=1e-13)
+    np.testing.assert_allclose(res["grad"], grad, rtol=1e-12)
+    assert all(s == 0 for s in res["status"])
+
+
+def test_two_processes_jax_distributed_match_one():
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    coordinator = f"127.0.0.1:{port}"
+    procs = [
+        subprocess.Popen(
+            [sys.executable, "-c", SCRIPT, coordinator, "2", str(i)],
+            env=_env(1),
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
+        for i in range(2)
+    ]
+    outs = [p.communicate(timeout=600) for p in procs]
+    for p, (_, err) in zip(procs, outs):
+        assert p.returncode == 0, err[-2000:]
+    results = [json.loads(o.strip().splitlines()[-1]) for o, _ in outs]
+    radius, grad = _reference()
+    for res in results:
+        assert res["processes"] == 2 and res["devices"] == 2 and res["local"] == 1
+        np.testing.assert_allclose(res["radius"], radius, rtol=1e-13)
+        np.testing.assert_allclose(res["grad"], grad, rtol=1e-12)
