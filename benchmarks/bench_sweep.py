@@ -47,6 +47,7 @@ HERE = os.path.dirname(os.path.abspath(__file__))
 TOLERANCES = {
     "escape_jax": 1e-10,
     "escape_jax_1dev": 1e-10,
+    "escape_jax_diffrax": 1e-10,
     "plain_vmap": 1e-10,
     "heyoka": 1e-12,
     "scipy": 3e-10,
@@ -86,15 +87,29 @@ def _jax_values(r):
     return np.stack([np.asarray(getattr(r, q)) for q in QUANTITIES], axis=1)
 
 
-def worker_escape_jax(eps, tol, repeats):
+def worker_escape_jax(eps, tol, repeats, engine="auto"):
+    import jax
+
     import escape_jax as ej
 
     def run():
-        r = ej.solve(eps, 1.0, 1.0, rtol=tol, atol=tol)
+        r = ej.solve(eps, 1.0, 1.0, rtol=tol, atol=tol, engine=engine)
         return _jax_values(r), int(np.sum(r.num_steps))
 
     (values, steps), first, warm = _timed(run, repeats)
-    return values, first, warm, {"steps": steps}
+    extra = {"steps": steps}
+    if engine == "auto":
+        # The derivative of every output of the whole batch with respect to eps (one
+        # forward-mode tangent per trajectory), against the batch solve.
+        def derivative():
+            def f(e):
+                return ej.solve(e, 1.0, 1.0, rtol=tol, atol=tol).delta_v
+
+            return np.asarray(jax.jvp(f, (eps,), (np.ones_like(eps),))[1])
+
+        _, _, warm_d = _timed(derivative, repeats)
+        extra["derivative_median_s"] = statistics.median(warm_d)
+    return values, first, warm, extra
 
 
 def worker_plain_vmap(eps, tol, repeats):
@@ -156,7 +171,7 @@ def worker_heyoka(eps, tol, repeats):
     return values, first + build, warm, {"simd_batch": b, "llvm_build_s": build}
 
 
-def worker_scipy(eps, tol, repeats, sample=40, seed=0):
+def worker_scipy(eps, tol, repeats, sample=20, seed=0):
     from escape_jax._reference import scipy_escape
 
     idx = np.random.default_rng(seed).choice(len(eps), size=sample, replace=False)
@@ -178,6 +193,7 @@ def worker_scipy(eps, tol, repeats, sample=40, seed=0):
 WORKERS = {
     "escape_jax": worker_escape_jax,
     "escape_jax_1dev": worker_escape_jax,
+    "escape_jax_diffrax": lambda eps, tol, repeats: worker_escape_jax(eps, tol, repeats, "diffrax"),
     "plain_vmap": worker_plain_vmap,
     "heyoka": worker_heyoka,
     "scipy": worker_scipy,
@@ -318,6 +334,12 @@ def main():
             f"{info['max_rel_error']:>13.1e}{info['peak_rss_bytes'] / 2**20:>10.0f}"
         )
     memory = None
+    if "derivative_median_s" in results.get("escape_jax", {}):
+        d = results["escape_jax"]["derivative_median_s"]
+        print(
+            f"\nderivative of the whole batch (jax.jvp through solve): {d:.3f} s, "
+            f"{d / base:.2f}x the batch solve (target at most 3x)"
+        )
     if args.memory_pairs:
         memory = _spawn(["--memory", str(args.memory_pairs)], cores)
         print(

@@ -277,6 +277,49 @@ def _cmd_boundary(args) -> int:
     return 0
 
 
+def _cmd_study(args) -> int:
+    from ._study import run_study
+
+    summary = run_study(
+        args.out,
+        fmt=args.format,
+        progress=not args.no_progress,
+        a_points=args.a_points,
+        grid_points=args.grid_points,
+        boundary_eps_min=args.eps_min,
+    )
+    if args.json:
+        json.dump(summary, sys.stdout)
+        sys.stdout.write("\n")
+        return 0
+    seed = summary["seed_case"]
+    print()
+    print(
+        f"The seed's case: a = {seed['a']} m/s^2 from r0 = {seed['r0'] / 1e3:,.0f} km (Earth),"
+        f" eps = {seed['eps']:.4e}"
+    )
+    print(f"{'':<14}{'numeric':>18}{'Battin':>18}{'rel. error':>12}")
+    for k in ("path", "radius", "time", "delta_v", "revolutions"):
+        print(
+            f"{_LABELS[k]:<14}{_fmt(k, seed['numeric'][k]):>18}{_fmt(k, seed['battin'][k]):>18}"
+            f"{_pct(seed['relative_error'][k]):>12}"
+        )
+    print()
+    print(
+        "Where Battin's forms are within 1% / 5% / 10% (eps intervals, searched down to "
+        f"{args.eps_min:g}):"
+    )
+    for key, intervals in summary["boundaries"].items():
+        text = ", ".join(f"[{lo:.4g}, {hi:.4g}]" for lo, hi in intervals) or "nowhere"
+        print(f"  {key:<18}{text}")
+    print()
+    print(
+        f"Wrote {len(summary['files'])} files to {summary['out']}/ in "
+        f"{summary['seconds']:.0f} s: " + ", ".join(summary["files"])
+    )
+    return 0
+
+
 def _cmd_bodies(args) -> int:
     from ._bodies import BODIES
 
@@ -351,6 +394,22 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--rtol", type=float, default=1e-13)
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=_cmd_boundary)
+
+    p = sub.add_parser("study", help="the seed's study end to end: tables, boundaries, figures")
+    p.add_argument("--out", default="escape-study", help="folder to write (default ./escape-study)")
+    p.add_argument("--format", default="png", choices=("png", "svg", "pdf"))
+    p.add_argument("--a-points", type=int, default=120, dest="a_points")
+    p.add_argument("--grid-points", type=int, default=40, dest="grid_points")
+    p.add_argument(
+        "--eps-min",
+        type=float,
+        default=1e-7,
+        dest="eps_min",
+        help="lower end of the boundary search",
+    )
+    p.add_argument("--no-progress", action="store_true")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=_cmd_study)
 
     p = sub.add_parser("bodies", help="gravitational parameters known by name")
     p.add_argument("--json", action="store_true")
