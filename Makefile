@@ -14,7 +14,7 @@ $(STAMP): pyproject.toml
 	touch $(STAMP)
 
 run: $(STAMP)
-	$(BIN)/escape-jax solve --a 0.005 --r0 7000km
+	$(BIN)/escape-jax study --out escape-study
 
 test: $(STAMP)
 	$(BIN)/ruff check escape_jax tests benchmarks

@@ -102,42 +102,91 @@ def applicability(
     possibly empty, or the whole range) and the refined `crossings` with their
     iteration counts.
     """
-    _check(quantity, tol, eps_range)
+    return applicability_table(
+        [quantity],
+        [tol],
+        eps_range,
+        points_per_decade=points_per_decade,
+        xtol=xtol,
+        max_iterations=max_iterations,
+        **solve_kwargs,
+    )[(quantity, tol)]
+
+
+def applicability_table(
+    quantities,
+    tols,
+    eps_range: tuple[float, float] = (1e-7, EPS_BATTIN_MAX),
+    *,
+    points_per_decade: int = 12,
+    xtol: float = 1e-10,
+    max_iterations: int = 60,
+    **solve_kwargs,
+) -> dict[tuple[str, float], Applicability]:
+    """`applicability` for every `(quantity, tol)` pair, sharing one grid solve and one
+    batched refinement of all crossings. Returns a dict keyed by `(quantity, tol)`."""
+    for q in quantities:
+        for tol in tols:
+            _check(q, tol, eps_range)
     lo, hi = map(float, eps_range)
     n = max(2, int(math.ceil(points_per_decade * math.log10(hi / lo))) + 1)
     grid = np.geomspace(lo, hi, n)
     # Battin's forms are zero at exactly 1/sqrt(20): evaluate just inside the open end.
     grid[-1] = min(grid[-1], EPS_BATTIN_MAX * (1 - 1e-12))
     errs = relative_errors(grid, **solve_kwargs)
-    names = QUANTITIES if quantity == "all" else (quantity,)
-    table = np.stack([np.asarray(errs[q]) for q in names])  # [quantities, grid]
-    if np.any(~np.isfinite(table)):
-        bad = grid[np.any(~np.isfinite(table), axis=0)]
-        raise RuntimeError(f"no numeric solution at eps={bad[0]:.6g} (see escape_jax.solve)")
-    inside = np.abs(table) <= tol
+    table = {q: np.asarray(errs[q]) for q in QUANTITIES}
+    bad = ~np.all([np.isfinite(v) for v in table.values()], axis=0)
+    if np.any(bad):
+        raise RuntimeError(f"no numeric solution at eps={grid[bad][0]:.6g} (see escape_jax.solve)")
 
-    # Every sign change of |err| - tol between neighbours, for each quantity.
+    # Every sign change of |err| - tol between grid neighbours, once per (quantity, tol).
+    needed = {
+        (name, tol)
+        for q in quantities
+        for tol in tols
+        for name in (QUANTITIES if q == "all" else (q,))
+    }
     brackets = []
-    for k, q in enumerate(names):
-        for i in np.nonzero(inside[k, 1:] != inside[k, :-1])[0]:
-            side = float(np.sign(table[k, i] if abs(table[k, i]) > tol else table[k, i + 1]))
-            brackets.append((q, side * tol, grid[i], grid[i + 1]))
-    crossings = _refine(brackets, xtol, max_iterations, solve_kwargs)
+    for name, tol in sorted(needed):
+        err = table[name]
+        inside = np.abs(err) <= tol
+        for i in np.nonzero(inside[1:] != inside[:-1])[0]:
+            side = float(np.sign(err[i] if abs(err[i]) > tol else err[i + 1]))
+            brackets.append((name, tol, side * tol, grid[i], grid[i + 1]))
+    refined = _refine(brackets, xtol, max_iterations, solve_kwargs)
+    by_key: dict = {}
+    for (name, tol, *_), crossing in zip(brackets, refined):
+        by_key.setdefault((name, tol), []).append(crossing)
 
-    # Each quantity's membership is known at the low end and flips at each of its own
-    # crossings; the set is where every quantity is inside.
+    out = {}
+    for q in quantities:
+        for tol in tols:
+            names = QUANTITIES if q == "all" else (q,)
+            crossings = sorted(
+                (c for name in names for c in by_key.get((name, tol), [])), key=lambda c: c.eps
+            )
+            starts = {name: bool(abs(table[name][0]) <= tol) for name in names}
+            out[(q, tol)] = Applicability(
+                q, float(tol), (lo, hi), _intervals(lo, hi, starts, crossings), crossings, n
+            )
+    return out
+
+
+def _intervals(lo, hi, starts, crossings) -> list[tuple[float, float]]:
+    """Each quantity's membership is known at `lo` and flips at each of its crossings;
+    the set is where every quantity is inside."""
     points = np.unique(np.concatenate([[lo, hi], [c.eps for c in crossings]]))
     intervals: list[tuple[float, float]] = []
     for left, right in zip(points[:-1], points[1:]):
         ok = all(
-            inside[k, 0] ^ (sum(c.quantity == q and c.eps <= left for c in crossings) % 2 == 1)
-            for k, q in enumerate(names)
+            start ^ (sum(c.quantity == name and c.eps <= left for c in crossings) % 2 == 1)
+            for name, start in starts.items()
         )
         if ok and intervals and intervals[-1][1] == left:
             intervals[-1] = (intervals[-1][0], float(right))
         elif ok:
             intervals.append((float(left), float(right)))
-    return Applicability(quantity, float(tol), (lo, hi), intervals, crossings, n)
+    return intervals
 
 
 def _refine(brackets, xtol, max_iterations, solve_kwargs) -> list[Crossing]:
@@ -145,9 +194,9 @@ def _refine(brackets, xtol, max_iterations, solve_kwargs) -> list[Crossing]:
     if not brackets:
         return []
     names = [b[0] for b in brackets]
-    target = np.array([b[1] for b in brackets])
-    lo = np.log(np.array([b[2] for b in brackets]))
-    hi = np.log(np.array([b[3] for b in brackets]))
+    target = np.array([b[2] for b in brackets])
+    lo = np.log(np.array([b[3] for b in brackets]))
+    hi = np.log(np.array([b[4] for b in brackets]))
 
     def residual_and_slope(x):
         eps = jnp.exp(jnp.asarray(x))

@@ -62,17 +62,31 @@ def _sharded(devices: tuple[jax.Device, ...]):
     return sharded
 
 
-def groups(n: int, bucket_size: int, num_devices: int) -> list[tuple[int, int, int]]:
+# A group never spans more than this ratio of eps, so that no trajectory waits for one
+# that needs more than twice its steps (steps grow like 1/eps).
+MAX_SPREAD = 2.0
+
+
+def groups(
+    eps: np.ndarray | None, n: int, bucket_size: int, num_devices: int
+) -> list[tuple[int, int, int]]:
     """Cut `n` sorted items into `(start, count, per_device)` groups of buckets.
 
     A group is one bucket per device; `per_device` is a power of two up to `bucket_size`.
+    With the sorted `eps` known (not under tracing), a group also ends where eps has
+    grown by `MAX_SPREAD`: a sparse spread of eps then costs what its trajectories need,
+    not `bucket_size` times its slowest one.
     """
     out = []
     step = bucket_size * num_devices
-    for start in range(0, n, step):
+    start = 0
+    while start < n:
         count = min(step, n - start)
+        if eps is not None:
+            count = min(count, int(np.searchsorted(eps, eps[start] * MAX_SPREAD, "right")) - start)
         per_device = -(-count // num_devices)
         out.append((start, count, min(bucket_size, 1 << (per_device - 1).bit_length())))
+        start += count
     return out
 
 
@@ -103,8 +117,8 @@ def run_sorted(
     n = work.shape[0]
     if n == 0:
         return jnp.zeros((0, len(COLUMNS)))
-    plan = groups(n, bucket_size, len(devices))
     concrete = not isinstance(work, jax.core.Tracer)
+    plan = groups(np.asarray(work) if concrete else None, n, bucket_size, len(devices))
     procs, me = jax.process_count(), jax.process_index()
     if procs > 1 and concrete:
         from jax.experimental import multihost_utils

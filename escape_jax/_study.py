@@ -15,7 +15,7 @@ import numpy as np
 
 from ._battin import battin, EPS_BATTIN_MAX
 from ._bodies import BODIES, MU_EARTH
-from ._boundary import applicability, CHOICES
+from ._boundary import applicability_table, CHOICES
 from ._result import FIELDS, QUANTITIES, relative_error
 from ._solve import solve
 from ._trajectory import trajectory
@@ -121,18 +121,18 @@ def run_study(
     advance("sweep over a")
 
     # 3. Applicability boundaries for 1%, 5%, 10%.
-    boundaries = {}
-    rows = []
-    for q in CHOICES:
-        for tol in TOLERANCES:
-            res = applicability(
-                q, tol, (boundary_eps_min, EPS_BATTIN_MAX), points_per_decade=points_per_decade
-            )
-            boundaries[(q, tol)] = res
-            for lo, hi in res.intervals or [(np.nan, np.nan)]:
-                rows.append(
-                    (q, tol, lo, hi, lo * MU_EARTH / SEED_R0**2, hi * MU_EARTH / SEED_R0**2)
-                )
+    boundaries = applicability_table(
+        CHOICES,
+        TOLERANCES,
+        (boundary_eps_min, EPS_BATTIN_MAX),
+        points_per_decade=points_per_decade,
+    )
+    k = MU_EARTH / SEED_R0**2
+    rows = [
+        (q, tol, lo, hi, lo * k, hi * k)
+        for (q, tol), res in boundaries.items()
+        for lo, hi in res.intervals or [(np.nan, np.nan)]
+    ]
     with (out / "boundaries.csv").open("w", newline="") as f:
         w = csv.writer(f)
         w.writerow(["quantity", "tol", "eps_lo", "eps_hi", "a_lo_at_7000km", "a_hi_at_7000km"])
@@ -190,12 +190,16 @@ def run_study(
     r0_line = np.geomspace(6.6e6, 4.2e8, 50)
     for body, r0_body in (("earth", r0_line), ("mars", np.geomspace(3.6e6, 2.0e8, 50))):
         curves = {
-            f"{q} {tol:.0%}": boundaries[(q, tol)].intervals
-            for q in ("delta_v", "time")
+            f"{'delta_v (= time)' if q == 'delta_v' else q} {tol:.0%}": boundaries[
+                (q, tol)
+            ].intervals
+            for q in ("delta_v", "revolutions")
             for tol in TOLERANCES
         }
         save(
-            plots.plot_boundary(r0_body, curves, body=body.capitalize(), mu=BODIES[body]),
+            plots.plot_boundary(
+                r0_body, curves, body=body.capitalize(), mu=BODIES[body], eps_min=boundary_eps_min
+            ),
             f"09_boundary_{body}",
         )
     save(

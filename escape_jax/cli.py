@@ -298,10 +298,10 @@ def _cmd_study(args) -> int:
         f"The seed's case: a = {seed['a']} m/s^2 from r0 = {seed['r0'] / 1e3:,.0f} km (Earth),"
         f" eps = {seed['eps']:.4e}"
     )
-    print(f"{'':<14}{'numeric':>18}{'Battin':>18}{'rel. error':>12}")
+    print(f"{'':<14}{'numeric':>30}{'Battin':>30}{'rel. error':>12}")
     for k in ("path", "radius", "time", "delta_v", "revolutions"):
         print(
-            f"{_LABELS[k]:<14}{_fmt(k, seed['numeric'][k]):>18}{_fmt(k, seed['battin'][k]):>18}"
+            f"{_LABELS[k]:<14}{_fmt(k, seed['numeric'][k]):>30}{_fmt(k, seed['battin'][k]):>30}"
             f"{_pct(seed['relative_error'][k]):>12}"
         )
     print()

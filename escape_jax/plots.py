@@ -134,24 +134,34 @@ def plot_sweep_heatmap(a, r0, values, *, label: str, log: bool = True, ax=None):
     return fig
 
 
-def plot_boundary(r0, boundaries: dict, *, body: str = "Earth", mu: float, ax=None):
+def plot_boundary(
+    r0, boundaries: dict, *, body: str = "Earth", mu: float, eps_min: float | None = None, ax=None
+):
     """The applicability boundary in the (r0, a) plane: `a* = eps* mu / r0^2`.
 
     `boundaries` maps a label (e.g. `"delta_v 5%"`) to a list of eps intervals; each
-    interval's ends become lines of slope -2 in log-log. The band between them (where
-    Battin's form is within the tolerance) is shaded.
+    interval's ends become lines of slope -2 in log-log, and the band where Battin's form
+    is within the tolerance is shaded. An interval that starts at `eps_min` (the lower end
+    of the search) is drawn down to the bottom of the plot: it extends below.
     """
     fig, ax = _figure(ax, figsize=(7.5, 5.5))
     r0 = np.asarray(r0, float)
     k = mu / r0**2
+    floor = None
     for i, (label, intervals) in enumerate(boundaries.items()):
         color = f"C{i}"
         if not intervals:
             ax.plot([], [], color=color, ls=":", label=f"{label}: nowhere in range")
         for j, (lo, hi) in enumerate(intervals):
-            ax.fill_between(r0 / 1e3, lo * k, hi * k, color=color, alpha=0.15)
+            open_below = eps_min is not None and lo <= eps_min
+            if floor is None:
+                floor = 0.1 * min(iv[1] for ivs in boundaries.values() for iv in ivs) * k.min()
+            ax.fill_between(
+                r0 / 1e3, floor if open_below else lo * k, hi * k, color=color, alpha=0.12
+            )
             ax.plot(r0 / 1e3, hi * k, color=color, label=label if j == 0 else None)
-            ax.plot(r0 / 1e3, lo * k, color=color, lw=0.8, ls="--")
+            if not open_below:
+                ax.plot(r0 / 1e3, lo * k, color=color, lw=0.8, ls="--")
     ax.set_xscale("log")
     ax.set_yscale("log")
     ax.set_xlabel("initial orbit radius $r_0$, km")
