@@ -25,13 +25,22 @@ SEED_A, SEED_R0 = 0.005, 7.0e6
 TOLERANCES = (0.01, 0.05, 0.10)
 
 
-def _write_table(path: Path, columns: dict) -> None:
+def _cell(x) -> str:
+    if isinstance(x, str):
+        return x
+    x = float(x)
+    return repr(x) if np.isfinite(x) else ""
+
+
+def _write_table(path: Path | None, columns: dict) -> None:
+    if path is None:
+        return
     names = list(columns)
     with path.open("w", newline="") as f:
         w = csv.writer(f)
         w.writerow(names)
         for row in zip(*(np.asarray(columns[k]).reshape(-1) for k in names)):
-            w.writerow([repr(float(x)) if np.isfinite(x) else "" for x in row])
+            w.writerow([_cell(x) for x in row])
 
 
 def run_study(
@@ -42,10 +51,14 @@ def run_study(
     boundary_eps_min: float = 1e-7,
     points_per_decade: int = 8,
     fmt: str = "png",
+    tables: bool = True,
     progress: bool = True,
     log=print,
 ) -> dict:
-    """Run the study and write it to `out`. Returns a summary (also saved as JSON)."""
+    """Run the study and write it to `out`. Returns a summary (also saved as JSON).
+
+    `tables=False` writes the figures only (`escape-jax figures`).
+    """
     import matplotlib.pyplot as plt
 
     from . import plots
@@ -72,6 +85,13 @@ def run_study(
             bar.update(1)
 
     files: list[str] = []
+
+    def table_path(name):
+        if not tables:
+            return None
+        files.append(name)
+        return out / name
+
     # 1. The seed's case.
     num = solve(SEED_A, SEED_R0, MU_EARTH)
     bat = battin(SEED_A, SEED_R0, MU_EARTH)
@@ -86,7 +106,7 @@ def run_study(
         "relative_error": {k: float(rel[k]) for k in QUANTITIES},
     }
     _write_table(
-        out / "seed_case.csv",
+        table_path("seed_case.csv"),
         {
             "a": [SEED_A],
             "r0": [SEED_R0],
@@ -96,7 +116,6 @@ def run_study(
             **{f"relative_error_{k}": [seed["relative_error"][k]] for k in QUANTITIES},
         },
     )
-    files.append("seed_case.csv")
     traj = trajectory(SEED_A, SEED_R0, MU_EARTH)
     advance("seed case")
 
@@ -107,7 +126,7 @@ def run_study(
     bat_a = battin(a, SEED_R0, MU_EARTH)
     rel_a = relative_error(num_a, bat_a)
     _write_table(
-        out / "sweep_a.csv",
+        table_path("sweep_a.csv"),
         {
             "a": a,
             "r0": np.full_like(a, SEED_R0),
@@ -117,7 +136,6 @@ def run_study(
             **{f"relative_error_{k}": rel_a[k] for k in QUANTITIES},
         },
     )
-    files.append("sweep_a.csv")
     advance("sweep over a")
 
     # 3. Applicability boundaries for 1%, 5%, 10%.
@@ -133,12 +151,15 @@ def run_study(
         for (q, tol), res in boundaries.items()
         for lo, hi in res.intervals or [(np.nan, np.nan)]
     ]
-    with (out / "boundaries.csv").open("w", newline="") as f:
-        w = csv.writer(f)
-        w.writerow(["quantity", "tol", "eps_lo", "eps_hi", "a_lo_at_7000km", "a_hi_at_7000km"])
-        for r in rows:
-            w.writerow([r[0], r[1], *("" if not np.isfinite(x) else repr(float(x)) for x in r[2:])])
-    files.append("boundaries.csv")
+    _write_table(
+        table_path("boundaries.csv"),
+        dict(
+            zip(
+                ("quantity", "tol", "eps_lo", "eps_hi", "a_lo_at_7000km", "a_hi_at_7000km"),
+                zip(*rows),
+            )
+        ),
+    )
     advance("boundaries")
 
     # 4. A grid sweep over (a, r0) for the heat map.
@@ -148,7 +169,7 @@ def run_study(
     rel_g = relative_error(num_g, battin(a_g[:, None], r0_g[None, :], MU_EARTH))
     aa, rr = np.meshgrid(a_g, r0_g, indexing="ij")
     _write_table(
-        out / "sweep_grid.csv",
+        table_path("sweep_grid.csv"),
         {
             "a": aa,
             "r0": rr,
@@ -157,7 +178,6 @@ def run_study(
             **{f"relative_error_{k}": rel_g[k] for k in QUANTITIES},
         },
     )
-    files.append("sweep_grid.csv")
     advance("grid sweep")
 
     # 5. Figures.

@@ -277,6 +277,15 @@ def _cmd_boundary(args) -> int:
     return 0
 
 
+def _cmd_figures(args) -> int:
+    from ._study import run_study
+
+    summary = run_study(args.out, fmt=args.format, tables=False, progress=not args.no_progress)
+    figures = [f for f in summary["files"] if f.endswith(f".{args.format}")]
+    print(f"Wrote {len(figures)} figures to {summary['out']}/: " + ", ".join(figures))
+    return 0
+
+
 def _cmd_study(args) -> int:
     from ._study import run_study
 
@@ -410,6 +419,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-progress", action="store_true")
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=_cmd_study)
+
+    p = sub.add_parser("figures", help="every figure of the study, into a folder")
+    p.add_argument("--out", default="escape-figures", help="folder to write")
+    p.add_argument("--format", default="png", choices=("png", "svg", "pdf"))
+    p.add_argument("--no-progress", action="store_true")
+    p.set_defaults(func=_cmd_figures)
 
     p = sub.add_parser("bodies", help="gravitational parameters known by name")
     p.add_argument("--json", action="store_true")

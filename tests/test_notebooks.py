@@ -1,6 +1,5 @@
 """The notebooks run, at reduced size, and fail the suite if any cell errors."""
 
-import os
 from pathlib import Path
 
 import nbformat

@@ -205,3 +205,19 @@ def test_engine_choice_errors():
         ej.solve(0.1, 1.0, 1.0, engine="rk4")
     with pytest.raises(ValueError, match="engine='fast' integrates the arc-length system"):
         ej.solve(0.1, 1.0, 1.0, engine="fast", formulation=ej.Cartesian())
+
+
+def test_compiled_kernel_is_reused_across_buckets_and_calls(caplog):
+    import logging
+
+    # 64 distinct eps within a factor 1.5: four buckets of 16, one compiled kernel.
+    eps = np.geomspace(0.1, 0.15, 64)
+    with jax.log_compiles(), caplog.at_level(logging.WARNING):
+        # A tolerance no other test uses, so that this test's compilation is its own.
+        ej.solve(eps, 1.0, 1.0, bucket_size=16, rtol=1.25e-12)
+        first = [r.getMessage() for r in caplog.records if "XLA compilation" in r.getMessage()]
+        caplog.clear()
+        ej.solve(eps * 1.01, 1.0, 1.0, bucket_size=16, rtol=1.25e-12)  # no compilation at all
+        second = [r.getMessage() for r in caplog.records if "XLA compilation" in r.getMessage()]
+    assert sum("jit(solve_bucket)" in m for m in first) == 1, first
+    assert second == []
