@@ -17,8 +17,8 @@ run: $(STAMP)
 	$(BIN)/escape-jax study --out escape-study
 
 test: $(STAMP)
-	$(BIN)/ruff check escape_jax tests benchmarks
-	$(BIN)/ruff format --check escape_jax tests benchmarks
+	$(BIN)/ruff check escape_jax tests benchmarks notebooks
+	$(BIN)/ruff format --check escape_jax tests benchmarks notebooks
 	$(BIN)/python -m pytest -q
 
 bench: $(STAMP)

@@ -16,6 +16,7 @@ from ._bodies import BODIES as BODIES, body_mu as body_mu, MU_EARTH as MU_EARTH 
 from ._boundary import (  # noqa: E402
     Applicability as Applicability,
     applicability as applicability,
+    applicability_table as applicability_table,
     Crossing as Crossing,
 )
 from ._model import (  # noqa: E402
