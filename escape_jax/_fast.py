@@ -21,7 +21,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
-from ._model import arc_length_vector_field, CODE_FAILED, CODE_MAX_STEPS, CODE_OK
+from ._model import arc_length_vector_field, CODE_FAILED, CODE_MAX_STEPS, CODE_OK, pack
 
 
 _TABLEAU = dfx.Dopri8.tableau
@@ -108,15 +108,4 @@ def fast_solve(
     radius, yy, time, theta = y
     finite = jnp.all(jnp.isfinite(y), axis=0)
     code = jnp.where(done & finite, CODE_OK, jnp.where(finite, CODE_MAX_STEPS, CODE_FAILED))
-    return jnp.stack(
-        [
-            0.5 / eps,
-            radius,
-            time,
-            theta / (2.0 * jnp.pi),
-            jnp.arcsin(yy),
-            steps.astype(jnp.float64),
-            code,
-        ],
-        axis=1,
-    )
+    return pack(0.5 / eps, radius, time, theta, yy, steps, code, axis=1)

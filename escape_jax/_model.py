@@ -44,6 +44,22 @@ CODE_FAILED = float(Status.solver_failed)
 CODE_NO_ESCAPE = float(Status.no_escape)
 
 
+def pack(path, radius, time, theta, sin_gamma, num_steps, code, axis: int = 0) -> Array:
+    """Dimensionless results in the order of `COLUMNS`, stacked along `axis`."""
+    return jnp.stack(
+        [
+            path,
+            radius,
+            time,
+            theta / (2.0 * jnp.pi),
+            jnp.arcsin(sin_gamma),
+            jnp.asarray(num_steps).astype(jnp.float64),
+            code,
+        ],
+        axis=axis,
+    )
+
+
 def _code(result: dfx.RESULTS) -> Scalar:
     # A terminating event is how the Cartesian run succeeds.
     return jnp.where(
@@ -119,17 +135,7 @@ class ArcLength(AbstractFormulation):
 
     def outputs(self, eps, sol):
         radius, y, time, theta = sol.ys[-1]
-        return jnp.stack(
-            [
-                0.5 / eps,
-                radius,
-                time,
-                theta / (2.0 * jnp.pi),
-                jnp.arcsin(y),
-                sol.stats["num_steps"].astype(jnp.float64),
-                _code(sol.result),
-            ]
-        )
+        return pack(0.5 / eps, radius, time, theta, y, sol.stats["num_steps"], _code(sol.result))
 
 
 def cartesian_vector_field(t, state, eps):
@@ -190,14 +196,5 @@ class Cartesian(AbstractFormulation):
         v = jnp.sqrt(vx * vx + vy * vy)
         code = _code(sol.result)
         code = jnp.where((code == CODE_OK) & ~sol.event_mask, CODE_NO_ESCAPE, code)
-        return jnp.stack(
-            [
-                path,
-                r,
-                sol.ts[-1],
-                theta / (2.0 * jnp.pi),
-                jnp.arcsin((x * vx + y * vy) / (r * v)),
-                sol.stats["num_steps"].astype(jnp.float64),
-                code,
-            ]
-        )
+        sin_gamma = (x * vx + y * vy) / (r * v)
+        return pack(path, r, sol.ts[-1], theta, sin_gamma, sol.stats["num_steps"], code)

@@ -1,0 +1,73 @@
+"""Cost of the applicability boundaries (issue: 5% delta-v in under a minute; the 1%
+delta-v boundary near eps = 5e-8, about a million revolutions, without running out of
+memory). Each case runs in a fresh process so that its time includes compilation and its
+peak memory is its own.
+
+    python benchmarks/bench_boundary.py
+
+Writes benchmarks/results/bench_boundary.json.
+"""
+
+import json
+import os
+import platform
+import subprocess
+import sys
+import time
+
+
+CASES = {
+    "delta_v 5%, default range [1e-7, 1/sqrt(20)]": ("delta_v", 0.05, None, {}),
+    "delta_v 1%, range [2e-8, 1e-7]": ("delta_v", 0.01, (2e-8, 1e-7), {"max_steps": 2**26}),
+}
+
+
+def worker(name):
+    import escape_jax as ej
+
+    quantity, tol, eps_range, kwargs = CASES[name]
+    t0 = time.perf_counter()
+    args = (quantity, tol) if eps_range is None else (quantity, tol, eps_range)
+    res = ej.applicability(*args, **kwargs)
+    seconds = time.perf_counter() - t0
+    with open("/proc/self/status") as f:
+        peak = next(int(line.split()[1]) * 1024 for line in f if line.startswith("VmHWM:"))
+    print(
+        json.dumps(
+            {
+                "seconds": seconds,
+                "peak_rss_bytes": peak,
+                "intervals": res.intervals,
+                "crossings": [
+                    {"eps": c.eps, "iterations": c.iterations, "newton_steps": c.newton_steps}
+                    for c in res.crossings
+                ],
+                "grid_points": res.grid_points,
+            }
+        )
+    )
+
+
+def main():
+    if len(sys.argv) > 2 and sys.argv[1] == "--worker":
+        return worker(sys.argv[2])
+    report = {"machine": {"platform": platform.platform(), "cpu_count": os.cpu_count()}}
+    for name in CASES:
+        proc = subprocess.run(
+            [sys.executable, __file__, "--worker", name], capture_output=True, text=True
+        )
+        if proc.returncode != 0:
+            raise RuntimeError(proc.stderr[-3000:])
+        out = json.loads(proc.stdout.strip().splitlines()[-1])
+        report[name] = out
+        print(
+            f"{name}: {out['seconds']:.1f} s, peak {out['peak_rss_bytes'] / 2**20:.0f} MiB, "
+            f"intervals {out['intervals']}, crossings {out['crossings']}"
+        )
+    os.makedirs("benchmarks/results", exist_ok=True)
+    with open("benchmarks/results/bench_boundary.json", "w") as f:
+        json.dump(report, f, indent=1)
+
+
+if __name__ == "__main__":
+    main()
