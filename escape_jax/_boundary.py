@@ -45,9 +45,15 @@ class Applicability:
     crossings: list[Crossing] = field(default_factory=list)
     grid_points: int = 0
 
-    def acceleration(self, r0, mu) -> list[tuple[float, float]]:
-        """The intervals as thrust accelerations, `a = eps mu / r0^2`, m/s^2."""
-        k = float(mu) / float(r0) ** 2
+    def acceleration(self, r0, mu) -> list[tuple]:
+        """The intervals as thrust accelerations, `a = eps mu / r0^2`, m/s^2.
+
+        `r0` may be an array: each interval's ends are then the boundary curves
+        `a(r0)` in the (r0, a) plane (lines of slope -2 in log-log).
+        """
+        k = np.asarray(mu, float) / np.asarray(r0, float) ** 2
+        if k.ndim == 0:
+            k = float(k)
         return [(lo * k, hi * k) for lo, hi in self.intervals]
 
 

@@ -224,7 +224,11 @@ def run_study(
         )
     save(
         plots.plot_sweep_heatmap(
-            a_g, r0_g, rel_g["delta_v"], label="|relative error| of Battin's delta-v"
+            a_g,
+            r0_g,
+            rel_g["delta_v"],
+            label="|relative error| of Battin's delta-v",
+            title="Battin's delta-v error over (r0, a); white: eps >= 1/sqrt(20), undefined",
         ),
         "10_heatmap_delta_v",
     )

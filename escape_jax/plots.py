@@ -110,7 +110,9 @@ def plot_relative_errors(eps, numeric: EscapeResult, approximations: dict, *, ax
     return fig
 
 
-def plot_sweep_heatmap(a, r0, values, *, label: str, log: bool = True, ax=None):
+def plot_sweep_heatmap(
+    a, r0, values, *, label: str, title: str | None = None, log: bool = True, ax=None
+):
     """A heat map over the (r0, a) plane, e.g. a relative error from a sweep."""
     from matplotlib.colors import LogNorm
 
@@ -130,7 +132,7 @@ def plot_sweep_heatmap(a, r0, values, *, label: str, log: bool = True, ax=None):
     ax.set_xlabel("initial orbit radius $r_0$, km")
     ax.set_ylabel("thrust acceleration $a$, m/s$^2$")
     fig.colorbar(mesh, ax=ax, label=label)
-    ax.set_title(label)
+    ax.set_title(title or label)
     return fig
 
 

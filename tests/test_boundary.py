@@ -69,6 +69,11 @@ def test_dimensional_view():
     res = ej.applicability("path", 0.05, (1e-6, 0.2), points_per_decade=3)
     ((lo, hi),) = res.acceleration(7.0e6, ej.MU_EARTH)
     np.testing.assert_allclose(hi, 0.05**2 / np.sqrt(20) * ej.MU_EARTH / 7.0e6**2, rtol=1e-10)
+    # Over a range of r0: the boundary curve a*(r0), slope -2 in log-log, about Mars.
+    r0 = np.geomspace(4e6, 4e7, 5)
+    ((lo_c, hi_c),) = res.acceleration(r0, ej.BODIES["mars"])
+    np.testing.assert_allclose(np.diff(np.log(hi_c)) / np.diff(np.log(r0)), -2.0, rtol=1e-12)
+    np.testing.assert_allclose(hi_c * r0**2 / ej.BODIES["mars"], res.intervals[0][1], rtol=1e-12)
 
 
 def test_bad_arguments():
