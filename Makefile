@@ -5,7 +5,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: run test lint bench clean
+.PHONY: run test fit bench clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -21,8 +21,14 @@ test: $(STAMP)
 	$(BIN)/ruff format --check escape_jax tests benchmarks notebooks
 	$(BIN)/python -m pytest -q
 
+# Refit the shipped correction coefficients (escape_jax/corrections.json).
+fit: $(STAMP)
+	$(BIN)/escape-jax fit --write-default
+
 bench: $(STAMP)
-	$(BIN)/python benchmarks/bench_accuracy.py
+	$(BIN)/python benchmarks/accuracy.py
+	$(BIN)/python benchmarks/bench_sweep.py
+	$(BIN)/python benchmarks/bench_boundary.py
 
 clean:
 	rm -rf $(VENV) .pytest_cache .hypothesis

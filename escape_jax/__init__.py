@@ -19,6 +19,13 @@ from ._boundary import (  # noqa: E402
     applicability_table as applicability_table,
     Crossing as Crossing,
 )
+from ._fit import (  # noqa: E402
+    corrected as corrected,
+    Corrections as Corrections,
+    default_corrections as default_corrections,
+    fit_corrections as fit_corrections,
+    FitResult as FitResult,
+)
 from ._model import (  # noqa: E402
     AbstractFormulation as AbstractFormulation,
     ArcLength as ArcLength,

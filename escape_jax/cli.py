@@ -59,6 +59,7 @@ def _mu_from_args(args) -> tuple[float, str]:
 
 def _cmd_solve(args) -> int:
     from ._battin import battin, EPS_BATTIN_MAX
+    from ._fit import corrected
     from ._model import ArcLength, Cartesian
     from ._result import FIELDS, QUANTITIES, relative_error
     from ._solve import solve
@@ -78,6 +79,8 @@ def _cmd_solve(args) -> int:
     )
     bat = battin(a, r0, mu)
     rel = relative_error(num, bat)
+    cor = corrected(a, r0, mu)
+    rel_cor = relative_error(num, cor)
     eps = float(num.eps)
     battin_valid = eps < EPS_BATTIN_MAX
     if args.json:
@@ -86,6 +89,8 @@ def _cmd_solve(args) -> int:
             "numeric": {k: _number(getattr(num, k)) for k in FIELDS},
             "battin": {k: _number(getattr(bat, k)) for k in FIELDS},
             "relative_error": {k: _number(rel[k]) for k in QUANTITIES},
+            "corrected": {k: _number(getattr(cor, k)) for k in FIELDS},
+            "corrected_relative_error": {k: _number(rel_cor[k]) for k in QUANTITIES},
             "inputs": {"a": a, "r0": r0, "mu": mu},
             "battin_valid": battin_valid,
             "num_steps": int(num.num_steps),
@@ -103,15 +108,22 @@ def _cmd_solve(args) -> int:
         f"    integrator steps: {int(num.num_steps):,}"
     )
     print()
-    print(f"{'quantity':<19}{'numeric':>34}{'Battin':>34}{'rel. error':>14}")
+    print(
+        f"{'quantity':<19}{'numeric':>30}{'Battin':>30}{'rel. error':>12}"
+        f"{'corrected':>30}{'rel. error':>12}"
+    )
     for k in FIELDS:
         err = rel[k] if k in rel else float("nan")
+        err_c = rel_cor[k] if k in rel_cor else float("nan")
         print(
-            f"{_LABELS[k]:<19}{_fmt(k, getattr(num, k)):>34}{_fmt(k, getattr(bat, k)):>34}"
-            f"{_pct(err):>14}"
+            f"{_LABELS[k]:<19}{_fmt(k, getattr(num, k)):>30}{_fmt(k, getattr(bat, k)):>30}"
+            f"{_pct(err):>12}{_fmt(k, getattr(cor, k)):>30}{_pct(err_c):>12}"
         )
     print()
-    print("relative error = (numeric - Battin) / numeric")
+    print(
+        "relative error = (numeric - approximation) / numeric; corrected = the fitted "
+        "closed forms (escape_jax.corrected, valid for eps in [1e-6, 0.1])"
+    )
     if not battin_valid:
         print(
             f"Battin's closed forms do not apply here: eps = {eps:.4g} >= 1/sqrt(20) = "
@@ -329,6 +341,68 @@ def _cmd_study(args) -> int:
     return 0
 
 
+def _cmd_fit(args) -> int:
+    import optax
+
+    from ._fit import fit_corrections
+
+    optimizer = {"lbfgs": optax.lbfgs(), "adam": optax.adam(args.learning_rate)}[args.optimizer]
+    res = fit_corrections(
+        (args.eps_min, args.eps_max),
+        degree=args.degree,
+        ripple_degree=args.ripple_degree,
+        samples=args.samples,
+        holdout=args.holdout,
+        optimizer=optimizer,
+        steps=args.steps,
+        seed=args.seed,
+    )
+    payload = {
+        "coefficients": res.corrections.to_json(),
+        "holdout_error": res.holdout_error,
+        "train_error": res.train_error,
+        "asymptotics": {k: {"value": v, "error": e} for k, (v, e) in res.asymptotics.items()},
+        "settings": {
+            k: getattr(args, k)
+            for k in (
+                "eps_min",
+                "eps_max",
+                "degree",
+                "ripple_degree",
+                "samples",
+                "holdout",
+                "optimizer",
+                "steps",
+                "seed",
+            )
+        },
+        "final_loss": float(res.history[-1]) if res.history.size else None,
+    }
+    targets = [args.out] if args.out else []
+    if args.write_default:
+        targets.append(str(Path(__file__).parent / "corrections.json"))
+    for path in targets:
+        Path(path).write_text(json.dumps(payload, indent=1) + "\n")
+    if args.json:
+        json.dump(payload, sys.stdout)
+        sys.stdout.write("\n")
+        return 0
+    print(
+        f"Fitted on {args.samples} log-uniform eps in [{args.eps_min:g}, {args.eps_max:g}] "
+        f"in {res.seconds:.0f} s ({args.optimizer}, {args.steps} steps, final loss "
+        f"{payload['final_loss']:.3e})"
+    )
+    print("worst |relative error| on", args.holdout, "held-out eps:")
+    for q in ("radius", "time", "delta_v", "revolutions"):
+        print(f"  {q:<12}{res.holdout_error[q]:.2e}")
+    print("asymptotic constants of the exact solution as eps -> 0:")
+    for name, (v, e) in res.asymptotics.items():
+        print(f"  {name:<28}{v:.5f} +/- {e:.5f}")
+    if targets:
+        print("wrote " + ", ".join(targets))
+    return 0
+
+
 def _cmd_bodies(args) -> int:
     from ._bodies import BODIES
 
@@ -425,6 +499,27 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--format", default="png", choices=("png", "svg", "pdf"))
     p.add_argument("--no-progress", action="store_true")
     p.set_defaults(func=_cmd_figures)
+
+    p = sub.add_parser("fit", help="fit the corrected closed forms (optax)")
+    p.add_argument("--eps-min", type=float, default=1e-6, dest="eps_min")
+    p.add_argument("--eps-max", type=float, default=0.1, dest="eps_max")
+    p.add_argument("--degree", type=int, default=6)
+    p.add_argument("--ripple-degree", type=int, default=8, dest="ripple_degree")
+    p.add_argument("--samples", type=int, default=600)
+    p.add_argument("--holdout", type=int, default=300)
+    p.add_argument("--optimizer", choices=("lbfgs", "adam"), default="lbfgs")
+    p.add_argument("--learning-rate", type=float, default=1e-4, dest="learning_rate")
+    p.add_argument("--steps", type=int, default=200)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--out", help="write the coefficients and errors as JSON here")
+    p.add_argument(
+        "--write-default",
+        action="store_true",
+        dest="write_default",
+        help="replace the shipped coefficients (escape_jax/corrections.json)",
+    )
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=_cmd_fit)
 
     p = sub.add_parser("bodies", help="gravitational parameters known by name")
     p.add_argument("--json", action="store_true")
