@@ -16,6 +16,7 @@ import numpy as np
 from ._battin import battin, EPS_BATTIN_MAX
 from ._bodies import BODIES, MU_EARTH
 from ._boundary import applicability_table, CHOICES
+from ._fit import corrected
 from ._result import FIELDS, QUANTITIES, relative_error
 from ._solve import solve
 from ._trajectory import trajectory
@@ -200,10 +201,12 @@ def run_study(
     save(plots.plot_revolutions(a, num_a, bat_a), "02_revolutions")
     for i, q in enumerate(("path", "time", "delta_v", "radius", "revolutions")):
         save(plots.plot_quantity(q, a, num_a, bat_a), f"{3 + i:02d}_{q}")
-    eps_line = np.geomspace(1e-6, 0.999 * EPS_BATTIN_MAX, 150)
+    eps_line = np.geomspace(1e-6, 0.999 * EPS_BATTIN_MAX, 300)
     save(
         plots.plot_relative_errors(
-            eps_line, solve(eps_line, 1.0, 1.0), {"Battin": battin(eps_line, 1.0, 1.0)}
+            eps_line,
+            solve(eps_line, 1.0, 1.0),
+            {"Battin": battin(eps_line, 1.0, 1.0), "corrected": corrected(eps_line, 1.0, 1.0)},
         ),
         "08_relative_errors",
     )

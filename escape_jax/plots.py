@@ -91,21 +91,28 @@ def plot_relative_errors(eps, numeric: EscapeResult, approximations: dict, *, ax
     fig, ax = _figure(ax, figsize=(7.5, 5))
     styles = ["-", "--", ":"]
     for (label, approx), style in zip(approximations.items(), styles):
-        rel = relative_error(numeric, approx)
+        rel = {q: np.abs(np.asarray(v)) for q, v in relative_error(numeric, approx).items()}
+        # delta_v = a t on both sides, so their relative errors coincide: draw one line.
+        same = np.allclose(rel["time"], rel["delta_v"], rtol=1e-9, atol=0, equal_nan=True)
         for q in QUANTITIES:
-            ax.loglog(
-                eps,
-                np.abs(np.asarray(rel[q])),
-                style,
-                color=COLORS[q],
-                label=f"{q} ({label})",
-            )
+            if same and q == "time":
+                continue
+            name = "delta_v and time" if same and q == "delta_v" else q
+            ax.loglog(eps, rel[q], style, color=COLORS[q], label=f"{name} ({label})")
     ax.axvline(1 / np.sqrt(20), color="grey", lw=0.8, ls="-.")
-    ax.text(1 / np.sqrt(20), ax.get_ylim()[0], r" $1/\sqrt{20}$", color="grey", va="bottom")
+    ax.text(
+        1 / np.sqrt(20),
+        0.97,
+        r"$1/\sqrt{20}$ ",
+        color="grey",
+        ha="right",
+        va="top",
+        transform=ax.get_xaxis_transform(),
+    )
     ax.set_xlabel(r"$\varepsilon = a r_0^2/\mu$")
     ax.set_ylabel("|relative error|")
     ax.grid(alpha=0.3, which="both")
-    ax.legend(fontsize=8, ncol=2)
+    ax.legend(fontsize=8, ncol=2, loc="lower right")
     ax.set_title("How far the closed forms are from the numeric solution")
     return fig
 
