@@ -14,7 +14,7 @@ from jaxtyping import Array, ArrayLike, Float
 
 from ._bodies import MU_EARTH
 from ._inputs import as_inputs, eps_of
-from ._result import EscapeResult, Status
+from ._result import closed_form_result, EscapeResult
 
 
 EPS_BATTIN_MAX = 1.0 / jnp.sqrt(20.0).item()
@@ -45,25 +45,5 @@ def battin(a: ArrayLike, r0: ArrayLike, mu: ArrayLike = MU_EARTH) -> EscapeResul
     Invalid inputs have `status == Status.invalid_input` (a scalar raises `ValueError`).
     """
     a, r0, mu, bad = as_inputs(a, r0, mu, throw=None)
-    eps = eps_of(a, r0, mu)
-    valid = eps < EPS_BATTIN_MAX
-    safe = jnp.where(valid & ~bad, eps, 0.1)
-    dimless = battin_dimensionless(safe)
-    v0 = jnp.sqrt(mu / r0)
-    scale = {
-        "path": r0,
-        "radius": r0,
-        "time": r0 / v0,
-        "delta_v": v0,
-        "revolutions": jnp.ones_like(r0),
-    }
-    status = jnp.where(bad, Status.invalid_input, jnp.where(valid, 0, Status.outside_validity))
-    keep = status == 0
-    values = {k: jnp.where(keep, dimless[k] * scale[k], jnp.nan) for k in dimless}
-    return EscapeResult(
-        eps=jnp.where(bad, jnp.nan, eps),
-        flight_path_angle=jnp.full(eps.shape, jnp.nan, dtype=jnp.float64),
-        status=status.astype(jnp.int32),
-        num_steps=jnp.zeros(eps.shape, jnp.int32),
-        **values,
-    )
+    valid = eps_of(a, r0, mu) < EPS_BATTIN_MAX
+    return closed_form_result(a, r0, mu, bad, valid, battin_dimensionless, 0.1)

@@ -35,7 +35,7 @@ from jaxtyping import Array, ArrayLike, Float
 
 from ._bodies import MU_EARTH
 from ._inputs import as_inputs, eps_of
-from ._result import EscapeResult, QUANTITIES, Status
+from ._result import closed_form_result, EscapeResult, QUANTITIES
 from ._solve import solve
 
 
@@ -112,24 +112,7 @@ def corrected(
     eps = eps_of(a, r0, mu)
     lo, hi = c.eps_range
     valid = (eps >= lo * (1 - 1e-12)) & (eps <= hi * (1 + 1e-12))
-    status = jnp.where(bad, Status.invalid_input, jnp.where(valid, 0, Status.outside_validity))
-    keep = status == 0
-    d = c.dimensionless(jnp.where(keep, eps, math.sqrt(lo * hi)))
-    v0 = jnp.sqrt(mu / r0)
-    scale = {
-        "path": r0,
-        "radius": r0,
-        "time": r0 / v0,
-        "delta_v": v0,
-        "revolutions": jnp.ones_like(r0),
-    }
-    return EscapeResult(
-        eps=jnp.where(bad, jnp.nan, eps),
-        flight_path_angle=jnp.full(eps.shape, jnp.nan, dtype=jnp.float64),
-        status=status.astype(jnp.int32),
-        num_steps=jnp.zeros(eps.shape, jnp.int32),
-        **{q: jnp.where(keep, d[q] * scale[q], jnp.nan) for q in QUANTITIES},
-    )
+    return closed_form_result(a, r0, mu, bad, valid, c.dimensionless, math.sqrt(lo * hi))
 
 
 @dataclass

@@ -102,6 +102,29 @@ class EscapeResult(eqx.Module):
         }
 
 
+def closed_form_result(a, r0, mu, bad, valid, forms, fallback_eps: float) -> EscapeResult:
+    """An `EscapeResult` in SI units from dimensionless closed forms.
+
+    `a, r0, mu, bad` come from `as_inputs`; `valid` marks the eps where the forms apply
+    (elsewhere NaN with `Status.outside_validity`); `forms(eps)` returns the five
+    quantities in units of r0, v0 and sqrt(r0^3/mu), evaluated at `fallback_eps` where
+    an element is not kept (so that no NaN or inf enters a derivative).
+    """
+    eps = a * r0**2 / mu
+    status = jnp.where(bad, Status.invalid_input, jnp.where(valid, 0, Status.outside_validity))
+    keep = status == 0
+    d = forms(jnp.where(keep, eps, fallback_eps))
+    v0 = jnp.sqrt(mu / r0)
+    scale = {"path": r0, "radius": r0, "time": r0 / v0, "delta_v": v0, "revolutions": 1.0}
+    return EscapeResult(
+        eps=jnp.where(bad, jnp.nan, eps),
+        flight_path_angle=jnp.full(eps.shape, jnp.nan, dtype=jnp.float64),
+        status=status.astype(jnp.int32),
+        num_steps=jnp.zeros(eps.shape, jnp.int32),
+        **{q: jnp.where(keep, d[q] * scale[q], jnp.nan) for q in QUANTITIES},
+    )
+
+
 def relative_error(numeric: EscapeResult, approximate: EscapeResult) -> dict[str, Array]:
     """The seed's relative error `(numeric - approximate) / numeric` per quantity.
 
