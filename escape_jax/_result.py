@@ -125,8 +125,10 @@ def closed_form_result(a, r0, mu, bad, valid, forms, fallback_eps: float) -> Esc
     )
 
 
-def relative_error(numeric: EscapeResult, approximate: EscapeResult) -> dict[str, Array]:
+def relative_error(numeric, approximate) -> dict[str, Array]:
     """The seed's relative error `(numeric - approximate) / numeric` per quantity.
+
+    Takes two `EscapeResult`s (or anything with the five quantities as attributes).
 
     NaN wherever either side has no value (for example Battin's forms at
     `eps >= 1/sqrt(20)`).

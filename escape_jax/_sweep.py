@@ -19,10 +19,12 @@ import tempfile
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 
 from ._battin import battin
+from ._fit import corrected
 from ._result import FIELDS, QUANTITIES, relative_error, Status
 from ._solve import DEFAULT_ATOL, DEFAULT_RTOL, estimated_steps, solve
 
@@ -204,8 +206,8 @@ def _assemble(sweep: Sweep, parts: Path, chunks: int) -> dict[str, np.ndarray]:
     mu = np.full(n, sweep.mu)
     bat = battin(sweep.a, sweep.r0, sweep.mu)
     bat_d = bat.to_dict()
-    # The numeric side's values, re-wrapped to reuse `relative_error`.
-    rel = relative_error(_as_result(numeric), bat)
+    cor_d = corrected(sweep.a, sweep.r0, sweep.mu).to_dict()
+    rel = relative_error(SimpleNamespace(**numeric), bat)
     table = {
         "a": sweep.a,
         "r0": sweep.r0,
@@ -217,13 +219,8 @@ def _assemble(sweep: Sweep, parts: Path, chunks: int) -> dict[str, np.ndarray]:
     table["num_steps"] = numeric["num_steps"]
     table.update({f"battin_{k}": bat_d[k] for k in QUANTITIES})
     table.update({f"relative_error_{k}": np.asarray(rel[k]) for k in QUANTITIES})
+    table.update({f"corrected_{k}": cor_d[k] for k in QUANTITIES})
     return table
-
-
-def _as_result(columns):
-    from ._result import EscapeResult
-
-    return EscapeResult(**{k: columns[k] for k in ("eps", *FIELDS, "status", "num_steps")})
 
 
 def _write_csv(path: Path, table: dict[str, np.ndarray]) -> None:

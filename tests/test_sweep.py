@@ -37,7 +37,18 @@ def test_grid_sweep_writes_csv_and_netcdf(tmp_path):
     direct = ej.solve(A[:, None], R0[None, :], 1.0)
     np.testing.assert_allclose(table["radius"].reshape(4, 3), direct.radius, rtol=1e-12)
     np.testing.assert_allclose([float(r["radius"]) for r in rows], table["radius"], rtol=1e-15)
-    assert {"battin_radius", "relative_error_delta_v", "status", "status_name"} <= set(rows[0])
+    assert {
+        "battin_radius",
+        "relative_error_delta_v",
+        "corrected_radius",
+        "status",
+        "status_name",
+    } <= set(rows[0])
+    np.testing.assert_allclose(
+        table["corrected_radius"].reshape(4, 3),
+        ej.corrected(A[:, None], R0[None, :], 1.0).radius,
+        rtol=1e-14,
+    )
     ds = xr.open_dataset(nc, engine="h5netcdf")
     assert ds["radius"].dims == ("a", "r0") and ds["radius"].attrs["units"] == "m"
     np.testing.assert_allclose(ds["revolutions"].values, direct.revolutions, rtol=1e-12)
