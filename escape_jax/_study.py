@@ -96,6 +96,7 @@ def run_study(
     # 1. The seed's case.
     num = solve(SEED_A, SEED_R0, MU_EARTH)
     bat = battin(SEED_A, SEED_R0, MU_EARTH)
+    cor = corrected(SEED_A, SEED_R0, MU_EARTH)
     rel = relative_error(num, bat)
     seed = {
         "a": SEED_A,
@@ -104,6 +105,7 @@ def run_study(
         "eps": float(num.eps),
         "numeric": {k: float(getattr(num, k)) for k in FIELDS},
         "battin": {k: float(getattr(bat, k)) for k in QUANTITIES},
+        "corrected": {k: float(getattr(cor, k)) for k in QUANTITIES},
         "relative_error": {k: float(rel[k]) for k in QUANTITIES},
     }
     _write_table(

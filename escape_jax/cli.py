@@ -319,11 +319,11 @@ def _cmd_study(args) -> int:
         f"The seed's case: a = {seed['a']} m/s^2 from r0 = {seed['r0'] / 1e3:,.0f} km (Earth),"
         f" eps = {seed['eps']:.4e}"
     )
-    print(f"{'':<14}{'numeric':>30}{'Battin':>30}{'rel. error':>12}")
+    print(f"{'':<14}{'numeric':>28}{'Battin':>28}{'rel. error':>12}{'corrected':>28}")
     for k in ("path", "radius", "time", "delta_v", "revolutions"):
         print(
-            f"{_LABELS[k]:<14}{_fmt(k, seed['numeric'][k]):>30}{_fmt(k, seed['battin'][k]):>30}"
-            f"{_pct(seed['relative_error'][k]):>12}"
+            f"{_LABELS[k]:<14}{_fmt(k, seed['numeric'][k]):>28}{_fmt(k, seed['battin'][k]):>28}"
+            f"{_pct(seed['relative_error'][k]):>12}{_fmt(k, seed['corrected'][k]):>28}"
         )
     print()
     print(
