@@ -73,9 +73,10 @@ def groups(
     """Cut `n` sorted items into `(start, count, per_device)` groups of buckets.
 
     A group is one bucket per device; `per_device` is a power of two up to `bucket_size`.
-    With the sorted `eps` known (not under tracing), a group also ends where eps has
+    With the sorted `eps` known (not under tracing), a group also ends before eps has
     grown by `MAX_SPREAD`: a sparse spread of eps then costs what its trajectories need,
-    not `bucket_size` times its slowest one.
+    not `bucket_size` times its slowest one. Such a cut keeps a size that fills its
+    buckets exactly (a power of two per device), so that no lane is padding.
     """
     out = []
     step = bucket_size * num_devices
@@ -83,7 +84,10 @@ def groups(
     while start < n:
         count = min(step, n - start)
         if eps is not None:
-            count = min(count, int(np.searchsorted(eps, eps[start] * MAX_SPREAD, "right")) - start)
+            within = int(np.searchsorted(eps, eps[start] * MAX_SPREAD, "right")) - start
+            if within < count:
+                full = within // num_devices
+                count = (1 << (full.bit_length() - 1)) * num_devices if full else within
         per_device = -(-count // num_devices)
         out.append((start, count, min(bucket_size, 1 << (per_device - 1).bit_length())))
         start += count
