@@ -107,8 +107,17 @@ def worker_escape_jax(eps, tol, repeats, engine="auto"):
 
             return np.asarray(jax.jvp(f, (eps,), (np.ones_like(eps),))[1])
 
+        # Reverse mode: the gradient of one scalar summary of the batch.
+        def gradient():
+            def total(e):
+                return ej.solve(e, 1.0, 1.0, rtol=tol, atol=tol).delta_v.sum()
+
+            return np.asarray(jax.grad(total)(eps))
+
         _, _, warm_d = _timed(derivative, repeats)
         extra["derivative_median_s"] = statistics.median(warm_d)
+        _, _, warm_g = _timed(gradient, repeats)
+        extra["gradient_median_s"] = statistics.median(warm_g)
     return values, first, warm, extra
 
 
@@ -339,6 +348,11 @@ def main():
         print(
             f"\nderivative of the whole batch (jax.jvp through solve): {d:.3f} s, "
             f"{d / base:.2f}x the batch solve (target at most 3x)"
+        )
+        g = results["escape_jax"]["gradient_median_s"]
+        print(
+            f"gradient of the batch's summed delta_v (jax.grad through solve): {g:.3f} s, "
+            f"{g / base:.2f}x the batch solve"
         )
     if args.memory_pairs:
         memory = _spawn(["--memory", str(args.memory_pairs)], cores)

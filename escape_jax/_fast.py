@@ -10,9 +10,9 @@ and none of the generic loop's bookkeeping. Each trajectory takes the steps diff
 would take for it alone, up to rounding; the test suite and `benchmarks/` check the
 agreement.
 
-It differentiates in forward mode (`lax.while_loop` supports `jvp`); `_solve` wraps it in
-the same custom JVP rule as the diffrax path, so `jax.grad` works too. As in diffrax, the
-step-size control is not differentiated.
+It differentiates in forward mode (`lax.while_loop` supports `jvp`), with the vector
+field's hand-written tangent; `_solve` wraps both engines in one custom JVP rule, so
+`jax.grad` works too. As in diffrax, the step-size control is not differentiated.
 """
 
 import diffrax as dfx

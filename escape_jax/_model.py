@@ -20,6 +20,7 @@ import abc
 
 import diffrax as dfx
 import equinox as eqx
+import jax
 import jax.numpy as jnp
 import optimistix as optx
 from jaxtyping import Array, Float, Scalar
@@ -93,6 +94,7 @@ class AbstractFormulation(eqx.Module):
         return self.outputs(eps, self.integrate(eps, solver, controller, max_steps))
 
 
+@jax.custom_jvp
 def arc_length_vector_field(sigma, state, eps):
     """The seed's system in `sigma = s/S`; `state = (R, y, T, theta)`, `y = dR/ds`."""
     radius, y, _, _ = state
@@ -108,6 +110,44 @@ def arc_length_vector_field(sigma, state, eps):
             jnp.sqrt(one_minus_y2) / radius,
         ]
     )
+
+
+def _arc_length_vector_field_jvp(primals, tangents):
+    # The tangent written out with shared subexpressions: about a third of the
+    # arithmetic of the traced derivative, which is most of a forward-mode solve. The
+    # eps tangent enters through the path scale alone: `w = 2 eps S sigma - 1` with
+    # `S = 1/(2 eps)` does not depend on eps.
+    sigma, state, eps = primals
+    dsigma, dstate, deps = (
+        None if isinstance(t, jax.custom_derivatives.SymbolicZero) else t for t in tangents
+    )
+    out = arc_length_vector_field(sigma, state, eps)
+    radius, y, _, _ = state
+    d_radius, dy, _, _ = jnp.zeros_like(state) if dstate is None else dstate
+    path = 0.5 / eps
+    w = 2.0 * eps * path * sigma - 1.0
+    dw = 0.0 if dsigma is None else 2.0 * eps * path * dsigma
+    u, q = 1.0 / radius, jnp.maximum(1.0 - y * y, 0.0)
+    inv_v2 = 1.0 / (w + 2.0 * u)
+    du = -u * u * d_radius
+    dv2 = dw + 2.0 * du
+    dq = jnp.where(q > 0.0, -2.0 * y * dy, 0.0)
+    g2, sqrt_q = jnp.sqrt(inv_v2), jnp.sqrt(q)
+    qu, b = q * u, (w + u) * inv_v2
+    dg = jnp.stack(
+        [
+            dy,
+            (dq * u + q * du) * b + qu * inv_v2 * (dw + du - b * dv2),
+            -0.5 * g2 * inv_v2 * dv2,
+            jnp.where(q > 0.0, -y * dy / jnp.where(q > 0.0, sqrt_q, 1.0), 0.0) * u
+            + sqrt_q * du,
+        ]
+    )
+    dout = path * dg
+    return out, dout if deps is None else dout - out * (deps / eps)
+
+
+arc_length_vector_field.defjvp(_arc_length_vector_field_jvp, symbolic_zeros=True)
 
 
 class ArcLength(AbstractFormulation):

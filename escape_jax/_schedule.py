@@ -20,27 +20,12 @@ import numpy as np
 from jax.sharding import Mesh, PartitionSpec
 from jaxtyping import Array, Float
 
-from ._model import COLUMNS
 
 
 @eqx.filter_jit
-def solve_bucket(eps: Float[Array, " bucket"], run: eqx.Module) -> Float[Array, "bucket 7"]:
-    """One bucket through an engine, with the forward-mode derivative rule."""
-
-    # Every output depends on one scalar per trajectory, so forward mode is the cheap
-    # derivative: one tangent solve gives d(output)/d(eps) for the whole bucket. The
-    # rule is linear in the tangent, so JAX transposes it for reverse mode (`grad`).
-    @jax.custom_jvp
-    def kernel(e):
-        return run(e)
-
-    @kernel.defjvp
-    def kernel_jvp(primals, tangents):
-        (e,), (de,) = primals, tangents
-        out, dout_de = jax.jvp(run, (e,), (jnp.ones_like(e),))
-        return out, dout_de * de[:, None]
-
-    return kernel(eps)
+def solve_bucket(eps: Float[Array, " bucket"], run: eqx.Module) -> Float[Array, "bucket k"]:
+    """One bucket through an engine (`run` maps a bucket of eps to a row per trajectory)."""
+    return run(eps)
 
 
 @cache
@@ -96,7 +81,7 @@ def groups(
 
 def run_group(
     chunk: Float[Array, " count"], run: eqx.Module, per_device: int, devices
-) -> Float[Array, "count 7"]:
+) -> Float[Array, "count k"]:
     """Solve one sorted group, dealt round-robin so that devices get similar eps."""
     num = len(devices)
     count = chunk.shape[0]
@@ -115,19 +100,20 @@ def run_sorted(
     run: eqx.Module,
     bucket_size: int,
     devices: Sequence[jax.Device] | None = None,
-) -> Float[Array, "n 7"]:
+) -> Float[Array, "n k"]:
     """Solve every element of sorted `work`: groups over devices, then over processes."""
     devices = list(jax.local_devices() if devices is None else devices)
     n = work.shape[0]
+    width = run.width  # columns per trajectory
     if n == 0:
-        return jnp.zeros((0, len(COLUMNS)))
+        return jnp.zeros((0, width))
     concrete = not isinstance(work, jax.core.Tracer)
     plan = groups(np.asarray(work) if concrete else None, n, bucket_size, len(devices))
     procs, me = jax.process_count(), jax.process_index()
     if procs > 1 and concrete:
         from jax.experimental import multihost_utils
 
-        mine = np.zeros((n, len(COLUMNS)))
+        mine = np.zeros((n, width))
         for g, (start, count, per_device) in enumerate(plan):
             if g % procs == me:
                 chunk = work[start : start + count]

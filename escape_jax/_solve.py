@@ -2,6 +2,7 @@
 
 import math
 from collections.abc import Sequence
+from typing import ClassVar
 
 import diffrax as dfx
 import equinox as eqx
@@ -50,6 +51,7 @@ class _DiffraxRun(eqx.Module):
     solver: dfx.AbstractSolver
     controller: dfx.AbstractStepSizeController
     max_steps: int = eqx.field(static=True)
+    width: ClassVar[int] = len(COLUMNS)
 
     def __call__(self, eps: Float[Array, " bucket"]) -> Float[Array, "bucket 7"]:
         return jax.vmap(
@@ -63,9 +65,59 @@ class _FastRun(eqx.Module):
     rtol: float = eqx.field(static=True)
     atol: float = eqx.field(static=True)
     max_steps: int = eqx.field(static=True)
+    width: ClassVar[int] = len(COLUMNS)
 
     def __call__(self, eps: Float[Array, " bucket"]) -> Float[Array, "bucket 7"]:
         return fast_solve(eps, self.rtol, self.atol, self.max_steps)
+
+
+class _WithTangent(eqx.Module):
+    """An engine's outputs and their derivatives with respect to eps, side by side.
+
+    Every output of a trajectory depends on its one scalar eps, so forward mode is the
+    cheap derivative: one tangent solve alongside the primal gives d(output)/d(eps) for
+    the whole bucket.
+    """
+
+    run: eqx.Module
+    width: ClassVar[int] = 2 * len(COLUMNS)
+
+    def __call__(self, eps: Float[Array, " bucket"]) -> Float[Array, "bucket 14"]:
+        out, dout_deps = jax.jvp(self.run, (eps,), (jnp.ones_like(eps),))
+        return jnp.concatenate([out, dout_deps], axis=1)
+
+
+def _solve_all(work, run, bucket_size, devices):
+    """Every element of `work` through `run`, in sorted buckets."""
+    if isinstance(work, jax.core.Tracer):  # jit, vmap: sort, keep every element
+        order = jnp.argsort(work)
+        return run_sorted(work[order], run, bucket_size, devices)[jnp.argsort(order)]
+    # Concrete: each distinct eps once, and the scheduler cuts groups by eps spread.
+    unique, inverse = np.unique(np.asarray(work), return_inverse=True)
+    return run_sorted(jnp.asarray(unique), run, bucket_size, devices)[inverse.reshape(-1)]
+
+
+def _dimensionless(work, run, bucket_size, devices) -> Float[Array, "n 7"]:
+    """The dimensionless outputs of every eps in `work`, with their derivative rule.
+
+    The rule sits here, above the scheduler, rather than on each bucket: under `jax.jvp`
+    or `jax.grad` of an eager call its primal eps are concrete, so the tangent solve is
+    deduplicated and cut into buckets by eps spread just as the solve is. The rule is
+    linear in the tangent, so JAX transposes it for reverse mode.
+    """
+
+    @jax.custom_jvp
+    def outputs(w):
+        return _solve_all(w, run, bucket_size, devices)
+
+    @outputs.defjvp
+    def outputs_jvp(primals, tangents):
+        (w,), (dw,) = primals, tangents
+        both = _solve_all(w, _WithTangent(run), bucket_size, devices)
+        k = run.width
+        return both[:, :k], both[:, k:] * dw[:, None]
+
+    return outputs(work)
 
 
 def _engine(engine, formulation, solver, controller, rtol, atol, max_steps) -> eqx.Module:
@@ -175,12 +227,7 @@ def solve(
     if concrete and raise_now and bool(over.any()):
         first = float(flat_eps[jnp.argmax(over)])
         raise ValueError(_budget_message(first, formulation, max_steps))
-    if concrete:  # solve each distinct eps once, in sorted buckets
-        unique, inverse = np.unique(np.asarray(work), return_inverse=True)
-        out = run_sorted(jnp.asarray(unique), run, bucket_size, devices)[inverse.reshape(-1)]
-    else:  # traced (jit, grad, vmap): sort, keep every element
-        order = jnp.argsort(jax.lax.stop_gradient(work))
-        out = run_sorted(work[order], run, bucket_size, devices)[jnp.argsort(order)]
+    out = _dimensionless(work, run, bucket_size, devices)
 
     code = out[:, _COL["code"]].astype(jnp.int32)
     status = jnp.where(bad.reshape(-1), Status.invalid_input, code)

@@ -76,3 +76,44 @@ def test_batched_grad_equals_per_element(engine):
     g = jax.grad(lambda e: radius(e).sum())(eps)
     singles = [float(jax.grad(lambda e: radius(e))(float(x))) for x in eps]
     np.testing.assert_allclose(g, singles, rtol=1e-12)
+
+
+def test_eager_and_jitted_derivatives_agree_with_repeated_inputs():
+    # Eager, the derivative rule sees concrete eps and solves each distinct one once (a
+    # gather back to the inputs, transposed for grad); under jit it sorts and keeps
+    # every element. Both give every element its own derivative.
+    eps = jnp.array([0.05, 2e-3, 0.05, 0.2])
+
+    def total(e):
+        return ej.solve(e, 1.0, 1.0).revolutions.sum()
+
+    eager = jax.grad(total)(eps)
+    np.testing.assert_allclose(jax.jit(jax.grad(total))(eps), eager, rtol=1e-12)
+    assert eager[0] == eager[2]
+    _, tangent = jax.jvp(lambda e: ej.solve(e, 1.0, 1.0).revolutions, (eps,), (jnp.ones(4),))
+    np.testing.assert_allclose(tangent, eager, rtol=1e-12)
+
+
+@pytest.mark.parametrize("wrt", ["sigma", "state", "eps", "all"])
+def test_vector_field_tangent_rule_matches_autodiff(wrt):
+    # The hand-written tangent of the seed's vector field against JAX's derivative of
+    # the same expressions, over states a trajectory passes through (v^2 > 0).
+    from escape_jax._model import arc_length_vector_field as field
+
+    rng = np.random.default_rng(1)
+    n = 256
+    sigma = rng.uniform(0.0, 1.0, n)
+    eps = 10 ** rng.uniform(-7, np.log10(1 / np.sqrt(20)), n)
+    radius = rng.uniform(1.0, 0.95 * 2 / (1 - sigma))
+    state = np.stack([radius, rng.uniform(-0.9, 0.9, n), rng.uniform(0, 9, n), rng.normal(size=n)])
+    primals = tuple(map(jnp.asarray, (sigma, state, eps)))
+    tangents = [jnp.asarray(rng.normal(size=np.shape(p))) for p in primals]
+    tangents[2] = tangents[2] * primals[2]
+    keep = {"sigma": [0], "state": [1], "eps": [2], "all": [0, 1, 2]}[wrt]
+    tangents = tuple(t if i in keep else jnp.zeros_like(t) for i, t in enumerate(tangents))
+    out, rule = jax.jvp(field, primals, tangents)
+    ref_out, ref = jax.jvp(field.fun, primals, tangents)
+    np.testing.assert_array_equal(out, ref_out)
+    # Per component, against its largest magnitude: the two differ in rounding only.
+    err = np.abs(np.asarray(rule) - np.asarray(ref))
+    assert np.all(err <= 1e-13 * np.max(np.abs(np.asarray(ref)), axis=1, keepdims=True))
