@@ -139,8 +139,7 @@ def _arc_length_vector_field_jvp(primals, tangents):
             dy,
             (dq * u + q * du) * b + qu * inv_v2 * (dw + du - b * dv2),
             -0.5 * g2 * inv_v2 * dv2,
-            jnp.where(q > 0.0, -y * dy / jnp.where(q > 0.0, sqrt_q, 1.0), 0.0) * u
-            + sqrt_q * du,
+            jnp.where(q > 0.0, -y * dy / jnp.where(q > 0.0, sqrt_q, 1.0), 0.0) * u + sqrt_q * du,
         ]
     )
     dout = path * dg

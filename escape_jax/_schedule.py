@@ -21,7 +21,6 @@ from jax.sharding import Mesh, PartitionSpec
 from jaxtyping import Array, Float
 
 
-
 @eqx.filter_jit
 def solve_bucket(eps: Float[Array, " bucket"], run: eqx.Module) -> Float[Array, "bucket k"]:
     """One bucket through an engine (`run` maps a bucket of eps to a row per trajectory)."""
