@@ -113,9 +113,10 @@ def arc_length_vector_field(sigma, state, eps):
 
 
 def _arc_length_vector_field_jvp(primals, tangents):
-    # The tangent written out with shared subexpressions: about a third of the
-    # arithmetic of the traced derivative, which is most of a forward-mode solve. The
-    # eps tangent enters through the path scale alone: `w = 2 eps S sigma - 1` with
+    # The tangent written out with shared subexpressions: 12 divisions per evaluation,
+    # primal included, where the traced derivative takes 20, and the vector field is
+    # most of a forward-mode solve (a bucket's tangent solve: 4.1x -> 2.7x its primal
+    # solve). The eps tangent enters through the path scale alone: `w = 2 eps S sigma - 1` with
     # `S = 1/(2 eps)` does not depend on eps.
     sigma, state, eps = primals
     dsigma, dstate, deps = (
