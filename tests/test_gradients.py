@@ -117,3 +117,16 @@ def test_vector_field_tangent_rule_matches_autodiff(wrt):
     # Per component, against its largest magnitude: the two differ in rounding only.
     err = np.abs(np.asarray(rule) - np.asarray(ref))
     assert np.all(err <= 1e-13 * np.max(np.abs(np.asarray(ref)), axis=1, keepdims=True))
+
+
+def test_second_derivative_matches_differences_of_the_gradient():
+    # jax.hessian nests forward mode inside the derivative rule (the rule's tangent
+    # solve is itself differentiated); against central differences of jax.grad, with a
+    # step far below the ripple period at eps = 0.05 (8 pi eps^2 = 0.06).
+    def radius(e):
+        return ej.solve(e, 1.0, 1.0, **TIGHT).radius
+
+    eps, h = 0.05, 1e-6
+    grad = jax.grad(radius)
+    fd = (float(grad(eps + h)) - float(grad(eps - h))) / (2 * h)
+    assert abs(float(jax.hessian(radius)(eps)) / fd - 1) <= 1e-6
