@@ -146,7 +146,8 @@ def run_sweep(
     cost = np.where(np.isfinite(eps) & (eps > 0), estimated_steps(np.abs(eps) + 1e-300), 0)
     cost = np.asarray(cost, float)
     chunk_cost = [float(cost[order[s : s + sweep.chunk_size]].sum()) for s in bounds]
-    todo = [i for i in range(len(bounds)) if not _chunk_file(parts, i).exists()]
+    missing = np.array([not _chunk_file(parts, i).exists() for i in range(len(bounds))])
+    todo = np.flatnonzero(_missing_on_any_process(missing)).tolist()
     kwargs = {"rtol": sweep.rtol, "atol": sweep.atol, **(solve_kwargs or {})}
 
     bar = None
@@ -190,6 +191,23 @@ def run_sweep(
         _atomic_write(Path(netcdf), lambda p: _write_netcdf(p, sweep, table))
     shutil.rmtree(parts)
     return table
+
+
+def _missing_on_any_process(missing: np.ndarray) -> np.ndarray:
+    """The chunks to solve: under `jax.distributed`, those missing on any process.
+
+    `solve` splits each chunk's buckets between processes, so every process must solve
+    the same chunks in the same order, even when they were interrupted at different
+    points; a process redoes a chunk it has when another lacks it.
+    """
+    import jax
+
+    if jax.process_count() == 1:
+        return missing
+    from jax.experimental import multihost_utils
+
+    gathered = multihost_utils.process_allgather(missing.astype(np.int32))
+    return np.asarray(gathered).reshape(-1, missing.size).any(axis=0)
 
 
 def _assemble(sweep: Sweep, parts: Path, chunks: int) -> dict[str, np.ndarray]:

@@ -8,6 +8,7 @@ import subprocess
 import sys
 
 import numpy as np
+import pytest
 
 import escape_jax as ej
 
@@ -63,14 +64,15 @@ def test_two_host_devices_match_one():
     assert all(s == 0 for s in res["status"])
 
 
-def test_two_processes_jax_distributed_match_one():
+def _two_processes(script, *args):
+    """Run `script` as processes 0 and 1 of a jax.distributed job; their last lines."""
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         port = s.getsockname()[1]
     coordinator = f"127.0.0.1:{port}"
     procs = [
         subprocess.Popen(
-            [sys.executable, "-c", SCRIPT, coordinator, "2", str(i)],
+            [sys.executable, "-c", script, coordinator, "2", str(i), *args],
             env=_env(1),
             stdout=subprocess.PIPE,
             stderr=subprocess.PIPE,
@@ -78,12 +80,64 @@ def test_two_processes_jax_distributed_match_one():
         )
         for i in range(2)
     ]
-    outs = [p.communicate(timeout=600) for p in procs]
+    try:
+        outs = [p.communicate(timeout=300) for p in procs]
+    finally:
+        for p in procs:
+            p.kill()
     for p, (_, err) in zip(procs, outs):
         assert p.returncode == 0, err[-2000:]
-    results = [json.loads(o.strip().splitlines()[-1]) for o, _ in outs]
+    return [json.loads(o.strip().splitlines()[-1]) for o, _ in outs]
+
+
+def test_two_processes_jax_distributed_match_one():
+    results = _two_processes(SCRIPT)
     radius, grad = _reference()
     for res in results:
         assert res["processes"] == 2 and res["devices"] == 2 and res["local"] == 1
         np.testing.assert_allclose(res["radius"], radius, rtol=1e-13)
         np.testing.assert_allclose(res["grad"], grad, rtol=1e-12)
+
+
+# The same sweep as the test's (a resume of another sweep would be refused).
+SWEEP_SCRIPT = """
+import json, sys
+import jax
+jax.config.update("jax_cpu_collectives_implementation", "gloo")
+jax.distributed.initialize(sys.argv[1], int(sys.argv[2]), int(sys.argv[3]))
+import numpy as np
+from escape_jax._sweep import run_sweep, Sweep
+outs = sys.argv[4:]
+sweep = Sweep.from_grid(np.geomspace(1e-3, 1e-1, 4), np.array([1.0, 1.5, 2.0]), 1.0, chunk_size=4)
+table = run_sweep(sweep, outs[jax.process_index()], resume=True, progress=False)
+print(json.dumps({"radius": np.asarray(table["radius"]).tolist()}))
+"""
+
+
+def test_processes_interrupted_at_different_chunks_resume_together(tmp_path, monkeypatch):
+    # Process 0 stopped after one of three chunks, process 1 after two: on resume both
+    # must solve the same chunks (each `solve` is split between them), so process 1
+    # redoes the chunk that process 0 lacks.
+    import escape_jax._sweep as sw
+    from escape_jax._sweep import run_sweep, Sweep
+
+    grid = np.geomspace(1e-3, 1e-1, 4), np.array([1.0, 1.5, 2.0])
+    sweep = Sweep.from_grid(*grid, 1.0, chunk_size=4)
+    real = sw.solve
+    outs = [tmp_path / "p0.csv", tmp_path / "p1.csv"]
+    for out, chunks in zip(outs, (1, 2)):
+        calls = []
+
+        def stop_after(*args, chunks=chunks, calls=calls, **kwargs):
+            if len(calls) == chunks:
+                raise KeyboardInterrupt
+            calls.append(1)
+            return real(*args, **kwargs)
+
+        monkeypatch.setattr(sw, "solve", stop_after)
+        with pytest.raises(KeyboardInterrupt, match=f"{chunks} of 3 chunks are saved"):
+            run_sweep(sweep, out, progress=False)
+    monkeypatch.setattr(sw, "solve", real)
+    reference = run_sweep(sweep, tmp_path / "one.csv", progress=False)["radius"]
+    for res in _two_processes(SWEEP_SCRIPT, *map(str, outs)):
+        np.testing.assert_allclose(res["radius"], reference, rtol=1e-13)
