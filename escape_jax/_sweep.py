@@ -21,6 +21,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from types import SimpleNamespace
 
+import jax
 import numpy as np
 
 from ._battin import battin
@@ -146,15 +147,16 @@ def run_sweep(
     cost = np.where(np.isfinite(eps) & (eps > 0), estimated_steps(np.abs(eps) + 1e-300), 0)
     cost = np.asarray(cost, float)
     chunk_cost = [float(cost[order[s : s + sweep.chunk_size]].sum()) for s in bounds]
-    missing = np.array([not _chunk_file(parts, i).exists() for i in range(len(bounds))])
-    todo = np.flatnonzero(_missing_on_any_process(missing)).tolist()
+    missing = np.array([not _chunk_file(parts, i).exists() for i in range(len(bounds))], bool)
+    missing = _missing_on_any_process(missing)
+    todo = np.flatnonzero(missing).tolist()
     kwargs = {"rtol": sweep.rtol, "atol": sweep.atol, **(solve_kwargs or {})}
 
     bar = None
     if progress:
         from tqdm.auto import tqdm
 
-        done_cost = sum(c for i, c in enumerate(chunk_cost) if i not in set(todo))
+        done_cost = sum(c for c, m in zip(chunk_cost, missing) if not m)
         bar = tqdm(
             total=sum(chunk_cost),
             initial=done_cost,
@@ -200,8 +202,6 @@ def _missing_on_any_process(missing: np.ndarray) -> np.ndarray:
     the same chunks in the same order, even when they were interrupted at different
     points; a process redoes a chunk it has when another lacks it.
     """
-    import jax
-
     if jax.process_count() == 1:
         return missing
     from jax.experimental import multihost_utils
