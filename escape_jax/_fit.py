@@ -241,6 +241,26 @@ def fit_corrections(
     **Returns:** a `FitResult` with the coefficients, the loss history, the worst
     relative errors on the training and held-out eps, and the asymptotic constants.
     """
+    for name, value, least in (
+        ("degree", degree, 0),
+        ("ripple_degree", ripple_degree, 1),
+        ("holdout", holdout, 1),
+        ("steps", steps, 0),
+    ):
+        if not (isinstance(value, int) and value >= least):
+            raise ValueError(f"{name} must be an integer >= {least}, got {name}={value!r}")
+    unknowns = degree + 1 + 2 * (ripple_degree - 1)  # per quantity, in the linear start
+    if not (isinstance(samples, int) and samples >= unknowns):
+        raise ValueError(
+            f"samples must be an integer of at least {unknowns} (the coefficients per "
+            f"quantity at degree={degree}, ripple_degree={ripple_degree}), got "
+            f"samples={samples!r}"
+        )
+    lo, hi = eps_range
+    if not 0 < lo < hi:
+        raise ValueError(
+            f"eps_range must be (lo, hi) with 0 < lo < hi, got eps_range={eps_range!r}"
+        )
     t0 = time.perf_counter()
     train = sample_eps(samples, eps_range, seed)
     test = sample_eps(holdout, eps_range, seed + 1)

@@ -139,6 +139,13 @@ def _engine(engine, formulation, solver, controller, rtol, atol, max_steps) -> e
     return _DiffraxRun(formulation, solver, controller, max_steps)
 
 
+def _as_float(x) -> float:
+    try:
+        return float(x)
+    except (TypeError, ValueError):
+        return math.nan
+
+
 def _budget_message(eps: float, formulation, max_steps: int) -> str:
     revs = float(estimated_revolutions(eps))
     steps = float(estimated_steps(eps, formulation))
@@ -210,6 +217,11 @@ def solve(
     raise_now = throw if throw is not None else a.shape == ()
     if not (isinstance(max_steps, int) and max_steps > 0):
         raise ValueError(f"max_steps must be a positive integer, got max_steps={max_steps!r}")
+    for name, tol in (("rtol", rtol), ("atol", atol)):
+        if isinstance(tol, (str, bytes)) or not 0 < _as_float(tol) < 1:
+            raise ValueError(
+                f"{name} must be a number between 0 and 1 (exclusive), got {name}={tol!r}"
+            )
     if devices is None:
         devices = jax.local_devices()
     if bucket_size is None:

@@ -64,11 +64,21 @@ class Sweep:
         return h.hexdigest()[:16]
 
 
+def _file_mode() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return 0o666 & ~mask
+
+
+_FILE_MODE = _file_mode()
+
+
 def _atomic_write(path: Path, write: Callable[[Path], None]) -> None:
     """Write through `write(tmp)` in the same folder, then rename over `path`."""
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     os.close(fd)
+    os.chmod(tmp, _FILE_MODE)  # mkstemp makes 0600; the result is an ordinary file
     try:
         write(Path(tmp))
         os.replace(tmp, path)

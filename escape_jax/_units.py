@@ -13,17 +13,21 @@ _NUMBER = re.compile(
 )
 
 
-def parse_quantity(text: str, units: dict[str, float], what: str) -> float:
-    """`"7000km"` -> `7e6`. A bare number is in SI units. Raises `ValueError`."""
+def parse_quantity(text: str, units: dict[str, float], what: str, where: str = "") -> float:
+    """`"7000km"` -> `7e6`. A bare number is in SI units. Raises `ValueError`.
+
+    `what` names the quantity in messages; `where`, if given, says where it was read.
+    """
+    at = f" ({where})" if where else ""
     match = _NUMBER.match(text)
     if not match:
-        raise ValueError(f"{what}: cannot read {text!r} as a number")
+        raise ValueError(f"{what}{at}: cannot read {text!r} as a number")
     number, unit = float(match.group(1)), match.group(2).lower()
     if unit and unit not in units:
         raise ValueError(
-            f"{what}: unknown unit {unit!r} in {text!r}; use one of {', '.join(units)}"
+            f"{what}{at}: unknown unit {unit!r} in {text!r}; use one of {', '.join(units)}"
         )
     value = number * units.get(unit, 1.0)
     if not math.isfinite(value) or value <= 0:
-        raise ValueError(f"{what} must be positive and finite, got {what}={text!r}")
+        raise ValueError(f"{what} must be positive and finite, got {what}={text!r}{at}")
     return value

@@ -154,13 +154,16 @@ def _read_pairs(path: str):
     import csv
 
     a, r0 = [], []
+    if not Path(path).is_file():
+        raise ValueError(f"--pairs {path}: no such file")
     with open(path, newline="") as f:
         reader = csv.DictReader(f)
         if not reader.fieldnames or not {"a", "r0"} <= set(reader.fieldnames):
             raise ValueError(f"--pairs {path}: needs a header with columns 'a' and 'r0'")
         for line, row in enumerate(reader, start=2):
-            a.append(parse_quantity(row["a"], ACCELERATION_UNITS, f"a (line {line})"))
-            r0.append(parse_quantity(row["r0"], LENGTH_UNITS, f"r0 (line {line})"))
+            where = f"--pairs {path} line {line}"
+            a.append(parse_quantity(row["a"], ACCELERATION_UNITS, "a", where))
+            r0.append(parse_quantity(row["r0"], LENGTH_UNITS, "r0", where))
     if not a:
         raise ValueError(f"--pairs {path}: no pairs")
     return np.array(a), np.array(r0)
@@ -185,6 +188,8 @@ def _cmd_sweep(args) -> int:
     if args.pairs:
         if args.a_log or args.a_lin or args.r0_log or args.r0_lin:
             raise ValueError("give either --pairs or grids for a and r0, not both")
+        if Path(args.pairs).resolve() == Path(args.out).resolve():
+            raise ValueError(f"--out {args.out} is the --pairs input; give another file")
         a, r0 = _read_pairs(args.pairs)
         sweep = Sweep(a, r0, mu, **options)
     else:
@@ -211,6 +216,7 @@ def _cmd_sweep(args) -> int:
         resume=args.resume,
         netcdf=netcdf if writer else None,
         progress=not args.no_progress and not args.json,
+        solve_kwargs={"max_steps": args.max_steps},
     )
     status = table["status"]
     summary = {
@@ -239,9 +245,16 @@ def _cmd_boundary(args) -> int:
     from ._boundary import applicability
 
     eps_range = (args.eps_min, args.eps_max if args.eps_max is not None else EPS_BATTIN_MAX)
-    result = applicability(args.quantity, args.tol, eps_range, rtol=args.rtol, atol=args.rtol)
-    mu, body = _mu_from_args(args)
+    mu, body = _mu_from_args(args)  # read before the search, so bad input fails at once
     r0 = parse_quantity(args.r0, LENGTH_UNITS, "r0") if args.r0 else None
+    result = applicability(
+        args.quantity,
+        args.tol,
+        eps_range,
+        rtol=args.rtol,
+        atol=args.rtol,
+        max_steps=args.max_steps,
+    )
     if args.json:
         out = {
             "quantity": result.quantity,
@@ -356,6 +369,7 @@ def _cmd_fit(args) -> int:
         optimizer=optimizer,
         steps=args.steps,
         seed=args.seed,
+        max_steps=args.max_steps,
     )
     payload = {
         "coefficients": res.corrections.to_json(),
@@ -415,6 +429,18 @@ def _cmd_bodies(args) -> int:
     return 0
 
 
+def _add_max_steps(p: argparse.ArgumentParser) -> None:
+    # The default is escape_jax.DEFAULT_MAX_STEPS, written out so that the parser does not
+    # import JAX (tests check the two agree).
+    p.add_argument(
+        "--max-steps",
+        type=int,
+        default=2**24,
+        dest="max_steps",
+        help="integrator step budget per trajectory (default 2^24; small eps need more)",
+    )
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="escape-jax",
@@ -430,7 +456,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--formulation", choices=("arc-length", "cartesian"), default="arc-length")
     p.add_argument("--rtol", type=float, default=1e-13)
     p.add_argument("--atol", type=float, default=1e-13)
-    p.add_argument("--max-steps", type=int, default=2**24, dest="max_steps")
+    _add_max_steps(p)
     p.add_argument("--json", action="store_true", help="print one JSON object, SI units")
     p.set_defaults(func=_cmd_solve)
 
@@ -455,6 +481,7 @@ def build_parser() -> argparse.ArgumentParser:
         dest="chunk_size",
         help="pairs per checkpoint",
     )
+    _add_max_steps(p)
     p.add_argument("--no-progress", action="store_true")
     p.add_argument("--json", action="store_true", help="print a JSON summary")
     g = p.add_argument_group("several processes or machines (jax.distributed)")
@@ -475,6 +502,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--r0", help="also give the boundary as thrust a for this orbit radius")
     _add_body_options(p)
     p.add_argument("--rtol", type=float, default=1e-13)
+    _add_max_steps(p)
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=_cmd_boundary)
 
@@ -511,6 +539,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--learning-rate", type=float, default=1e-4, dest="learning_rate")
     p.add_argument("--steps", type=int, default=200)
     p.add_argument("--seed", type=int, default=0)
+    _add_max_steps(p)
     p.add_argument("--out", help="write the coefficients and errors as JSON here")
     p.add_argument(
         "--write-default",

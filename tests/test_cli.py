@@ -64,6 +64,7 @@ def test_table(capsys):
         (["--a", "0.01", "--r0", "7000 parsecs"], "r0: unknown unit 'parsecs'"),
         (["--a", "0.01", "--r0", "1", "--body", "vulcan"], "unknown body 'vulcan'"),
         (["--a", "1e-9", "--r0", "1", "--mu", "1"], "revolutions"),
+        (["--a", "0.01", "--r0", "1", "--mu", "1", "--atol", "-1"], "atol must be a number"),
     ],
 )
 def test_errors_are_one_line(capsys, argv, message):
@@ -83,3 +84,26 @@ def test_console_script_installed():
     assert (
         proc.stderr.strip() == "escape-jax solve: error: a must be positive and finite, got a='0'"
     )
+
+
+def test_max_steps_option_default_is_the_library_default():
+    from escape_jax.cli import build_parser
+
+    for argv in (
+        ["solve", "--a", "1", "--r0", "1"],
+        ["sweep"],
+        ["boundary", "--quantity", "path", "--tol", "0.1"],
+        ["fit"],
+    ):
+        assert build_parser().parse_args(argv).max_steps == ej.DEFAULT_MAX_STEPS
+
+
+def test_boundary_reads_its_input_before_searching(capsys, monkeypatch):
+    import escape_jax._boundary as boundary
+
+    def must_not_run(*args, **kwargs):
+        raise AssertionError("the search ran before --r0 was read")
+
+    monkeypatch.setattr(boundary, "applicability", must_not_run)
+    assert main(["boundary", "--quantity", "delta_v", "--tol", "0.05", "--r0", "abc"]) == 2
+    assert "r0: cannot read 'abc' as a number" in capsys.readouterr().err

@@ -85,6 +85,24 @@ def test_bad_options():
         ej.body_mu("vulcan")
 
 
+@pytest.mark.parametrize(
+    "name, value", [("atol", -1.0), ("rtol", 1.0), ("rtol", 0.0), ("atol", float("nan"))]
+)
+def test_bad_tolerance_is_refused_not_integrated(name, value):
+    # A negative atol used to integrate and return a wrong radius (0.9% off).
+    with pytest.raises(ValueError, match=f"{name} must be a number between 0 and 1.*{name}="):
+        ej.solve(0.01, 1.0, 1.0, **{name: value})
+
+
+def test_bad_fit_settings_are_refused_before_any_solve():
+    with pytest.raises(ValueError, match="samples must be an integer of at least 21 .*samples=0"):
+        ej.fit_corrections(samples=0)
+    with pytest.raises(ValueError, match="holdout must be an integer >= 1, got holdout=0"):
+        ej.fit_corrections(holdout=0)
+    with pytest.raises(ValueError, match="eps_range must be .* got eps_range=\\(0.1, 0.01\\)"):
+        ej.fit_corrections((0.1, 0.01))
+
+
 def test_refuses_float32():
     jax.config.update("jax_enable_x64", False)
     try:

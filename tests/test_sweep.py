@@ -2,6 +2,7 @@
 
 import csv
 import json
+import os
 import signal
 import subprocess
 import sys
@@ -55,6 +56,10 @@ def test_grid_sweep_writes_csv_and_netcdf(tmp_path):
     np.testing.assert_allclose(ds["a"].values, A)
     ds.close()
     assert not (tmp_path / "s.csv.parts").exists()
+    # Ordinary files, as open() would make them (not mkstemp's private 0600).
+    mask = os.umask(0)
+    os.umask(mask)
+    assert {out.stat().st_mode & 0o777, nc.stat().st_mode & 0o777} == {0o666 & ~mask}
 
 
 def test_pairs_with_bad_element_keep_the_others(tmp_path):
@@ -161,3 +166,13 @@ def test_cli_sweep_pairs_csv_and_errors(tmp_path, capsys):
     assert "number of grid points must be a positive integer, got 'x'" in capsys.readouterr().err
     assert main(["sweep", "--a-log", "1e-4", "1e-2", "3"]) == 2
     assert "give exactly one of --r0-log and --r0-lin" in capsys.readouterr().err
+    assert main(["sweep", "--pairs", str(tmp_path / "none.csv")]) == 2
+    assert f"--pairs {tmp_path / 'none.csv'}: no such file" in capsys.readouterr().err
+    assert main(["sweep", "--pairs", str(pairs), "--out", str(pairs)]) == 2
+    assert "is the --pairs input; give another file" in capsys.readouterr().err
+    bad = tmp_path / "bad.csv"
+    bad.write_text("a,r0\n-1,7000km\n")
+    assert main(["sweep", "--pairs", str(bad)]) == 2
+    assert f"a must be positive and finite, got a='-1' (--pairs {bad} line 2)" in (
+        capsys.readouterr().err
+    )
