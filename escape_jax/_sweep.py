@@ -16,6 +16,7 @@ import os
 import shutil
 import signal
 import tempfile
+import warnings
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -143,6 +144,13 @@ def run_sweep(
                 "tolerances); delete that folder to start again"
             )
     else:
+        if resume:
+            warnings.warn(
+                f"nothing to resume: no partial sweep in {parts}"
+                + (f" ({out} is a finished one)" if out.exists() else "")
+                + "; solving the whole sweep",
+                stacklevel=2,
+            )
         parts.mkdir(parents=True)
         _atomic_write(
             manifest,

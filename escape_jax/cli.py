@@ -570,10 +570,18 @@ def _enable_compilation_cache() -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
+    import warnings
+
     args = build_parser().parse_args(argv)
     _enable_compilation_cache()
+
+    def show(message, category, filename, lineno, file=None, line=None):
+        print(f"escape-jax {args.command}: warning: {message}", file=sys.stderr)
+
     try:
-        return args.func(args)
+        with warnings.catch_warnings():
+            warnings.showwarning = show
+            return args.func(args)
     except (ValueError, RuntimeError) as exc:
         print(f"escape-jax {args.command}: error: {exc}", file=sys.stderr)
         return 2

@@ -103,6 +103,8 @@ def test_interrupt_keeps_chunks_and_resume_finishes(tmp_path, monkeypatch):
     assert len(counting) == 2  # only the unfinished chunks
     full = run_sweep(small_grid(), tmp_path / "full.csv", progress=False)
     np.testing.assert_array_equal(table["radius"], full["radius"])
+    with pytest.warns(UserWarning, match=r"nothing to resume: .*i.csv is a finished one"):
+        run_sweep(small_grid(), out, resume=True, progress=False)
 
 
 def test_cli_sweep_killed_then_resumed(tmp_path):
