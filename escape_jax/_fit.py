@@ -241,16 +241,20 @@ def fit_corrections(
     **Returns:** a `FitResult` with the coefficients, the loss history, the worst
     relative errors on the training and held-out eps, and the asymptotic constants.
     """
+
+    def integer(x):
+        return isinstance(x, (int, np.integer)) and not isinstance(x, bool)
+
     for name, value, least in (
         ("degree", degree, 0),
-        ("ripple_degree", ripple_degree, 1),
+        ("ripple_degree", ripple_degree, 2),  # amplitudes have terms x^2 .. x^ripple_degree
         ("holdout", holdout, 1),
         ("steps", steps, 0),
     ):
-        if not (isinstance(value, int) and value >= least):
+        if not (integer(value) and value >= least):
             raise ValueError(f"{name} must be an integer >= {least}, got {name}={value!r}")
     unknowns = degree + 1 + 2 * (ripple_degree - 1)  # per quantity, in the linear start
-    if not (isinstance(samples, int) and samples >= unknowns):
+    if not (integer(samples) and samples >= unknowns):
         raise ValueError(
             f"samples must be an integer of at least {unknowns} (the coefficients per "
             f"quantity at degree={degree}, ripple_degree={ripple_degree}), got "

@@ -135,12 +135,13 @@ def _arc_length_vector_field_jvp(primals, tangents):
     dq = jnp.where(q > 0.0, -2.0 * y * dy, 0.0)
     g2, sqrt_q = jnp.sqrt(inv_v2), jnp.sqrt(q)
     qu, b = q * u, (w + u) * inv_v2
+    dsqrt_q = 0.5 * dq / jnp.where(q > 0.0, sqrt_q, 1.0)  # dq is 0 where q is
     dg = jnp.stack(
         [
             dy,
             (dq * u + q * du) * b + qu * inv_v2 * (dw + du - b * dv2),
             -0.5 * g2 * inv_v2 * dv2,
-            jnp.where(q > 0.0, -y * dy / jnp.where(q > 0.0, sqrt_q, 1.0), 0.0) * u + sqrt_q * du,
+            dsqrt_q * u + sqrt_q * du,
         ]
     )
     dout = path * dg

@@ -23,7 +23,10 @@ from jaxtyping import Array, Float
 
 @eqx.filter_jit
 def solve_bucket(eps: Float[Array, " bucket"], run: eqx.Module) -> Float[Array, "bucket k"]:
-    """One bucket through an engine (`run` maps a bucket of eps to a row per trajectory)."""
+    """One bucket through an engine, compiled once per engine and bucket size.
+
+    `run` maps a bucket of eps to a row per trajectory (`run.width` columns).
+    """
     return run(eps)
 
 
@@ -94,8 +97,23 @@ def run_group(
     return out.reshape(num, per_device, -1).transpose(1, 0, 2).reshape(size, -1)[:count]
 
 
+def _no_transformation_active() -> bool:
+    """Whether JAX traces nothing now: an eager solve or the rule of an eager `jax.jvp`.
+
+    Gathering between processes needs it. Under `jax.grad` the derivative rule runs
+    inside JAX's partial evaluation with concrete eps; then every process solves the
+    whole batch itself (same results, no split). JAX has no public test for this; it
+    is the one `jax.set_mesh` makes.
+    """
+    try:
+        from jax._src.core import trace_state_clean
+    except ImportError:
+        return False
+    return trace_state_clean()
+
+
 def run_sorted(
-    work: Float[Array, " n"],
+    work: Float[Array, " n"] | np.ndarray,
     run: eqx.Module,
     bucket_size: int,
     devices: Sequence[jax.Device] | None = None,
@@ -109,7 +127,7 @@ def run_sorted(
     concrete = not isinstance(work, jax.core.Tracer)
     plan = groups(np.asarray(work) if concrete else None, n, bucket_size, len(devices))
     procs, me = jax.process_count(), jax.process_index()
-    if procs > 1 and concrete:
+    if procs > 1 and concrete and _no_transformation_active():
         from jax.experimental import multihost_utils
 
         mine = np.zeros((n, width))

@@ -92,9 +92,11 @@ def _solve_all(work, run, bucket_size, devices):
     if isinstance(work, jax.core.Tracer):  # jit, vmap: sort, keep every element
         order = jnp.argsort(work)
         return run_sorted(work[order], run, bucket_size, devices)[jnp.argsort(order)]
-    # Concrete: each distinct eps once, and the scheduler cuts groups by eps spread.
+    # Concrete: each distinct eps once, and the scheduler cuts groups by eps spread. The
+    # eps stay a NumPy array: under reverse mode this runs inside JAX's partial
+    # evaluation, where `jnp.asarray` of a constant would hand the scheduler a tracer.
     unique, inverse = np.unique(np.asarray(work), return_inverse=True)
-    return run_sorted(jnp.asarray(unique), run, bucket_size, devices)[inverse.reshape(-1)]
+    return run_sorted(unique, run, bucket_size, devices)[inverse.reshape(-1)]
 
 
 def _dimensionless(work, run, bucket_size, devices) -> Float[Array, "n 7"]:
@@ -220,7 +222,8 @@ def solve(
     for name, tol in (("rtol", rtol), ("atol", atol)):
         if isinstance(tol, (str, bytes)) or not 0 < _as_float(tol) < 1:
             raise ValueError(
-                f"{name} must be a number between 0 and 1 (exclusive), got {name}={tol!r}"
+                f"{name} must be a number between 0 and 1 (exclusive; the state starts at "
+                f"zero in three components, so atol=0 leaves no error scale), got {name}={tol!r}"
             )
     if devices is None:
         devices = jax.local_devices()

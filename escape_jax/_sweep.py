@@ -13,9 +13,9 @@ import csv
 import hashlib
 import json
 import os
+import secrets
 import shutil
 import signal
-import tempfile
 import warnings
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -33,6 +33,10 @@ from ._solve import DEFAULT_ATOL, DEFAULT_RTOL, estimated_steps, solve
 
 class SweepExistsError(RuntimeError):
     """A partial sweep is on disk for this output and `resume` was not asked for."""
+
+
+class SweepWarning(UserWarning):
+    """Something about a sweep the user should know, that does not stop it."""
 
 
 @dataclass
@@ -65,26 +69,17 @@ class Sweep:
         return h.hexdigest()[:16]
 
 
-def _file_mode() -> int:
-    mask = os.umask(0)
-    os.umask(mask)
-    return 0o666 & ~mask
-
-
-_FILE_MODE = _file_mode()
-
-
 def _atomic_write(path: Path, write: Callable[[Path], None]) -> None:
     """Write through `write(tmp)` in the same folder, then rename over `path`."""
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    os.close(fd)
-    os.chmod(tmp, _FILE_MODE)  # mkstemp makes 0600; the result is an ordinary file
+    # Not mkstemp, which makes the file 0600: the result is an ordinary file (umask).
+    tmp = path.parent / f".{path.name}.{secrets.token_hex(8)}.tmp"
+    os.close(os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666))
     try:
-        write(Path(tmp))
+        write(tmp)
         os.replace(tmp, path)
     except BaseException:
-        Path(tmp).unlink(missing_ok=True)
+        tmp.unlink(missing_ok=True)
         raise
 
 
@@ -149,6 +144,7 @@ def run_sweep(
                 f"nothing to resume: no partial sweep in {parts}"
                 + (f" ({out} is a finished one)" if out.exists() else "")
                 + "; solving the whole sweep",
+                SweepWarning,
                 stacklevel=2,
             )
         parts.mkdir(parents=True)

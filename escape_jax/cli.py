@@ -575,7 +575,13 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     _enable_compilation_cache()
 
-    def show(message, category, filename, lineno, file=None, line=None):
+    default_show = warnings.showwarning
+
+    def show(message, category, *rest, **kwargs):
+        from ._sweep import SweepWarning
+
+        if not issubclass(category, SweepWarning):
+            return default_show(message, category, *rest, **kwargs)
         print(f"escape-jax {args.command}: warning: {message}", file=sys.stderr)
 
     try:

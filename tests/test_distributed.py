@@ -25,10 +25,13 @@ import numpy as np
 import escape_jax as ej
 eps = np.geomspace(1e-3, 3.0, 300)
 r = ej.solve(eps, 1.0, 1.0, bucket_size=16)
-g = jax.grad(lambda e: ej.solve(e, 1.0, 1.0, bucket_size=16).radius.sum())(eps[::50])
+radius = lambda e: ej.solve(e, 1.0, 1.0, bucket_size=16).radius
+g = jax.grad(lambda e: radius(e).sum())(eps[::50])  # each process solves all
+_, t = jax.jvp(radius, (eps[::50],), (np.ones(6),))  # split between processes
 print(json.dumps({"devices": len(jax.devices()), "local": len(jax.local_devices()),
                   "processes": jax.process_count(), "radius": np.asarray(r.radius).tolist(),
-                  "status": np.asarray(r.status).tolist(), "grad": np.asarray(g).tolist()}))
+                  "status": np.asarray(r.status).tolist(), "grad": np.asarray(g).tolist(),
+                  "jvp": np.asarray(t).tolist()}))
 """
 
 
@@ -61,6 +64,7 @@ def test_two_host_devices_match_one():
     radius, grad = _reference()
     np.testing.assert_allclose(res["radius"], radius, rtol=1e-13)
     np.testing.assert_allclose(res["grad"], grad, rtol=1e-12)
+    np.testing.assert_allclose(res["jvp"], grad, rtol=1e-12)
     assert all(s == 0 for s in res["status"])
 
 
@@ -97,6 +101,7 @@ def test_two_processes_jax_distributed_match_one():
         assert res["processes"] == 2 and res["devices"] == 2 and res["local"] == 1
         np.testing.assert_allclose(res["radius"], radius, rtol=1e-13)
         np.testing.assert_allclose(res["grad"], grad, rtol=1e-12)
+        np.testing.assert_allclose(res["jvp"], grad, rtol=1e-12)
 
 
 # The same sweep as the test's (a resume of another sweep would be refused).

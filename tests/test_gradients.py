@@ -94,10 +94,11 @@ def test_eager_and_jitted_derivatives_agree_with_repeated_inputs():
     np.testing.assert_allclose(tangent, eager, rtol=1e-12)
 
 
-@pytest.mark.parametrize("wrt", ["sigma", "state", "eps", "all"])
+@pytest.mark.parametrize("wrt", [(0,), (1,), (2,), (0, 1, 2)])
 def test_vector_field_tangent_rule_matches_autodiff(wrt):
     # The hand-written tangent of the seed's vector field against JAX's derivative of
-    # the same expressions, over states a trajectory passes through (v^2 > 0).
+    # the same expressions, over states a trajectory passes through (v^2 > 0). The
+    # arguments not differentiated are closed over, so the rule sees symbolic zeros.
     from escape_jax._model import arc_length_vector_field as field
 
     rng = np.random.default_rng(1)
@@ -106,17 +107,57 @@ def test_vector_field_tangent_rule_matches_autodiff(wrt):
     eps = 10 ** rng.uniform(-7, np.log10(1 / np.sqrt(20)), n)
     radius = rng.uniform(1.0, 0.95 * 2 / (1 - sigma))
     state = np.stack([radius, rng.uniform(-0.9, 0.9, n), rng.uniform(0, 9, n), rng.normal(size=n)])
-    primals = tuple(map(jnp.asarray, (sigma, state, eps)))
-    tangents = [jnp.asarray(rng.normal(size=np.shape(p))) for p in primals]
-    tangents[2] = tangents[2] * primals[2]
-    keep = {"sigma": [0], "state": [1], "eps": [2], "all": [0, 1, 2]}[wrt]
-    tangents = tuple(t if i in keep else jnp.zeros_like(t) for i, t in enumerate(tangents))
-    out, rule = jax.jvp(field, primals, tangents)
-    ref_out, ref = jax.jvp(field.fun, primals, tangents)
+    args = list(map(jnp.asarray, (sigma, state, eps)))
+    tangents = [jnp.asarray(rng.normal(size=np.shape(p))) for p in args]
+    tangents[2] = tangents[2] * args[2]
+
+    def only(f):
+        def g(*chosen):
+            full = list(args)
+            for i, x in zip(wrt, chosen):
+                full[i] = x
+            return f(*full)
+
+        return g
+
+    primals, dirs = [args[i] for i in wrt], [tangents[i] for i in wrt]
+    out, rule = jax.jvp(only(field), primals, dirs)
+    ref_out, ref = jax.jvp(only(field.fun), primals, dirs)
     np.testing.assert_array_equal(out, ref_out)
     # Per component, against its largest magnitude: the two differ in rounding only.
     err = np.abs(np.asarray(rule) - np.asarray(ref))
     assert np.all(err <= 1e-13 * np.max(np.abs(np.asarray(ref)), axis=1, keepdims=True))
+
+
+def test_vector_field_tangent_is_finite_where_the_flight_path_is_vertical():
+    # At |y| = 1 (and beyond, clipped) sqrt(1 - y^2) has no derivative; the rule's guard
+    # gives the one-sided value 0 there instead of the traced derivative's inf or NaN.
+    from escape_jax._model import arc_length_vector_field as field
+
+    state = jnp.array([[1.5, 1.5, 1.5], [1.0, -1.0, 1.2], [0.0, 0.0, 0.0], [0.0, 0.0, 0.0]])
+    _, tangent = jax.jvp(lambda s: field(0.5, s, 0.01), (state,), (jnp.ones_like(state),))
+    assert np.all(np.isfinite(np.asarray(tangent)))
+
+
+def test_eager_derivatives_solve_each_distinct_eps_once(monkeypatch):
+    # The point of the rule's place above the scheduler: under an eager jax.grad the
+    # tangent solve gets the concrete eps, deduplicated (so it is bucketed by eps spread).
+    from escape_jax import _solve
+
+    seen = []
+    real = _solve.run_sorted
+
+    def spy(work, run, *args):
+        seen.append((type(run).__name__, isinstance(work, jax.core.Tracer), work.size))
+        return real(work, run, *args)
+
+    monkeypatch.setattr(_solve, "run_sorted", spy)
+    eps = np.array([0.05, 2e-3, 0.05, 0.2])
+    jax.grad(lambda e: ej.solve(e, 1.0, 1.0).radius.sum())(eps)
+    assert seen == [("_WithTangent", False, 3)]
+    seen.clear()
+    jax.jacfwd(lambda e: ej.solve(e, 1.0, 1.0).radius)(eps)
+    assert seen == [("_WithTangent", False, 3)]
 
 
 def test_second_derivative_matches_differences_of_the_gradient():

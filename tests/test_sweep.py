@@ -13,7 +13,7 @@ import pytest
 import xarray as xr
 
 import escape_jax as ej
-from escape_jax._sweep import run_sweep, Sweep, SweepExistsError
+from escape_jax._sweep import run_sweep, Sweep, SweepExistsError, SweepWarning
 from escape_jax.cli import main
 
 
@@ -103,7 +103,7 @@ def test_interrupt_keeps_chunks_and_resume_finishes(tmp_path, monkeypatch):
     assert len(counting) == 2  # only the unfinished chunks
     full = run_sweep(small_grid(), tmp_path / "full.csv", progress=False)
     np.testing.assert_array_equal(table["radius"], full["radius"])
-    with pytest.warns(UserWarning, match=r"nothing to resume: .*i.csv is a finished one"):
+    with pytest.warns(SweepWarning, match=r"nothing to resume: .*i.csv is a finished one"):
         run_sweep(small_grid(), out, resume=True, progress=False)
 
 
