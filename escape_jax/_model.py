@@ -94,53 +94,50 @@ class AbstractFormulation(eqx.Module):
         return self.outputs(eps, self.integrate(eps, solver, controller, max_steps))
 
 
-@jax.custom_jvp
-def arc_length_vector_field(sigma, state, eps):
-    """The seed's system in `sigma = s/S`; `state = (R, y, T, theta)`, `y = dR/ds`."""
+def _arc_length_terms(sigma, state, eps):
+    # Two reciprocals and two square roots serve the field and its tangent: divisions
+    # and roots are most of the field's cost.
     radius, y, _, _ = state
     path = 0.5 / eps
     w = 2.0 * eps * path * sigma - 1.0  # 2 eps s - 1
-    v2 = w + 2.0 / radius  # v^2, exact energy integral
-    one_minus_y2 = jnp.maximum(1.0 - y * y, 0.0)
-    return path * jnp.stack(
-        [
-            y,
-            one_minus_y2 / radius * (w + 1.0 / radius) / v2,
-            1.0 / jnp.sqrt(v2),
-            jnp.sqrt(one_minus_y2) / radius,
-        ]
-    )
+    u = 1.0 / radius
+    inv_v2 = 1.0 / (w + 2.0 * u)  # 1/v^2, from the exact energy integral
+    q = jnp.maximum(1.0 - y * y, 0.0)  # cos^2 of the flight-path angle
+    sqrt_q, b = jnp.sqrt(q), (w + u) * inv_v2
+    g = jnp.stack([y, q * u * b, jnp.sqrt(inv_v2), sqrt_q * u])
+    return path, w, u, inv_v2, q, sqrt_q, b, g
+
+
+@jax.custom_jvp
+def arc_length_vector_field(sigma, state, eps):
+    """The seed's system in `sigma = s/S`; `state = (R, y, T, theta)`, `y = dR/ds`."""
+    path, *_, g = _arc_length_terms(sigma, state, eps)
+    return path * g
 
 
 def _arc_length_vector_field_jvp(primals, tangents):
-    # The tangent written out with shared subexpressions: 12 divisions per evaluation,
-    # primal included, where the traced derivative takes 20, and the vector field is
-    # most of a forward-mode solve (a bucket's tangent solve: 4.1x -> 2.7x its primal
-    # solve). The eps tangent enters through the path scale alone: `w = 2 eps S sigma - 1` with
-    # `S = 1/(2 eps)` does not depend on eps.
+    # The tangent written out on the field's own subexpressions: one more division and
+    # no more roots (the traced derivative of the field takes several of each, and the
+    # field is most of a forward-mode solve). The eps tangent enters through the path
+    # scale alone: `w = 2 eps S sigma - 1` with `S = 1/(2 eps)` does not depend on eps.
     sigma, state, eps = primals
     dsigma, dstate, deps = (
         None if isinstance(t, jax.custom_derivatives.SymbolicZero) else t for t in tangents
     )
-    out = arc_length_vector_field(sigma, state, eps)
-    radius, y, _, _ = state
+    path, w, u, inv_v2, q, sqrt_q, b, g = _arc_length_terms(sigma, state, eps)
+    out = path * g
+    y = state[1]
     d_radius, dy, _, _ = jnp.zeros_like(state) if dstate is None else dstate
-    path = 0.5 / eps
-    w = 2.0 * eps * path * sigma - 1.0
     dw = 0.0 if dsigma is None else 2.0 * eps * path * dsigma
-    u, q = 1.0 / radius, jnp.maximum(1.0 - y * y, 0.0)
-    inv_v2 = 1.0 / (w + 2.0 * u)
     du = -u * u * d_radius
     dv2 = dw + 2.0 * du
     dq = jnp.where(q > 0.0, -2.0 * y * dy, 0.0)
-    g2, sqrt_q = jnp.sqrt(inv_v2), jnp.sqrt(q)
-    qu, b = q * u, (w + u) * inv_v2
     dsqrt_q = 0.5 * dq / jnp.where(q > 0.0, sqrt_q, 1.0)  # dq is 0 where q is
     dg = jnp.stack(
         [
             dy,
-            (dq * u + q * du) * b + qu * inv_v2 * (dw + du - b * dv2),
-            -0.5 * g2 * inv_v2 * dv2,
+            (dq * u + q * du) * b + q * u * inv_v2 * (dw + du - b * dv2),
+            -0.5 * g[2] * inv_v2 * dv2,
             dsqrt_q * u + sqrt_q * du,
         ]
     )
