@@ -96,28 +96,39 @@ def worker_escape_jax(eps, tol, repeats, engine="auto"):
         r = ej.solve(eps, 1.0, 1.0, rtol=tol, atol=tol, engine=engine)
         return _jax_values(r), int(np.sum(r.num_steps))
 
-    (values, steps), first, warm = _timed(run, repeats)
-    extra = {"steps": steps}
-    if engine == "auto":
-        # The derivative of every output of the whole batch with respect to eps (one
-        # forward-mode tangent per trajectory), against the batch solve.
-        def derivative():
-            def f(e):
-                return ej.solve(e, 1.0, 1.0, rtol=tol, atol=tol).delta_v
+    if engine != "auto":
+        (values, steps), first, warm = _timed(run, repeats)
+        return values, first, warm, {"steps": steps}
 
-            return np.asarray(jax.jvp(f, (eps,), (np.ones_like(eps),))[1])
+    # The derivative of every output of the whole batch with respect to eps (one
+    # forward-mode tangent per trajectory), and reverse mode: the gradient of one scalar
+    # summary. Timed in interleaved rounds with the solve, so that the ratios see the
+    # same machine (a shared one drifts).
+    def derivative():
+        def f(e):
+            return ej.solve(e, 1.0, 1.0, rtol=tol, atol=tol).delta_v
 
-        # Reverse mode: the gradient of one scalar summary of the batch.
-        def gradient():
-            def total(e):
-                return ej.solve(e, 1.0, 1.0, rtol=tol, atol=tol).delta_v.sum()
+        return np.asarray(jax.jvp(f, (eps,), (np.ones_like(eps),))[1])
 
-            return np.asarray(jax.grad(total)(eps))
+    def gradient():
+        def total(e):
+            return ej.solve(e, 1.0, 1.0, rtol=tol, atol=tol).delta_v.sum()
 
-        _, _, warm_d = _timed(derivative, repeats)
-        extra["derivative_median_s"] = statistics.median(warm_d)
-        _, _, warm_g = _timed(gradient, repeats)
-        extra["gradient_median_s"] = statistics.median(warm_g)
+        return np.asarray(jax.grad(total)(eps))
+
+    (values, steps), first, _ = _timed(run, 0)
+    derivative(), gradient()  # compile
+    warm, warm_d, warm_g = [], [], []
+    for _ in range(repeats):
+        for fn, times in ((run, warm), (derivative, warm_d), (gradient, warm_g)):
+            t0 = time.perf_counter()
+            fn()
+            times.append(time.perf_counter() - t0)
+    extra = {
+        "steps": steps,
+        "derivative_median_s": statistics.median(warm_d),
+        "gradient_median_s": statistics.median(warm_g),
+    }
     return values, first, warm, extra
 
 
