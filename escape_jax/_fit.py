@@ -20,6 +20,7 @@ is fixed by a first fit of `S`), then an optax optimiser refines all coefficient
 together, the phase included, on the mean squared relative error of batched solves.
 """
 
+import functools
 import json
 import math
 import time
@@ -90,8 +91,13 @@ class Corrections(eqx.Module):
         return cls(coeffs, phase, eps_range=tuple(data["eps_range"]))
 
 
+@functools.cache
 def default_corrections() -> Corrections:
-    """The shipped coefficients (`escape-jax fit --write-default`, i.e. `make fit`)."""
+    """The shipped coefficients (`escape-jax fit --write-default`, i.e. `make fit`).
+
+    Read once per process: `corrected` calls this on every call, and the coefficients
+    are immutable.
+    """
     text = resources.files("escape_jax").joinpath("corrections.json").read_text()
     return Corrections.from_json(json.loads(text)["coefficients"])
 
