@@ -44,6 +44,6 @@ def battin(a: ArrayLike, r0: ArrayLike, mu: ArrayLike = MU_EARTH) -> EscapeResul
     negative time): those elements are NaN with `status == Status.outside_validity`.
     Invalid inputs have `status == Status.invalid_input` (a scalar raises `ValueError`).
     """
-    a, r0, mu, bad = as_inputs(a, r0, mu, throw=None)
+    a, r0, mu, code = as_inputs(a, r0, mu, throw=None)
     valid = eps_of(a, r0, mu) < EPS_BATTIN_MAX
-    return closed_form_result(a, r0, mu, bad, valid, battin_dimensionless, 0.1)
+    return closed_form_result(a, r0, mu, code, valid, battin_dimensionless, 0.1)

@@ -114,11 +114,11 @@ def corrected(
     `Status.outside_validity`; `flight_path_angle` is NaN (not modelled).
     """
     c = default_corrections() if corrections is None else corrections
-    a, r0, mu, bad = as_inputs(a, r0, mu, throw=None)
+    a, r0, mu, code = as_inputs(a, r0, mu, throw=None)
     eps = eps_of(a, r0, mu)
     lo, hi = c.eps_range
     valid = (eps >= lo * (1 - 1e-12)) & (eps <= hi * (1 + 1e-12))
-    return closed_form_result(a, r0, mu, bad, valid, c.dimensionless, math.sqrt(lo * hi))
+    return closed_form_result(a, r0, mu, code, valid, c.dimensionless, math.sqrt(lo * hi))
 
 
 @dataclass

@@ -1,12 +1,33 @@
-"""Validation of user input and the single governing parameter eps."""
+"""Validation of user input, unit-bearing inputs, and the governing parameter eps.
+
+Every number the library takes goes through `as_si`: plain numbers and arrays are SI
+already; an astropy or pint quantity (or an xarray DataArray whose `attrs` name its
+units) is converted to the SI unit of its argument, and one whose unit cannot be
+converted is refused with a message naming the argument and the unit. A unit is never
+dropped. NumPy masked arrays keep their mask: masked elements get their own status.
+"""
+
+import sys
 
 import jax
 import jax.numpy as jnp
 import numpy as np
-from jaxtyping import Array, ArrayLike, Bool, Float
+from jaxtyping import Array, ArrayLike, Float, Int
+
+from ._bodies import BODIES, RADII
+from ._result import Status
 
 
 _NAMES = ("a", "r0", "mu")
+
+SI_UNITS = {"a": "m/s^2", "r0": "m", "mu": "m^3/s^2"}
+"""The SI unit in which each argument is taken (plain numbers are read in it)."""
+
+# The same units as astropy and pint spell them.
+_ASTROPY = {"m/s^2": "m / s2", "m": "m", "m^3/s^2": "m3 / s2", "m/s": "m / s", "s": "s"}
+_PINT = {"m/s^2": "m / s**2", "m": "m", "m^3/s^2": "m**3 / s**2", "m/s": "m / s", "s": "s"}
+
+_TINY = float(np.finfo(np.float64).tiny)  # the smallest normal float64
 
 
 def require_x64() -> None:
@@ -23,7 +44,75 @@ def _is_concrete(x) -> bool:
     return not isinstance(x, jax.core.Tracer)
 
 
-def _as_float_array(name: str, value) -> Array:
+def _unit_error(name: str, unit, si: str, value=None) -> ValueError:
+    shown = "" if value is None else f" ({name}={value!r})"
+    text = str(unit) or "dimensionless"
+    return ValueError(f"{name} has unit {text!r}{shown}, which is not convertible to {si}")
+
+
+def as_si(name: str, value, unit: str | None = None):
+    """The magnitude of `value` in the SI unit of argument `name` (or in `unit`).
+
+    Plain numbers, arrays and tracers are returned unchanged (they are SI already).
+    astropy and pint quantities are converted; a DataArray with `attrs["units"]` is
+    converted through pint. Anything else that carries a unit is refused.
+    """
+    si = unit or SI_UNITS[name]
+    astropy_units = sys.modules.get("astropy.units")
+    # Before the plain types: an astropy Quantity is a NumPy array subclass.
+    if astropy_units is not None and isinstance(value, astropy_units.Quantity):
+        try:
+            return value.to_value(astropy_units.Unit(_ASTROPY[si]))
+        except astropy_units.UnitsError:
+            raise _unit_error(name, value.unit, si, value) from None
+    if type(value) in (float, int, np.ndarray, np.ma.MaskedArray) or isinstance(value, jax.Array):
+        return value
+    if hasattr(value, "_REGISTRY") and hasattr(value, "m_as"):  # a pint Quantity
+        import pint
+
+        try:
+            return value.m_as(_PINT[si])
+        except pint.DimensionalityError:
+            raise _unit_error(name, value.units, si, value) from None
+    attrs = getattr(value, "attrs", None)
+    if isinstance(attrs, dict) and "units" in attrs and hasattr(value, "values"):
+        return _from_attrs(name, value, attrs["units"], si)
+    for attribute in ("unit", "units"):
+        if hasattr(value, attribute):
+            raise ValueError(
+                f"{name} carries a unit ({getattr(value, attribute)!r}) that escape_jax "
+                f"cannot convert: pass an astropy or pint quantity, or a number in {si}"
+            )
+    return value
+
+
+def _from_attrs(name: str, value, units: str, si: str):
+    try:
+        import pint
+    except ImportError:
+        raise ValueError(
+            f"{name} is labelled in {units!r} (attrs['units']); install pint to convert "
+            f"it, or pass its values in {si}"
+        ) from None
+    registry = pint.get_application_registry()
+    try:
+        factor = registry.Quantity(1.0, units).m_as(_PINT[si])
+    except pint.DimensionalityError:
+        raise _unit_error(name, units, si) from None
+    except (pint.UndefinedUnitError, ValueError, AttributeError, TypeError):
+        raise ValueError(
+            f"{name} is labelled in {units!r} (attrs['units']): unknown unit"
+        ) from None
+    return np.asarray(value.values) * factor
+
+
+def as_float_array(name: str, value) -> tuple[Array, np.ndarray | None]:
+    """`value` in SI as a float64 array, and its mask if it is a NumPy masked array."""
+    value = as_si(name, value)
+    mask = None
+    if isinstance(value, np.ma.MaskedArray):
+        mask = np.ma.getmaskarray(value)
+        value = value.astype(np.float64).filled(np.nan) if value.dtype.kind in "fiu" else value
     if isinstance(value, jax.core.Tracer) or isinstance(value, jax.Array):
         arr = value
     else:
@@ -33,48 +122,149 @@ def _as_float_array(name: str, value) -> Array:
             raise ValueError(f"{name} must be a number or an array, got {name}={value!r}") from exc
     if not (jnp.issubdtype(arr.dtype, jnp.floating) or jnp.issubdtype(arr.dtype, jnp.integer)):
         raise ValueError(f"{name} must be real numbers, got {name}={value!r} (dtype {arr.dtype})")
-    return jnp.asarray(arr, dtype=jnp.float64)
+    if isinstance(arr, np.ndarray) and arr.dtype.itemsize > 8:  # long double: not float64
+        raise ValueError(f"{name} has dtype {arr.dtype}; escape_jax computes in float64")
+    return jnp.asarray(arr, dtype=jnp.float64), mask
 
 
-def _describe_bad(name: str, arr: np.ndarray, bad: np.ndarray) -> str:
-    idx = np.argwhere(bad)[0]
-    where = f"{name}" if arr.ndim == 0 else f"{name}[{', '.join(map(str, idx))}]"
-    value = arr[tuple(idx)].item()
-    count = "" if arr.size == 1 else f" ({int(bad.sum())} of {arr.size} elements invalid)"
-    return f"{name} must be positive and finite, got {where}={value!r}{count}"
+def _where(name: str, shape, flat_index: int) -> str:
+    if shape == ():
+        return name
+    return f"{name}[{', '.join(map(str, np.unravel_index(flat_index, shape)))}]"
+
+
+def _count(bad: np.ndarray) -> str:
+    return "" if bad.size == 1 else f" ({int(bad.sum())} of {bad.size} elements invalid)"
+
+
+def _describe_value(name: str, arr: np.ndarray, bad: np.ndarray) -> str:
+    i = int(np.flatnonzero(bad)[0])
+    value = arr.reshape(-1)[i].item()
+    where = _where(name, arr.shape, i)
+    if np.isfinite(value) and 0 < abs(value) < _TINY:
+        return (
+            f"{name} must be a normal float64, got {where}={value!r}: it is subnormal "
+            f"(below {_TINY:.6g}), and JAX on a CPU computes it as zero{_count(bad)}"
+        )
+    return f"{name} must be positive and finite, got {where}={value!r}{_count(bad)}"
+
+
+def _normal_positive(x) -> Array:
+    """True where `x` is a positive, finite, normal float64 (NaN gives False)."""
+    return (x >= _TINY) & (x < jnp.inf)
+
+
+def _body_radius(mu: Array) -> Array:
+    """The mean radius of the body whose gravitational parameter is `mu`, else 0."""
+    radius = jnp.zeros_like(mu)
+    for name, value in BODIES.items():
+        radius = jnp.where(mu == value, RADII[name], radius)
+    return radius
 
 
 def as_inputs(
     a: ArrayLike, r0: ArrayLike, mu: ArrayLike, *, throw: bool | None
-) -> tuple[Array, Array, Array, Bool[Array, "*batch"]]:
+) -> tuple[Array, Array, Array, Int[Array, "*batch"]]:
     """Broadcast `a, r0, mu` to float64 arrays of one shape and find invalid elements.
+
+    An element is invalid (its code is not `Status.ok`) when an input is masked
+    (`Status.masked_input`), not a positive, finite, normal float64, or gives an eps
+    outside float64's normal range (`Status.invalid_input`), or when `mu` is a body's
+    gravitational parameter (`BODIES`) and `r0` is below its mean radius
+    (`Status.inside_body`).
 
     **Arguments:**
 
     - `throw`: `True` raises `ValueError` for any invalid element, `False` never
-      raises (invalid elements are reported in the returned mask), `None` raises only
+      raises (invalid elements are reported in the returned codes), `None` raises only
       for scalar input.
 
-    **Returns:** `(a, r0, mu, bad)`.
+    **Returns:** `(a, r0, mu, code)`, `code` an int32 `Status` per element.
     """
     require_x64()
-    arrays = [_as_float_array(n, v) for n, v in zip(_NAMES, (a, r0, mu))]
+    converted = [as_float_array(n, v) for n, v in zip(_NAMES, (a, r0, mu))]
+    arrays = [x for x, _ in converted]
     try:
         shape = jnp.broadcast_shapes(*(x.shape for x in arrays))
     except ValueError:
         shapes = ", ".join(f"{n}{tuple(x.shape)}" for n, x in zip(_NAMES, arrays))
         raise ValueError(f"a, r0 and mu must broadcast to one shape, got shapes {shapes}") from None
     raise_now = throw if throw is not None else shape == ()
-    bad = jnp.zeros(shape, bool)
-    for name, x in zip(_NAMES, arrays):
-        bad_x = ~jnp.isfinite(x) | (x <= 0)
-        if raise_now and _is_concrete(x):
-            bad_np = np.asarray(bad_x)
-            if bad_np.any():
-                raise ValueError(_describe_bad(name, np.asarray(x), bad_np))
-        bad = bad | bad_x
     a, r0, mu = (jnp.broadcast_to(x, shape) for x in arrays)
-    return a, r0, mu, bad
+
+    code = jnp.zeros(shape, jnp.int32)
+    checks = []  # (mask, status, message maker), in increasing priority
+    radius = _body_radius(mu)
+    checks.append((r0 < radius, Status.inside_body, lambda bad: _inside_message(r0, mu, bad)))
+    eps = a * r0**2 / mu
+    values_ok = jnp.ones(shape, bool)
+    for x in (a, r0, mu):
+        values_ok = values_ok & _normal_positive(x)
+    checks.append(
+        (
+            values_ok & ~_normal_positive(eps),
+            Status.invalid_input,
+            lambda bad: _eps_message(a, r0, mu, bad),
+        )
+    )
+    for name, x in reversed(list(zip(_NAMES, arrays))):
+        bad_x = jnp.broadcast_to(~_normal_positive(x), shape)
+        checks.append(
+            (
+                bad_x,
+                Status.invalid_input,
+                lambda bad, n=name, v=x: _describe_value(
+                    n, np.asarray(v), np.asarray(~_normal_positive(v))
+                ),
+            )
+        )
+    for name, (_, mask) in reversed(list(zip(_NAMES, converted))):
+        if mask is not None:
+            masked = np.broadcast_to(mask, shape)
+            checks.append(
+                (
+                    jnp.asarray(masked),
+                    Status.masked_input,
+                    lambda bad, n=name, m=mask: _masked_message(n, m),
+                )
+            )
+    for bad, status, _ in checks:
+        code = jnp.where(bad, status, code)
+    if raise_now and all(_is_concrete(x) for x in (a, r0, mu)):
+        for bad, _, message in reversed(checks):
+            bad_np = np.asarray(bad)
+            if bad_np.any():
+                raise ValueError(message(bad_np))
+    return a, r0, mu, code
+
+
+def _masked_message(name: str, mask: np.ndarray) -> str:
+    i = int(np.flatnonzero(mask)[0])
+    return (
+        f"{_where(name, mask.shape, i)} is masked (numpy.ma): no value to solve for{_count(mask)}"
+    )
+
+
+def _eps_message(a, r0, mu, bad: np.ndarray) -> str:
+    i = int(np.flatnonzero(bad)[0])
+    av, rv, mv = (float(np.asarray(x).reshape(-1)[i]) for x in (a, r0, mu))
+    eps = av * rv**2 / mv if np.isfinite(rv**2) else float("inf")
+    what = "overflows" if not eps < np.inf or eps > 1 else "underflows"
+    return (
+        f"eps = a r0^2/mu {what} float64 for a={av!r}, r0={rv!r}, mu={mv!r} "
+        f"(eps={eps:.6g}; it must lie in [{_TINY:.6g}, inf)){_count(bad)}"
+    )
+
+
+def _inside_message(r0, mu, bad: np.ndarray) -> str:
+    i = int(np.flatnonzero(bad)[0])
+    rv, mv = float(np.asarray(r0).reshape(-1)[i]), float(np.asarray(mu).reshape(-1)[i])
+    name = next(n for n, value in BODIES.items() if value == mv)
+    where = _where("r0", np.shape(r0), i)
+    return (
+        f"{where} = {rv / 1e3:,.6g} km is inside {name.capitalize()}, radius "
+        f"{RADII[name] / 1e3:,.6g} km (mu={mv!r} is {name.capitalize()}'s){_count(bad)}"
+    )
 
 
 def eps_of(a: Float[Array, "*batch"], r0: Float[Array, "*batch"], mu: Float[Array, "*batch"]):

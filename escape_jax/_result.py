@@ -25,6 +25,8 @@ class Status(enum.IntEnum):
     no_escape = 4
     budget_exceeded = 5
     outside_validity = 6
+    masked_input = 7
+    inside_body = 8
 
     @property
     def message(self) -> str:
@@ -37,7 +39,9 @@ _MESSAGES = {
         "the integrator reached max_steps before escape; the truncated result was "
         "discarded (raise `max_steps`)"
     ),
-    Status.invalid_input: "a, r0 and mu must be positive and finite",
+    Status.invalid_input: (
+        "a, r0 and mu must be positive, finite, normal float64 numbers, and so must eps = a r0^2/mu"
+    ),
     Status.solver_failed: "the ODE solver failed (step size collapsed or non-finite state)",
     Status.no_escape: "the Cartesian run reached its time bound without reaching escape",
     Status.budget_exceeded: (
@@ -46,6 +50,10 @@ _MESSAGES = {
     Status.outside_validity: (
         "Battin's closed forms do not apply for eps >= 1/sqrt(20) ~ 0.2236 "
         "(they give zero or negative values)"
+    ),
+    Status.masked_input: "an input is masked (numpy.ma): no value to solve for",
+    Status.inside_body: (
+        "r0 is inside the body whose gravitational parameter mu is (below its mean radius)"
     ),
 }
 
@@ -102,16 +110,17 @@ class EscapeResult(eqx.Module):
         }
 
 
-def closed_form_result(a, r0, mu, bad, valid, forms, fallback_eps: float) -> EscapeResult:
+def closed_form_result(a, r0, mu, code, valid, forms, fallback_eps: float) -> EscapeResult:
     """An `EscapeResult` in SI units from dimensionless closed forms.
 
-    `a, r0, mu, bad` come from `as_inputs`; `valid` marks the eps where the forms apply
+    `a, r0, mu, code` come from `as_inputs`; `valid` marks the eps where the forms apply
     (elsewhere NaN with `Status.outside_validity`); `forms(eps)` returns the five
     quantities in units of r0, v0 and sqrt(r0^3/mu), evaluated at `fallback_eps` where
     an element is not kept (so that no NaN or inf enters a derivative).
     """
     eps = a * r0**2 / mu
-    status = jnp.where(bad, Status.invalid_input, jnp.where(valid, 0, Status.outside_validity))
+    bad = code != Status.ok
+    status = jnp.where(bad, code, jnp.where(valid, 0, Status.outside_validity))
     keep = status == 0
     d = forms(jnp.where(keep, eps, fallback_eps))
     v0 = jnp.sqrt(mu / r0)

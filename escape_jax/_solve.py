@@ -22,6 +22,9 @@ from ._schedule import run_sorted
 DEFAULT_RTOL = 1e-13
 DEFAULT_ATOL = 1e-13
 DEFAULT_MAX_STEPS = 2**24
+# Tolerances below this cannot be met in float64 (measured: atol = 1e-300 exhausts 2^24
+# steps at eps = 6e-4, where 1e-16 takes 2,000).
+MIN_TOL = 1e-16
 # Trajectories per bucket and device. On a CPU core, 128 keeps a bucket's Runge-Kutta
 # stages in cache (measured on the standard sweep: 64 -> 1.03 s, 128 -> 0.87 s,
 # 256 -> 1.10 s on two cores); a GPU wants thousands of lanes to fill it.
@@ -159,6 +162,18 @@ def _budget_message(eps: float, formulation, max_steps: int) -> str:
     )
 
 
+def _failure_message(eps: float, status: Status, formulation, max_steps: int) -> str:
+    message = f"no result for eps={eps:.6g}: {status.message}"
+    expected = float(estimated_steps(eps, formulation))
+    if status == Status.max_steps_reached and expected < max_steps / 4:
+        message += (
+            f". About {expected:,.0f} steps were expected at the default tolerances and the "
+            f"budget was {max_steps:,}: the tolerances are more likely too tight than the "
+            "budget too small (loosen rtol/atol)"
+        )
+    return message
+
+
 def solve(
     a: ArrayLike,
     r0: ArrayLike,
@@ -215,7 +230,8 @@ def solve(
     Differentiable with `jax.grad`, `jax.jvp`, `jax.jacfwd` with respect to `a`, `r0`
     and `mu` (forward sensitivities through the integrator).
     """
-    a, r0, mu, bad = as_inputs(a, r0, mu, throw=throw)
+    a, r0, mu, input_code = as_inputs(a, r0, mu, throw=throw)
+    bad = input_code != Status.ok
     raise_now = throw if throw is not None else a.shape == ()
     if not (isinstance(max_steps, int) and max_steps > 0):
         raise ValueError(f"max_steps must be a positive integer, got max_steps={max_steps!r}")
@@ -224,6 +240,12 @@ def solve(
             raise ValueError(
                 f"{name} must be a number between 0 and 1 (exclusive; the state starts at "
                 f"zero in three components, so atol=0 leaves no error scale), got {name}={tol!r}"
+            )
+        if _as_float(tol) < MIN_TOL:
+            raise ValueError(
+                f"{name}={tol!r} is below what float64 can resolve: each step's error cannot "
+                f"fall below about 1e-16 of the state, so the integrator would spend its whole "
+                f"step budget; use {name} >= {MIN_TOL:g}"
             )
     if devices is None:
         devices = jax.local_devices()
@@ -245,7 +267,7 @@ def solve(
     out = _dimensionless(work, run, bucket_size, devices)
 
     code = out[:, _COL["code"]].astype(jnp.int32)
-    status = jnp.where(bad.reshape(-1), Status.invalid_input, code)
+    status = jnp.where(bad.reshape(-1), input_code.reshape(-1), code)
     status = jnp.where(over, Status.budget_exceeded, status).reshape(eps.shape)
     ok = status == Status.ok
     if raise_now:
@@ -253,7 +275,9 @@ def solve(
             flat_status = np.asarray(status).reshape(-1)
             i = int(np.argmax(flat_status != Status.ok))
             raise EscapeSolveError(
-                f"no result for eps={float(flat_eps[i]):.6g}: {Status(int(flat_status[i])).message}"
+                _failure_message(
+                    float(flat_eps[i]), Status(int(flat_status[i])), formulation, max_steps
+                )
             )
         elif not concrete:
             out = eqx.error_if(out, ~ok.all(), "escape_jax.solve: an element failed")

@@ -3,6 +3,7 @@
 import argparse
 import json
 import math
+import re
 import sys
 from pathlib import Path
 
@@ -53,8 +54,8 @@ def _mu_from_args(args) -> tuple[float, str]:
 
     if args.mu is not None:
         return parse_quantity(args.mu, MU_UNITS, "mu"), "mu given"
-    name = args.body or "earth"
-    return body_mu(name), name.capitalize()
+    name = "earth" if args.body is None else args.body
+    return body_mu(name), name.strip().capitalize()
 
 
 def _cmd_solve(args) -> int:
@@ -569,9 +570,30 @@ def _enable_compilation_cache() -> None:
     jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
 
 
+_NEGATIVE = re.compile(r"^-(\d|\.\d|inf|nan)", re.IGNORECASE)
+
+
+def _attach_negative_values(argv: list[str]) -> list[str]:
+    """`--r0 -7000km` -> `--r0=-7000km`, so that argparse reads a value, not an option.
+
+    argparse takes a token that starts with `-` for an option unless it is a plain
+    negative number; a negative number with a unit would otherwise meet "expected one
+    argument" instead of the check that names the value.
+    """
+    out: list[str] = []
+    for token in argv:
+        previous = out[-1] if out else ""
+        if _NEGATIVE.match(token) and previous.startswith("--") and "=" not in previous:
+            out[-1] = f"{previous}={token}"
+        else:
+            out.append(token)
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     import warnings
 
+    argv = _attach_negative_values(sys.argv[1:] if argv is None else list(argv))
     args = build_parser().parse_args(argv)
     _enable_compilation_cache()
 
@@ -590,6 +612,12 @@ def main(argv: list[str] | None = None) -> int:
             return args.func(args)
     except (ValueError, RuntimeError) as exc:
         print(f"escape-jax {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    except OSError as exc:  # a file or folder that cannot be read or written
+        print(
+            f"escape-jax {args.command}: error: {exc.strerror or exc}: {exc.filename}",
+            file=sys.stderr,
+        )
         return 2
     except BrokenPipeError:  # output piped into `head` and the like
         return 0
