@@ -12,7 +12,13 @@ import jax
 jax.config.update("jax_enable_x64", True)
 
 from ._battin import battin as battin, EPS_BATTIN_MAX as EPS_BATTIN_MAX  # noqa: E402
-from ._bodies import BODIES as BODIES, body_mu as body_mu, MU_EARTH as MU_EARTH  # noqa: E402
+from ._bodies import (  # noqa: E402
+    BODIES as BODIES,
+    body_mu as body_mu,
+    body_radius as body_radius,
+    MU_EARTH as MU_EARTH,
+    RADII as RADII,
+)
 from ._boundary import (  # noqa: E402
     Applicability as Applicability,
     applicability as applicability,
@@ -26,6 +32,7 @@ from ._fit import (  # noqa: E402
     fit_corrections as fit_corrections,
     FitResult as FitResult,
 )
+from ._inputs import as_si as as_si, SI_UNITS as SI_UNITS  # noqa: E402
 from ._model import (  # noqa: E402
     AbstractFormulation as AbstractFormulation,
     ArcLength as ArcLength,

@@ -247,9 +247,11 @@ def _masked_message(name: str, mask: np.ndarray) -> str:
 
 def _eps_message(a, r0, mu, bad: np.ndarray) -> str:
     i = int(np.flatnonzero(bad)[0])
-    av, rv, mv = (float(np.asarray(x).reshape(-1)[i]) for x in (a, r0, mu))
-    eps = av * rv**2 / mv if np.isfinite(rv**2) else float("inf")
+    av, rv, mv = (np.float64(np.asarray(x).reshape(-1)[i]) for x in (a, r0, mu))
+    with np.errstate(over="ignore", under="ignore"):
+        eps = float(av * rv**2 / mv)
     what = "overflows" if not eps < np.inf or eps > 1 else "underflows"
+    av, rv, mv = float(av), float(rv), float(mv)
     return (
         f"eps = a r0^2/mu {what} float64 for a={av!r}, r0={rv!r}, mu={mv!r} "
         f"(eps={eps:.6g}; it must lie in [{_TINY:.6g}, inf)){_count(bad)}"

@@ -419,14 +419,15 @@ def _cmd_fit(args) -> int:
 
 
 def _cmd_bodies(args) -> int:
-    from ._bodies import BODIES
+    from ._bodies import BODIES, RADII
 
     if args.json:
         json.dump(BODIES, sys.stdout)
         sys.stdout.write("\n")
     else:
+        print(f"{'body':<10}{'mu, m^3/s^2':>22}{'mean radius, km':>18}")
         for name, mu in BODIES.items():
-            print(f"{name:<10}{mu:.12g} m^3/s^2")
+            print(f"{name:<10}{mu:>22.12g}{RADII[name] / 1e3:>18,.4f}")
     return 0
 
 
@@ -613,14 +614,14 @@ def main(argv: list[str] | None = None) -> int:
     except (ValueError, RuntimeError) as exc:
         print(f"escape-jax {args.command}: error: {exc}", file=sys.stderr)
         return 2
+    except BrokenPipeError:  # output piped into `head` and the like
+        return 0
     except OSError as exc:  # a file or folder that cannot be read or written
         print(
             f"escape-jax {args.command}: error: {exc.strerror or exc}: {exc.filename}",
             file=sys.stderr,
         )
         return 2
-    except BrokenPipeError:  # output piped into `head` and the like
-        return 0
     except KeyboardInterrupt as exc:
         print(f"escape-jax {args.command}: {exc or 'interrupted'}", file=sys.stderr)
         return 130

@@ -1,0 +1,162 @@
+"""Inputs that used to be misread: units, masks, subnormals, eps out of range, bodies."""
+
+import re
+
+import astropy.units as u
+import diffrax as dfx
+import numpy as np
+import pint
+import pytest
+import xarray as xr
+
+import escape_jax as ej
+from escape_jax.cli import main
+
+
+UREG = pint.UnitRegistry()
+SEED = {"a": 5e-3, "r0": 7e6}  # the seed's case, SI
+
+
+@pytest.fixture(scope="module")
+def seed():
+    return ej.solve(SEED["a"], SEED["r0"])
+
+
+@pytest.mark.parametrize(
+    "quantities",
+    [
+        {"a": 5 * u.mm / u.s**2, "r0": 7000 * u.km},
+        {"a": 5 * u.mm / u.s**2, "r0": 7000 * u.km, "mu": 398600.4418 * u.km**3 / u.s**2},
+        {"a": UREG.Quantity(5, "mm/s^2"), "r0": UREG.Quantity(7000, "km")},
+        {"a": 5e-3, "r0": UREG.Quantity(7e3, "km"), "mu": UREG.Quantity(398600.4418, "km^3/s^2")},
+        {"a": xr.DataArray(5.0, attrs={"units": "mm/s^2"}), "r0": 7e6},
+    ],
+    ids=["astropy", "astropy-mu", "pint", "pint-mu", "xarray-attrs"],
+)
+def test_quantities_are_converted_to_si(quantities, seed):
+    r = ej.solve(**quantities)
+    assert float(r.radius) == float(seed.radius) and float(r.eps) == float(seed.eps)
+    b = ej.battin(**quantities)
+    assert float(b.time) == float(ej.battin(SEED["a"], SEED["r0"]).time)
+    c = ej.corrected(**quantities)
+    assert float(c.delta_v) == float(ej.corrected(SEED["a"], SEED["r0"]).delta_v)
+
+
+def test_quantity_arrays_and_trajectory():
+    a = np.array([4.0, 5.0]) * u.mm / u.s**2
+    r = ej.solve(a, 7000 * u.km)
+    np.testing.assert_array_equal(r.radius, ej.solve(np.array([4e-3, 5e-3]), 7e6).radius)
+    path = ej.trajectory(5 * u.mm / u.s**2, 7000 * u.km, points_per_revolution=4)
+    assert path["r"][0] == 7e6
+
+
+@pytest.mark.parametrize(
+    "kwargs, pattern",
+    [
+        ({"a": 5 * u.mm, "r0": 7e6}, r"a has unit 'mm' .*not convertible to m/s\^2"),
+        ({"a": 5e-3, "r0": 7 * u.s}, r"r0 has unit 's' .*not convertible to m"),
+        ({"a": 5e-3, "r0": 7e6, "mu": 4e14 * u.m**2}, r"mu has unit 'm2' .*m\^3/s\^2"),
+        ({"a": 5 * u.dimensionless_unscaled, "r0": 7e6}, r"a has unit 'dimensionless'"),
+        ({"a": UREG.Quantity(5, "km"), "r0": 7e6}, r"a has unit 'kilometer'"),
+        ({"a": xr.DataArray(5.0, attrs={"units": "parsec"}), "r0": 7e6}, r"a has unit 'parsec'"),
+        ({"a": xr.DataArray(5.0, attrs={"units": "furlongz"}), "r0": 7e6}, r"unknown unit"),
+    ],
+)
+def test_unconvertible_units_are_refused(kwargs, pattern):
+    with pytest.raises(ValueError, match=pattern):
+        ej.solve(**kwargs)
+    with pytest.raises(ValueError, match=pattern):
+        ej.battin(**kwargs)
+
+
+def test_unknown_unit_bearing_object_is_refused():
+    class Tagged(float):
+        unit = "furlong/fortnight^2"
+
+    with pytest.raises(ValueError, match="a carries a unit .*furlong.* cannot convert"):
+        ej.solve(Tagged(5e-3), 7e6)
+
+
+def test_masked_elements_are_not_solved():
+    a = np.ma.array([0.01, 0.02, 0.03], mask=[False, True, False])
+    r = ej.solve(a, 1.0, 1.0)
+    assert list(np.asarray(r.status)) == [0, ej.Status.masked_input, 0]
+    assert np.isnan(np.asarray(r.radius)[1])
+    good = ej.solve(np.array([0.01, 0.03]), 1.0, 1.0)
+    np.testing.assert_array_equal(np.asarray(r.radius)[[0, 2]], good.radius)
+    with pytest.raises(ValueError, match=r"a\[1\] is masked"):
+        ej.solve(a, 1.0, 1.0, throw=True)
+    with pytest.raises(ValueError, match="r0 is masked"):
+        ej.solve(0.01, np.ma.masked_array(1.0, mask=True), 1.0)
+    assert np.asarray(ej.battin(a, 1.0, 1.0).status)[1] == ej.Status.masked_input
+
+
+def test_subnormal_input_is_named_so():
+    with pytest.raises(
+        ValueError, match=r"a must be a normal float64, got a=5e-324: it is subnormal"
+    ):
+        ej.solve(5e-324, 1.0, 1.0)
+
+
+@pytest.mark.parametrize(
+    "a, r0, mu, what",
+    [
+        (1e-300, 1.0, 1e20, "underflows"),
+        (1e300, 1e10, 1.0, "overflows"),
+        (1e300, 1e200, 1.0, "overflows"),
+    ],
+)
+def test_eps_out_of_float64_range(a, r0, mu, what):
+    # eps = a r0^2/mu leaves float64's normal range though each input is a fine number.
+    with pytest.raises(ValueError, match=re.escape(f"eps = a r0^2/mu {what} float64 for a={a!r}")):
+        ej.solve(a, r0, mu)
+    r = ej.solve(np.array([a, 0.01]), np.array([r0, 1.0]), np.array([mu, 1.0]))
+    assert list(np.asarray(r.status)) == [ej.Status.invalid_input, 0]
+
+
+def test_r0_inside_a_known_body():
+    with pytest.raises(ValueError, match=r"r0 = 1,000 km is inside Earth, radius 6,371.01 km"):
+        ej.solve(5e-3, 1e6)
+    with pytest.raises(ValueError, match="inside Mars, radius 3,389.5 km"):
+        ej.solve(5e-3, 3e6, ej.BODIES["mars"])
+    r = ej.solve(5e-3, np.array([1e6, 7e6]))
+    assert list(np.asarray(r.status)) == [ej.Status.inside_body, 0]
+    assert float(np.asarray(r.radius)[1]) == float(ej.solve(5e-3, 7e6).radius)
+    # A gravitational parameter that is no body's: no surface to check.
+    assert int(ej.solve(5e-3, 1e6, 3.9e14).status) == 0
+    assert ej.body_radius("Earth") == 6_371_008.4
+
+
+def test_tolerance_below_float64_resolution_is_refused():
+    # Measured: atol = 1e-300 spends all 2^24 steps; the floor 1e-16 solves.
+    with pytest.raises(ValueError, match=r"atol=1e-300 is below what float64 can resolve"):
+        ej.solve(5e-3, 7e6, atol=1e-300)
+    assert int(ej.solve(5e-3, 7e6, atol=1e-16).status) == 0
+
+
+def test_max_steps_reached_with_a_tight_tolerance_says_so():
+    # A controller of one's own bypasses the floor; about 122 steps are expected here.
+    tight = dfx.PIDController(rtol=1e-300, atol=1e-300)
+    with pytest.raises(ej.EscapeSolveError, match="tolerances are more likely too tight"):
+        ej.solve(0.1, 1.0, 1.0, controller=tight, max_steps=2000)
+    with pytest.raises(ej.EscapeSolveError, match=r"reached max_steps .*\(raise `max_steps`\)$"):
+        ej.solve(1e-3, 1.0, 1.0, rtol=1e-16, atol=1e-16, max_steps=1000)  # 1,760 needed
+
+
+@pytest.mark.parametrize(
+    "argv, message",
+    [
+        (["--r0", "-7000km"], "r0 must be positive and finite, got r0='-7000km'"),
+        (["--r0", "7000km", "--mu", "-1"], "mu must be positive and finite, got mu='-1'"),
+        (["--r0", "7000km", "--body", ""], "unknown body ''"),
+        (["--r0", "7000km", "--body", "vulcan"], "unknown body 'vulcan'"),
+        (["--r0", "1000km"], "r0 = 1,000 km is inside Earth, radius 6,371.01 km"),
+        (["--r0", "1e10", "--a", "1e300"], "eps = a r0^2/mu overflows float64"),
+        (["--r0", "7000km", "--a", "5e-324"], "it is subnormal"),
+    ],
+)
+def test_cli_one_line_errors(argv, message, capsys):
+    args = ["solve", "--a", "0.005", *argv] if "--a" not in argv else ["solve", *argv]
+    assert main(args) == 2
+    err = capsys.readouterr().err
+    assert message in err and err.count("\n") == 1 and "Traceback" not in err
