@@ -16,6 +16,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ._battin import battin, EPS_BATTIN_MAX
+from ._inputs import as_si
 from ._result import QUANTITIES, relative_error
 from ._solve import solve
 
@@ -51,7 +52,7 @@ class Applicability:
         `r0` may be an array: each interval's ends are then the boundary curves
         `a(r0)` in the (r0, a) plane (lines of slope -2 in log-log).
         """
-        k = np.asarray(mu, float) / np.asarray(r0, float) ** 2
+        k = np.asarray(as_si("mu", mu), float) / np.asarray(as_si("r0", r0), float) ** 2
         if k.ndim == 0:
             k = float(k)
         return [(lo * k, hi * k) for lo, hi in self.intervals]
@@ -108,6 +109,7 @@ def applicability(
     possibly empty, or the whole range) and the refined `crossings` with their
     iteration counts.
     """
+    tol = as_si("tol", tol, "1")
     return applicability_table(
         [quantity],
         [tol],
@@ -131,6 +133,8 @@ def applicability_table(
 ) -> dict[tuple[str, float], Applicability]:
     """`applicability` for every `(quantity, tol)` pair, sharing one grid solve and one
     batched refinement of all crossings. Returns a dict keyed by `(quantity, tol)`."""
+    tols = [as_si("tol", tol, "1") for tol in tols]
+    eps_range = tuple(as_si("eps_range", x, "1") for x in eps_range)
     for q in quantities:
         for tol in tols:
             _check(q, tol, eps_range)

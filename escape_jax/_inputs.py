@@ -24,8 +24,9 @@ SI_UNITS = {"a": "m/s^2", "r0": "m", "mu": "m^3/s^2"}
 """The SI unit in which each argument is taken (plain numbers are read in it)."""
 
 # The same units as astropy and pint spell them.
-_ASTROPY = {"m/s^2": "m / s2", "m": "m", "m^3/s^2": "m3 / s2", "m/s": "m / s", "s": "s"}
+_ASTROPY = {"m/s^2": "m / s2", "m": "m", "m^3/s^2": "m3 / s2", "m/s": "m / s", "s": "s", "1": ""}
 _PINT = {"m/s^2": "m / s**2", "m": "m", "m^3/s^2": "m**3 / s**2", "m/s": "m / s", "s": "s"}
+_PINT["1"] = "dimensionless"
 
 _TINY = float(np.finfo(np.float64).tiny)  # the smallest normal float64
 
@@ -51,7 +52,8 @@ def _unit_error(name: str, unit, si: str, value=None) -> ValueError:
 
 
 def as_si(name: str, value, unit: str | None = None):
-    """The magnitude of `value` in the SI unit of argument `name` (or in `unit`).
+    """The magnitude of `value` in the SI unit of argument `name` (or in `unit`; "1"
+    for a dimensionless number such as eps).
 
     Plain numbers, arrays and tracers are returned unchanged (they are SI already).
     astropy and pint quantities are converted; a DataArray with `attrs["units"]` is

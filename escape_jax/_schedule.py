@@ -49,6 +49,11 @@ def _sharded(devices: tuple[jax.Device, ...]):
     return sharded
 
 
+# A bucket has at least two lanes: XLA:CPU compiles a one-lane bucket to other
+# instructions, whose results differ from a wider bucket's in the last bit (found by the
+# property tests: a scalar solve did not equal the same eps inside a batch).
+MIN_LANES = 2
+
 # A group never spans more than this ratio of eps, so that no trajectory waits for one
 # that needs more than twice its steps (steps grow like 1/eps).
 MAX_SPREAD = 2.0
@@ -76,7 +81,8 @@ def groups(
                 full = within // num_devices
                 count = (1 << (full.bit_length() - 1)) * num_devices if full else within
         per_device = -(-count // num_devices)
-        out.append((start, count, min(bucket_size, 1 << (per_device - 1).bit_length())))
+        size = max(MIN_LANES, 1 << (per_device - 1).bit_length())
+        out.append((start, count, min(bucket_size, size)))
         start += count
     return out
 

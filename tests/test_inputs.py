@@ -160,3 +160,14 @@ def test_cli_one_line_errors(argv, message, capsys):
     assert main(args) == 2
     err = capsys.readouterr().err
     assert message in err and err.count("\n") == 1 and "Traceback" not in err
+
+
+def test_boundary_takes_quantities():
+    # The path's boundary is analytic: |err| = 20^(1/4) sqrt(eps), so eps = tol^2/sqrt(20).
+    r = ej.applicability("path", 5 * u.percent, (1e-4 * u.dimensionless_unscaled, 0.2))
+    assert r.tol == 0.05
+    np.testing.assert_allclose(r.intervals[0][1], 0.05**2 / 20**0.5, rtol=1e-9)
+    si = r.acceleration(7e6, ej.MU_EARTH)
+    assert r.acceleration(7000 * u.km, UREG.Quantity(398600.4418, "km^3/s^2")) == si
+    with pytest.raises(ValueError, match="r0 has unit 's'"):
+        r.acceleration(7 * u.s, ej.MU_EARTH)

@@ -1,0 +1,211 @@
+"""Property-based tests: generated inputs through the Python API and the CLI.
+
+The contract under test: an input gives either a correct result (equal to the plain
+SI scalar path, which the rest of the suite validates against independent
+integrations) or a clear refusal (`ValueError` naming the argument; in the CLI exit 2
+with one line on stderr and no traceback). Never another exception, never a unit
+dropped, never a masked or invalid element solved.
+
+The number of examples per test is the hypothesis profile's (see conftest.py);
+`ESCAPE_JAX_PROPERTY_EXAMPLES=N` runs N per test instead.
+"""
+
+import contextlib
+import io
+import json
+import math
+import os
+
+import astropy.units as u
+import jax.numpy as jnp
+import numpy as np
+import pint
+import pytest
+from hypothesis import event, given, HealthCheck, settings, strategies as st
+
+import escape_jax as ej
+from escape_jax.cli import main
+
+
+UREG = pint.UnitRegistry()
+MAX_STEPS = 20_000  # eps below about 3e-5 is refused by the budget check: examples stay fast
+EXAMPLES = int(os.environ.get("ESCAPE_JAX_PROPERTY_EXAMPLES", "0")) or None
+PROFILE = settings(
+    max_examples=EXAMPLES or 200,
+    deadline=None,
+    suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much],
+)
+
+# Unit, its factor to SI, and the argument it fits (None: fits none of them).
+UNITS = [
+    ("m/s^2", 1.0, "a"),
+    ("mm/s^2", 1e-3, "a"),
+    ("km/s^2", 1e3, "a"),
+    ("m", 1.0, "r0"),
+    ("km", 1e3, "r0"),
+    ("au", 1.495978707e11, "r0"),
+    ("m^3/s^2", 1.0, "mu"),
+    ("km^3/s^2", 1e9, "mu"),
+    ("s", 1.0, None),
+    ("kg", 1.0, None),
+]
+ASTROPY = {"m/s^2": u.m / u.s**2, "mm/s^2": u.mm / u.s**2, "km/s^2": u.km / u.s**2, "au": u.au}
+ASTROPY.update({"m^3/s^2": u.m**3 / u.s**2, "km^3/s^2": u.km**3 / u.s**2})
+
+# Numbers of every kind: plausible ones, and the rest of float64 (negative, zero,
+# subnormal, huge, inf, NaN).
+PLAUSIBLE = {
+    "a": st.floats(1e-3, 1e3),
+    "r0": st.floats(0.5, 5.0),
+    "mu": st.floats(0.5, 5.0),
+}
+ANY_FLOAT = st.floats(allow_nan=True, allow_infinity=True, allow_subnormal=True)
+
+
+def number(name):
+    return st.one_of(PLAUSIBLE[name], PLAUSIBLE[name], ANY_FLOAT, st.integers(-5, 10))
+
+
+@st.composite
+def argument(draw, name):
+    """`(object, si, fits, masked)`: an input in some container or unit, its SI value,
+    whether its unit fits the argument, and whether it is masked."""
+    value = draw(number(name))
+    kind = draw(st.sampled_from(["float", "np", "jnp", "list", "masked", "astropy", "pint"]))
+    if kind in ("astropy", "pint"):
+        unit, factor, fits = draw(st.sampled_from(UNITS))
+        if kind == "astropy":
+            obj = value * ASTROPY.get(unit, u.Unit(unit.replace("^", "")))
+        else:
+            obj = UREG.Quantity(value, unit.replace("^", "**"))
+        with np.errstate(all="ignore"):
+            si = np.float64(value) * factor
+        return obj, si, fits == name, False
+    if kind == "masked":
+        masked = draw(st.booleans())
+        return np.ma.masked_array([float(value)], mask=[masked]), float(value), True, masked
+    box = {"float": float, "np": np.float64, "jnp": jnp.float64, "list": lambda x: [float(x)]}
+    return box[kind](value), float(value), True, False
+
+
+def reference(a, r0, mu):
+    """The plain SI scalar path: its result, or the exception type it raises."""
+    try:
+        return ej.solve(float(a), float(r0), float(mu), max_steps=MAX_STEPS)
+    except ValueError:
+        return ValueError
+    except ej.EscapeSolveError:
+        return ej.EscapeSolveError
+
+
+@PROFILE
+@given(argument("a"), argument("r0"), argument("mu"))
+def test_api_gives_the_scalar_result_or_refuses(a, r0, mu):
+    args = {"a": a, "r0": r0, "mu": mu}
+    try:
+        result = ej.solve(a[0], r0[0], mu[0], max_steps=MAX_STEPS)
+    except (ValueError, ej.EscapeSolveError) as exc:
+        event(f"refused: {type(exc).__name__}")
+        wrong_unit = [n for n, (_, _, ok, _) in args.items() if not ok]
+        if wrong_unit:
+            assert str(exc).startswith(f"{wrong_unit[0]} has unit"), exc
+        elif any(m for *_, m in args.values()):
+            assert "is masked" in str(exc), exc
+        else:
+            expected = reference(a[1], r0[1], mu[1])
+            assert isinstance(exc, expected), (exc, expected)
+        return
+    assert all(ok for _, _, ok, _ in args.values()), "a unit that does not fit was accepted"
+    flat = {k: np.asarray(getattr(result, k)).reshape(-1)[0] for k in ("status", "radius", "time")}
+    if any(m for *_, m in args.values()):  # an array input: the element is reported masked
+        assert flat["status"] == ej.Status.masked_input and math.isnan(flat["radius"])
+        return
+    expected = reference(a[1], r0[1], mu[1])
+    if not isinstance(expected, ej.EscapeResult):  # an array input: a status, not an error
+        assert result.shape == (1,), (result, expected)
+        assert flat["status"] != ej.Status.ok and math.isnan(flat["radius"])
+        return
+    event("solved")
+    assert flat["status"] == int(expected.status)
+    for k in ("radius", "time"):
+        np.testing.assert_allclose(flat[k], float(getattr(expected, k)), rtol=1e-12, err_msg=k)
+
+
+@PROFILE
+@given(st.lists(st.tuples(number("a"), number("r0"), number("mu")), min_size=1, max_size=4))
+def test_batch_elements_equal_scalar_solves(rows):
+    a, r0, mu = (np.array(c, dtype=np.float64) for c in zip(*rows))
+    batch = ej.solve(a, r0, mu, max_steps=MAX_STEPS)
+    for i in range(a.size):
+        expected = reference(a[i], r0[i], mu[i])
+        status = int(np.asarray(batch.status)[i])
+        event("element solved" if isinstance(expected, ej.EscapeResult) else "element refused")
+        if isinstance(expected, ej.EscapeResult):
+            assert status == ej.Status.ok
+            assert np.asarray(batch.radius)[i] == float(expected.radius)  # bit for bit
+        else:
+            assert status != ej.Status.ok and math.isnan(np.asarray(batch.radius)[i])
+
+
+# ---- the command line -------------------------------------------------------------
+
+CLI_UNITS = {"a": ["", "m/s^2", "mm/s^2", "m/s2"], "r0": ["", "m", "km", "au"]}
+CLI_UNITS["mu"] = ["", "m^3/s^2", "km^3/s^2"]
+FACTORS = {"": 1.0, "m/s^2": 1.0, "m/s2": 1.0, "mm/s^2": 1e-3, "m": 1.0, "km": 1e3}
+FACTORS.update({"au": 1.495978707e11, "m^3/s^2": 1.0, "km^3/s^2": 1e9})
+
+
+@st.composite
+def cli_value(draw, name):
+    """A command-line value and the SI number it means (None: it must be refused)."""
+    if draw(st.integers(0, 9)) == 0:  # anything at all
+        return draw(st.text(max_size=12)), None
+    x = draw(st.one_of(PLAUSIBLE[name], number(name)))
+    text = draw(st.sampled_from([repr(float(x)), f"{float(x):.6e}", f"{float(x):g}"]))
+    valid = st.sampled_from(CLI_UNITS[name])
+    unit = draw(st.one_of(valid, valid, st.sampled_from(["furlong", "kg", "m/s", "km/s^2"])))
+    space = draw(st.sampled_from(["", " "]))
+    if unit not in CLI_UNITS[name]:
+        return text + space + unit, None
+    return text + space + unit, float(text) * FACTORS[unit]
+
+
+def run_cli(argv):
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        try:
+            code = main(argv)
+        except SystemExit as exc:  # argparse
+            code = exc.code
+    return code, out.getvalue(), err.getvalue()
+
+
+@PROFILE
+@given(cli_value("a"), cli_value("r0"), cli_value("mu"))
+def test_cli_solve_gives_the_result_or_one_line(a, r0, mu):
+    argv = ["solve", "--a", a[0], "--r0", r0[0], "--mu", mu[0]]
+    argv += ["--max-steps", str(MAX_STEPS), "--json"]
+    code, out, err = run_cli(argv)
+    meant = [a[1], r0[1], mu[1]]
+    event(f"exit {code}")
+    if code == 0:
+        assert None not in meant, f"{argv} was accepted"
+        expected = reference(*meant)
+        assert isinstance(expected, ej.EscapeResult), (argv, expected)
+        got = json.loads(out)
+        assert got["numeric"]["radius"] == float(expected.radius)
+        assert got["inputs"] == {"a": meant[0], "r0": meant[1], "mu": meant[2]}
+        return
+    assert code == 2, (argv, code, err)
+    assert err.count("\n") == 1 and "error:" in err and "Traceback" not in err, err
+    if None not in meant:  # well-formed input: refused only where the API refuses it
+        assert not isinstance(reference(*meant), ej.EscapeResult), (argv, err)
+
+
+@pytest.mark.parametrize("body", ["", " ", "earth ", "EARTH", "vulcan", "mars"])
+def test_cli_body_names(body):
+    code, out, err = run_cli(["solve", "--a", "0.005", "--r0", "7000km", "--body", body, "--json"])
+    if body.strip().lower() in ej.BODIES:
+        assert code == 0 and json.loads(out)["inputs"]["mu"] == ej.BODIES[body.strip().lower()]
+    else:
+        assert code == 2 and f"unknown body {body!r}" in err
