@@ -79,7 +79,7 @@ def test_seed_case_against_cartesian():
 def test_scaling_law():
     # Same eps = a r0^2 / mu from three different bodies and orbits: same answer.
     eps = 3.0e-3
-    cases = [(1.0, ej.MU_EARTH), (2.5e7, ej.BODIES["mars"]), (1.5e11, ej.BODIES["sun"])]
+    cases = [(7.0e6, ej.MU_EARTH), (2.5e7, ej.BODIES["mars"]), (1.5e11, ej.BODIES["sun"])]
     results = []
     for r0, mu in cases:
         a = eps * mu / r0**2
