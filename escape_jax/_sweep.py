@@ -1,21 +1,29 @@
-"""Sweeps that never lose work: checkpointed chunks, atomic files, resume.
+"""Sweeps that never lose work: checkpointed chunks, checksums, a lock, atomic files.
 
 A sweep is a set of `(a, r0)` pairs (a grid or a list) about one body. The pairs are
 sorted by eps and cut into chunks; each chunk goes through `solve` (which deduplicates,
 buckets and spreads it over the devices) and is saved at once, atomically, under
-`<out>.parts/`. An interrupted sweep (Ctrl-C, SIGTERM, a crash, even SIGKILL) keeps
-every finished chunk; `resume=True` solves only the rest. The final CSV (and, for grids,
-the NetCDF file) are written to a temporary name and renamed into place when complete,
-so a file at the final name is always a complete sweep.
+`<out>.parts/`, followed by a checksum file; a chunk counts as done only when its
+checksum matches. An interrupted sweep (Ctrl-C, SIGTERM, a crash, even SIGKILL) keeps
+every finished chunk; `resume=True` solves only the rest, after checking that the saved
+chunks were made with the same settings and that none is damaged (a damaged one is
+solved again). One process at a time writes a sweep: `<out>.lock` is locked for the
+whole run. The final CSV (and, for grids, the NetCDF file) are written to a temporary
+name and renamed into place when complete, so a file at the final name is always a
+complete sweep.
 """
 
 import csv
 import hashlib
+import inspect
+import io
 import json
 import os
+import re
 import secrets
 import shutil
 import signal
+import threading
 import warnings
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -24,24 +32,46 @@ from types import SimpleNamespace
 
 import jax
 import numpy as np
+from filelock import FileLock, Timeout
 
 from ._battin import battin
 from ._fit import corrected
 from ._result import FIELDS, QUANTITIES, relative_error, Status
-from ._solve import DEFAULT_ATOL, DEFAULT_RTOL, estimated_steps, solve
+from ._solve import DEFAULT_ATOL, DEFAULT_MAX_STEPS, DEFAULT_RTOL, estimated_steps, solve
 
 
 class SweepExistsError(RuntimeError):
-    """A partial sweep is on disk for this output and `resume` was not asked for."""
+    """A partial sweep is on disk for this output and `resume` was not asked for, or it
+    is not the sweep asked for."""
+
+
+class SweepLockedError(RuntimeError):
+    """Another process is writing the same sweep (its lock file is held)."""
 
 
 class SweepWarning(UserWarning):
     """Something about a sweep the user should know, that does not stop it."""
 
 
+_CHUNK_KEYS = ("idx", "eps", *FIELDS, "status", "num_steps")
+# Set by run_sweep itself, or by Sweep's own fields.
+_RESERVED = {"a": None, "r0": None, "mu": "Sweep", "rtol": "Sweep", "atol": "Sweep"}
+_RESERVED["throw"] = "run_sweep (always throw=False: failed pairs get a status)"
+
+
 @dataclass
 class Sweep:
-    """`(a, r0)` pairs about one body. For a grid, `grid_shape = (len(a), len(r0))`."""
+    """`(a, r0)` pairs about one body. For a grid, `grid_shape = (len(a), len(r0))`.
+
+    **Fields:**
+
+    - `a`, `r0`: the pairs, two 1-D arrays of the same length (SI units).
+    - `mu`: gravitational parameter, m^3/s^2.
+    - `grid`: for a grid, its two axes `(a_values, r0_values)` (see `from_grid`).
+    - `rtol`, `atol`: tolerances passed to `solve`.
+    - `chunk_size`: pairs per checkpoint, a positive integer.
+    - `meta`: extra attributes for the NetCDF file.
+    """
 
     a: np.ndarray
     r0: np.ndarray
@@ -52,44 +82,148 @@ class Sweep:
     chunk_size: int = 2048
     meta: dict = field(default_factory=dict)
 
+    def __post_init__(self):
+        size = self.chunk_size
+        if isinstance(size, bool) or not isinstance(size, (int, np.integer)) or size < 1:
+            raise ValueError(f"chunk_size must be a positive integer, got chunk_size={size!r}")
+        if np.ndim(self.a) != 1 or np.shape(self.a) != np.shape(self.r0):
+            raise ValueError(
+                "a and r0 must be 1-D arrays of the same length, got shapes "
+                f"{np.shape(self.a)} and {np.shape(self.r0)}"
+            )
+
     @classmethod
     def from_grid(cls, a_values, r0_values, mu, **kwargs) -> "Sweep":
         a_values, r0_values = np.asarray(a_values, float), np.asarray(r0_values, float)
         a, r0 = np.meshgrid(a_values, r0_values, indexing="ij")
         return cls(a.ravel(), r0.ravel(), float(mu), grid=(a_values, r0_values), **kwargs)
 
-    def fingerprint(self) -> str:
-        h = hashlib.sha256()
-        for x in (
-            self.a,
-            self.r0,
-            np.array([self.mu, self.rtol, self.atol, self.chunk_size]),
-        ):
-            h.update(np.ascontiguousarray(x, dtype=np.float64).tobytes())
-        return h.hexdigest()[:16]
+    def settings(self, solve_kwargs: dict | None = None) -> dict:
+        """Everything that decides a sweep's results, as JSON values.
+
+        **Arguments:**
+
+        - `solve_kwargs`: the further options of `solve` (as given to `run_sweep`); a
+          value that is not a JSON number, string or None is recorded by its `repr`.
+
+        **Returns:** the package version, the pairs (count and sha256), `mu`, `rtol`,
+        `atol`, `chunk_size`, `max_steps` (the default if not given) and every option
+        in `solve_kwargs`.
+        """
+        from . import __version__
+
+        pairs = hashlib.sha256()
+        for x in (self.a, self.r0):
+            pairs.update(np.ascontiguousarray(x, dtype=np.float64).tobytes())
+        settings = {
+            "version": __version__,
+            "pairs": int(np.size(self.a)),
+            "pairs_sha256": pairs.hexdigest(),
+            "mu": float(self.mu),
+            "rtol": float(self.rtol),
+            "atol": float(self.atol),
+            "chunk_size": int(self.chunk_size),
+            "max_steps": DEFAULT_MAX_STEPS,
+        }
+        for k, v in (solve_kwargs or {}).items():
+            settings[k] = _json_value(v)
+        return settings
+
+    def fingerprint(self, solve_kwargs: dict | None = None) -> str:
+        """A short hash of `settings(solve_kwargs)`: equal for sweeps with equal results."""
+        return _fingerprint(self.settings(solve_kwargs))
+
+
+def _fingerprint(settings: dict) -> str:
+    text = json.dumps(settings, sort_keys=True)
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def _json_value(v):
+    if isinstance(v, np.generic):
+        v = v.item()
+    return v if v is None or isinstance(v, (bool, int, float, str)) else repr(v)
+
+
+def _solve_options(sweep: Sweep, solve_kwargs: dict | None) -> dict:
+    """The keyword arguments of every chunk's `solve`; refuses options it cannot take."""
+    accepted = inspect.signature(solve).parameters
+    for k in solve_kwargs or {}:
+        if k in _RESERVED:
+            by = _RESERVED[k] or "the sweep's pairs"
+            raise ValueError(f"solve_kwargs: {k} is set by {by}, not in solve_kwargs")
+        if k not in accepted:
+            raise ValueError(f"solve_kwargs: solve has no option {k!r}")
+    return {"rtol": sweep.rtol, "atol": sweep.atol, **(solve_kwargs or {})}
 
 
 def _atomic_write(path: Path, write: Callable[[Path], None]) -> None:
-    """Write through `write(tmp)` in the same folder, then rename over `path`."""
-    path.parent.mkdir(parents=True, exist_ok=True)
+    """Write through `write(tmp)` in the same folder, flush it to disk, rename over `path`."""
     # Not mkstemp, which makes the file 0600: the result is an ordinary file (umask).
     tmp = path.parent / f".{path.name}.{secrets.token_hex(8)}.tmp"
     os.close(os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666))
     try:
         write(tmp)
+        fd = os.open(tmp, os.O_RDONLY)
+        try:
+            os.fsync(fd)
+        finally:
+            os.close(fd)
         os.replace(tmp, path)
     except BaseException:
         tmp.unlink(missing_ok=True)
         raise
 
 
-def _save_npz(file: Path, /, **arrays) -> None:
-    with file.open("wb") as f:
-        np.savez(f, **arrays)
-
-
 def _chunk_file(parts: Path, i: int) -> Path:
     return parts / f"chunk_{i:06d}.npz"
+
+
+def _checksum_file(parts: Path, i: int) -> Path:
+    return parts / f"chunk_{i:06d}.sha256"
+
+
+def _save_chunk(parts: Path, i: int, arrays: dict[str, np.ndarray]) -> None:
+    """The chunk, then its checksum file (`sha256sum` format): the chunk counts from then."""
+    buffer = io.BytesIO()
+    np.savez(buffer, **arrays)
+    data = buffer.getvalue()
+    chunk = _chunk_file(parts, i)
+    _atomic_write(chunk, lambda p: p.write_bytes(data))
+    line = f"{hashlib.sha256(data).hexdigest()}  {chunk.name}\n"
+    _atomic_write(_checksum_file(parts, i), lambda p: p.write_text(line))
+
+
+class _BadChunk(Exception):
+    pass
+
+
+def _load_chunk(parts: Path, i: int, idx: np.ndarray) -> dict[str, np.ndarray] | None:
+    """The saved arrays of chunk `i` (pairs `idx`), or None if it was never saved.
+
+    Raises `_BadChunk` with the reason when the chunk or its checksum is missing,
+    unreadable, does not match, or holds other pairs.
+    """
+    chunk, checksum = _chunk_file(parts, i), _checksum_file(parts, i)
+    if not chunk.exists() and not checksum.exists():
+        return None
+    if not checksum.exists():
+        raise _BadChunk(f"has no checksum file {checksum.name} (stopped while saving?)")
+    try:
+        data = chunk.read_bytes()
+        expected = checksum.read_text().split()
+    except (OSError, ValueError) as exc:
+        raise _BadChunk(f"cannot be read ({exc})") from None
+    if not expected or hashlib.sha256(data).hexdigest() != expected[0]:
+        raise _BadChunk(f"does not match its checksum in {checksum.name}")
+    try:
+        with np.load(io.BytesIO(data), allow_pickle=False) as z:
+            arrays = {k: z[k] for k in _CHUNK_KEYS}
+    except Exception as exc:  # whatever a damaged archive raises
+        raise _BadChunk(f"cannot be read ({type(exc).__name__}: {exc})") from None
+    if not np.array_equal(arrays["idx"], idx) or any(v.shape != idx.shape for v in arrays.values()):
+        raise _BadChunk("holds other pairs than its place in the sweep")
+    return arrays
 
 
 class _Terminated(Exception):
@@ -98,6 +232,58 @@ class _Terminated(Exception):
 
 def _raise_terminated(signum, frame):
     raise _Terminated()
+
+
+def _check_output(path: Path, what: str) -> None:
+    """Refuse an output that cannot be written, before any work; make missing folders."""
+    if path.is_dir():
+        raise ValueError(f"{what} {path}: is a folder; give a file name")
+    folder = path.parent
+    probe = folder / f".{path.name}.{secrets.token_hex(8)}.tmp"
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        os.close(os.open(probe, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666))
+        probe.unlink()
+    except OSError as exc:
+        reason = exc.strerror or str(exc)
+        raise ValueError(f"{what} {path}: cannot write in the folder {folder} ({reason})") from None
+
+
+def _check_distinct(netcdf: Path | None, others: dict[str, Path]) -> None:
+    if netcdf is None:
+        return
+    for what, path in others.items():
+        if netcdf.resolve() == path.resolve():
+            raise ValueError(f"netcdf {netcdf} is the same file as {what} {path}; give another")
+
+
+def _lock(path: Path) -> FileLock:
+    lock = FileLock(path, timeout=0)
+    try:
+        lock.acquire()
+    except Timeout:
+        raise SweepLockedError(
+            f"another process is writing this sweep: its lock file {path} is held; "
+            "wait for that process to finish, or stop it"
+        ) from None
+    except OSError as exc:
+        raise ValueError(f"cannot lock {path} ({exc.strerror or exc})") from None
+    return lock
+
+
+def _remove_tree(folder: Path) -> None:
+    """Rename the folder away at once, then delete it: never a half-deleted checkpoint."""
+    trash = folder.with_name(f".{folder.name}.{secrets.token_hex(8)}.trash")
+    os.rename(folder, trash)
+    shutil.rmtree(trash)
+
+
+def _remove_leftovers(out: Path, parts: Path) -> None:
+    """Temporary files and folders of this output left by a killed run (we hold the lock)."""
+    names = rf"\.({re.escape(out.name)}|{re.escape(parts.name)})\.[0-9a-f]{{16}}\.(tmp|trash)"
+    for p in out.parent.iterdir():
+        if re.fullmatch(names, p.name):
+            shutil.rmtree(p) if p.is_dir() and not p.is_symlink() else p.unlink()
 
 
 def run_sweep(
@@ -111,33 +297,78 @@ def run_sweep(
 ) -> dict[str, np.ndarray]:
     """Solve a sweep chunk by chunk with checkpoints; write the CSV (and NetCDF) at the end.
 
+    Before any work, the outputs are checked (their folders are made if missing and must
+    be writable; `out` and `netcdf` must be files, not folders, and different) and
+    `<out>.lock` is locked for the whole run.
+
     **Arguments:**
 
     - `sweep`: the pairs.
     - `out`: the CSV to write. Checkpoints live in `<out>.parts/` until it is complete.
-    - `resume`: finish a partial sweep found in `<out>.parts/` (it must be the same
-      sweep); without it, a partial sweep there is an error, never silently reused.
+    - `resume`: finish a partial sweep found in `<out>.parts/`. It must have been
+      started with the same settings (`Sweep.settings`: pairs, mu, tolerances,
+      chunk size, every solve option, package version), or `SweepExistsError` says
+      which differ. Every saved chunk is checked against its checksum; a damaged one is
+      solved again, with a `SweepWarning` naming it. Without `resume`, a partial sweep
+      there is an error, never silently reused.
     - `netcdf`: also write an xarray Dataset here (grids only: dimensions `a`, `r0`).
     - `progress`: show a progress bar (tqdm) with rate and ETA.
+    - `solve_kwargs`: further options of `solve` for every chunk (`max_steps`,
+      `bucket_size`, `engine`, ...); they are part of the sweep's settings.
 
     **Returns:** the table as a dict of columns (the CSV's contents).
+
+    **Raises:** `ValueError` for bad settings or outputs that cannot be written,
+    `SweepLockedError` if another process is writing the same sweep,
+    `SweepExistsError` for a partial sweep that cannot be resumed, and
+    `KeyboardInterrupt` (with how many chunks are saved) on Ctrl-C or SIGTERM.
     """
     out = Path(out)
+    netcdf = None if netcdf is None else Path(netcdf)
+    if netcdf is not None and sweep.grid is None:
+        raise ValueError("netcdf output needs a grid sweep (dimensions a and r0)")
+    options = _solve_options(sweep, solve_kwargs)
+    settings = sweep.settings(solve_kwargs)
     parts = out.with_name(out.name + ".parts")
-    fingerprint = sweep.fingerprint()
+    lock_file = out.with_name(out.name + ".lock")
+    _check_distinct(netcdf, {"out": out, "the checkpoint folder": parts, "the lock": lock_file})
+    _check_output(out, "out")
+    if netcdf is not None:
+        _check_output(netcdf, "netcdf")
+
+    chunks = -(-int(np.size(sweep.a)) // sweep.chunk_size)
+    in_main_thread = threading.current_thread() is threading.main_thread()
+    previous = signal.signal(signal.SIGTERM, _raise_terminated) if in_main_thread else None
+    lock = None
+    try:
+        lock = _lock(lock_file)
+        return _run_locked(sweep, out, parts, netcdf, settings, options, resume, progress)
+    except (KeyboardInterrupt, _Terminated):
+        saved = sum(_checksum_file(parts, i).exists() for i in range(chunks))
+        raise KeyboardInterrupt(
+            f"sweep interrupted: {saved} of {chunks} chunks are saved in {parts}; "
+            "rerun with resume=True (CLI: --resume) to finish"
+        ) from None
+    finally:
+        if lock is not None:
+            lock.release()
+        if in_main_thread:
+            signal.signal(signal.SIGTERM, previous)
+
+
+def _run_locked(sweep, out, parts, netcdf, settings, options, resume, progress):
+    """`run_sweep` once the lock is held."""
+    _remove_leftovers(out, parts)
     manifest = parts / "sweep.json"
-    if parts.exists():
+    fingerprint = _fingerprint(settings)
+    created = not parts.exists()
+    if not created:
         if not resume:
             raise SweepExistsError(
                 f"a partial sweep is saved in {parts}: pass resume=True (CLI: --resume) "
                 "to finish it, or delete that folder to start again"
             )
-        saved = json.loads(manifest.read_text()) if manifest.exists() else {}
-        if saved.get("fingerprint") != fingerprint:
-            raise SweepExistsError(
-                f"the partial sweep in {parts} is a different sweep (other pairs, body or "
-                "tolerances); delete that folder to start again"
-            )
+        _check_manifest(manifest, settings, fingerprint)
     else:
         if resume:
             warnings.warn(
@@ -145,68 +376,114 @@ def run_sweep(
                 + (f" ({out} is a finished one)" if out.exists() else "")
                 + "; solving the whole sweep",
                 SweepWarning,
-                stacklevel=2,
+                stacklevel=3,
             )
-        parts.mkdir(parents=True)
-        _atomic_write(
-            manifest,
-            lambda p: p.write_text(
-                json.dumps({"fingerprint": fingerprint, "pairs": int(sweep.a.size)})
-            ),
-        )
+        record = json.dumps({"fingerprint": fingerprint, "settings": settings}, indent=1)
+        new = parts.with_name(f".{parts.name}.{secrets.token_hex(8)}.tmp")
+        new.mkdir()
+        _atomic_write(new / manifest.name, lambda p: p.write_text(record + "\n"))
+        os.rename(new, parts)
 
     eps = sweep.a * sweep.r0**2 / sweep.mu
     order = np.argsort(eps, kind="stable")
     bounds = list(range(0, order.size, sweep.chunk_size))
+    pairs = [order[s : s + sweep.chunk_size] for s in bounds]
     cost = np.where(np.isfinite(eps) & (eps > 0), estimated_steps(np.abs(eps) + 1e-300), 0)
     cost = np.asarray(cost, float)
-    chunk_cost = [float(cost[order[s : s + sweep.chunk_size]].sum()) for s in bounds]
-    missing = np.array([not _chunk_file(parts, i).exists() for i in range(len(bounds))], bool)
+    chunk_cost = [float(cost[idx].sum()) for idx in pairs]
+    results = {}
+    for i, idx in enumerate(pairs):
+        try:
+            arrays = _load_chunk(parts, i, idx)
+        except _BadChunk as exc:
+            warnings.warn(
+                f"checkpoint {_chunk_file(parts, i)} {exc}; solving it again",
+                SweepWarning,
+                stacklevel=3,
+            )
+            _chunk_file(parts, i).unlink(missing_ok=True)
+            _checksum_file(parts, i).unlink(missing_ok=True)
+            continue
+        if arrays is not None:
+            results[i] = arrays
+    missing = np.array([i not in results for i in range(len(pairs))], bool)
     missing = _missing_on_any_process(missing)
-    todo = np.flatnonzero(missing).tolist()
-    kwargs = {"rtol": sweep.rtol, "atol": sweep.atol, **(solve_kwargs or {})}
 
     bar = None
     if progress:
         from tqdm.auto import tqdm
 
-        done_cost = sum(c for c, m in zip(chunk_cost, missing) if not m)
         bar = tqdm(
             total=sum(chunk_cost),
-            initial=done_cost,
+            initial=sum(c for c, m in zip(chunk_cost, missing) if not m),
             unit=" steps",
             unit_scale=True,
             desc=f"sweep {sweep.a.size:,} pairs",
             dynamic_ncols=True,
         )
-    previous = signal.signal(signal.SIGTERM, _raise_terminated)
     try:
-        for i in todo:
-            idx = order[bounds[i] : bounds[i] + sweep.chunk_size]
-            r = solve(sweep.a[idx], sweep.r0[idx], sweep.mu, throw=False, **kwargs)
-            values = r.to_dict()
-            _atomic_write(_chunk_file(parts, i), lambda p: _save_npz(p, idx=idx, **values))
+        for i in np.flatnonzero(missing).tolist():
+            idx = pairs[i]
+            r = solve(sweep.a[idx], sweep.r0[idx], sweep.mu, throw=False, **options)
+            results[i] = {"idx": idx, **r.to_dict()}
+            _save_chunk(parts, i, results[i])
             if bar is not None:
                 bar.update(chunk_cost[i])
-    except (KeyboardInterrupt, _Terminated):
-        saved = sum(_chunk_file(parts, i).exists() for i in range(len(bounds)))
-        raise KeyboardInterrupt(
-            f"sweep interrupted: {saved} of {len(bounds)} chunks are saved in {parts}; "
-            "rerun with resume=True (CLI: --resume) to finish"
-        ) from None
+    except Exception:
+        # Bad options (say max_steps=0) fail on the first chunk: leave nothing behind
+        # that would ask for a resume.
+        if created and not results:
+            _remove_tree(parts)
+        raise
     finally:
-        signal.signal(signal.SIGTERM, previous)
         if bar is not None:
             bar.close()
 
-    table = _assemble(sweep, parts, len(bounds))
+    table = _assemble(sweep, results)
     _atomic_write(out, lambda p: _write_csv(p, table))
     if netcdf is not None:
-        if sweep.grid is None:
-            raise ValueError("netcdf output needs a grid sweep (dimensions a and r0)")
-        _atomic_write(Path(netcdf), lambda p: _write_netcdf(p, sweep, table))
-    shutil.rmtree(parts)
+        _atomic_write(netcdf, lambda p: _write_netcdf(p, sweep, table))
+    _remove_tree(parts)
     return table
+
+
+def _check_manifest(manifest: Path, settings: dict, fingerprint: str) -> None:
+    """Refuse to resume a partial sweep made with other settings, naming them."""
+    parts = manifest.parent
+    try:
+        saved = json.loads(manifest.read_text())
+    except (OSError, ValueError) as exc:
+        raise SweepExistsError(
+            f"the partial sweep in {parts} cannot be checked: its manifest {manifest.name} "
+            f"is unreadable ({exc}); delete that folder to start again"
+        ) from None
+    old = saved.get("settings") if isinstance(saved, dict) else None
+    if not isinstance(old, dict):
+        raise SweepExistsError(
+            f"the partial sweep in {parts} does not record its settings (an older "
+            "escape_jax made it); delete that folder to start again"
+        )
+    if saved.get("fingerprint") == fingerprint:
+        return
+
+    def show(d, k):
+        return f"{k}={d[k]}" if k in d else f"no {k}"
+
+    differ = [
+        k for k in {**old, **settings} if json.dumps(old.get(k)) != json.dumps(settings.get(k))
+    ]
+    if not differ:
+        raise SweepExistsError(
+            f"the partial sweep in {parts} cannot be checked: its manifest {manifest.name} "
+            "does not match its own settings; delete that folder to start again"
+        )
+    raise SweepExistsError(
+        f"the partial sweep in {parts} is a different sweep: it was started with "
+        + ", ".join(show(old, k) for k in differ)
+        + ", now "
+        + ", ".join(show(settings, k) for k in differ)
+        + "; resume it with those settings, or delete that folder to start again"
+    )
 
 
 def _missing_on_any_process(missing: np.ndarray) -> np.ndarray:
@@ -224,16 +501,15 @@ def _missing_on_any_process(missing: np.ndarray) -> np.ndarray:
     return np.asarray(gathered).reshape(-1, missing.size).any(axis=0)
 
 
-def _assemble(sweep: Sweep, parts: Path, chunks: int) -> dict[str, np.ndarray]:
+def _assemble(sweep: Sweep, chunks: dict[int, dict[str, np.ndarray]]) -> dict[str, np.ndarray]:
+    """The table from every chunk's arrays (each with the pairs' indices `idx`)."""
     n = sweep.a.size
     numeric = {k: np.full(n, np.nan) for k in ("eps", *FIELDS)}
     numeric["status"] = np.full(n, -1, np.int32)
     numeric["num_steps"] = np.zeros(n, np.int64)
-    for i in range(chunks):
-        with np.load(_chunk_file(parts, i)) as data:
-            idx = data["idx"]
-            for k in numeric:
-                numeric[k][idx] = data[k]
+    for data in chunks.values():
+        for k in numeric:
+            numeric[k][data["idx"]] = data[k]
     assert np.all(numeric["status"] >= 0), "a chunk is missing"
     mu = np.full(n, sweep.mu)
     bat = battin(sweep.a, sweep.r0, sweep.mu)
