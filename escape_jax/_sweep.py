@@ -57,6 +57,7 @@ _CHUNK_KEYS = ("idx", "eps", *FIELDS, "status", "num_steps")
 # Set by run_sweep itself, or by Sweep's own fields.
 _RESERVED = {"a": None, "r0": None, "mu": "Sweep", "rtol": "Sweep", "atol": "Sweep"}
 _RESERVED["throw"] = "run_sweep (always throw=False: failed pairs get a status)"
+_SOLVE_OPTIONS = frozenset(inspect.signature(solve).parameters)
 
 
 @dataclass
@@ -147,12 +148,11 @@ def _json_value(v):
 
 def _solve_options(sweep: Sweep, solve_kwargs: dict | None) -> dict:
     """The keyword arguments of every chunk's `solve`; refuses options it cannot take."""
-    accepted = inspect.signature(solve).parameters
     for k in solve_kwargs or {}:
         if k in _RESERVED:
             by = _RESERVED[k] or "the sweep's pairs"
             raise ValueError(f"solve_kwargs: {k} is set by {by}, not in solve_kwargs")
-        if k not in accepted:
+        if k not in _SOLVE_OPTIONS:
             raise ValueError(f"solve_kwargs: solve has no option {k!r}")
     return {"rtol": sweep.rtol, "atol": sweep.atol, **(solve_kwargs or {})}
 
@@ -226,7 +226,7 @@ def _load_chunk(parts: Path, i: int, idx: np.ndarray) -> dict[str, np.ndarray] |
     return arrays
 
 
-class _Terminated(Exception):
+class _Terminated(BaseException):
     pass
 
 
@@ -245,7 +245,7 @@ def _check_output(path: Path, what: str) -> None:
         os.close(os.open(probe, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666))
         probe.unlink()
     except OSError as exc:
-        reason = exc.strerror or str(exc)
+        reason = "not a folder" if folder.exists() and not folder.is_dir() else exc.strerror
         raise ValueError(f"{what} {path}: cannot write in the folder {folder} ({reason})") from None
 
 

@@ -151,27 +151,85 @@ def _grid(spec, units, what):
 
 
 def _read_pairs(path: str):
+    """The `(a, r0)` pairs of a CSV file with a header; other named columns are ignored.
+
+    Strict: a duplicated or empty column name, a row with more or fewer cells than the
+    header, an empty `a` or `r0` cell, or text that is not UTF-8 (a byte-order mark is
+    fine) is an error naming the file and line. Blank lines are skipped.
+    """
     import csv
 
-    a, r0 = [], []
+    source = f"--pairs {path}"
     if not Path(path).is_file():
-        raise ValueError(f"--pairs {path}: no such file")
-    with open(path, newline="") as f:
-        reader = csv.DictReader(f)
-        if not reader.fieldnames or not {"a", "r0"} <= set(reader.fieldnames):
-            raise ValueError(f"--pairs {path}: needs a header with columns 'a' and 'r0'")
-        for line, row in enumerate(reader, start=2):
-            where = f"--pairs {path} line {line}"
-            a.append(parse_quantity(row["a"], ACCELERATION_UNITS, "a", where))
-            r0.append(parse_quantity(row["r0"], LENGTH_UNITS, "r0", where))
+        raise ValueError(f"{source}: no such file")
+    a, r0 = [], []
+    header = None
+    try:
+        with open(path, newline="", encoding="utf-8-sig") as f:
+            reader = csv.reader(f, strict=True)
+            for row in reader:
+                where = f"{source} line {reader.line_num}"
+                if not row or (len(row) == 1 and not row[0].strip()):
+                    continue
+                if header is None:
+                    header = _pairs_header(row, where)
+                    continue
+                if len(row) != len(header):
+                    hint = (
+                        "a decimal comma? write 1.5, not 1,5"
+                        if len(row) > len(header)
+                        else "a missing cell?"
+                    )
+                    cells = "1 cell" if len(row) == 1 else f"{len(row)} cells"
+                    raise ValueError(
+                        f"{where}: {cells}, but the header has {len(header)} columns ({hint})"
+                    )
+                cells = dict(zip(header, row))
+                for name, values, units in (
+                    ("a", a, ACCELERATION_UNITS),
+                    ("r0", r0, LENGTH_UNITS),
+                ):
+                    if not cells[name].strip():
+                        raise ValueError(f"{where}: the {name} cell is empty")
+                    values.append(parse_quantity(cells[name], units, name, where))
+    except UnicodeDecodeError as exc:
+        raise ValueError(f"{source}: not UTF-8 text ({exc.reason}); save it as UTF-8") from None
+    except csv.Error as exc:
+        raise ValueError(f"{source} line {reader.line_num}: {exc}") from None
+    except OSError as exc:
+        raise ValueError(f"{source}: cannot read it ({exc.strerror or exc})") from None
     if not a:
-        raise ValueError(f"--pairs {path}: no pairs")
+        raise ValueError(f"{source}: no pairs")
     return np.array(a), np.array(r0)
+
+
+def _pairs_header(row: list[str], where: str) -> list[str]:
+    names = [name.strip() for name in row]
+    for k, name in enumerate(names, start=1):
+        if not name:
+            raise ValueError(f"{where}: column {k} of the header has no name")
+        if names.count(name) > 1:
+            raise ValueError(f"{where}: the header names column {name!r} more than once")
+    if not {"a", "r0"} <= set(names):
+        raise ValueError(
+            f"{where}: needs a header with columns 'a' and 'r0', got " + ", ".join(map(repr, names))
+        )
+    return names
+
+
+def _failures(status: np.ndarray) -> dict[str, int]:
+    """Pairs without a result, counted by status name, the most frequent first."""
+    from ._result import Status
+
+    codes, counts = np.unique(status[status != 0], return_counts=True)
+    ranked = sorted(zip(counts.tolist(), codes.tolist()), key=lambda x: (-x[0], x[1]))
+    return {Status(code).name: count for count, code in ranked}
 
 
 def _cmd_sweep(args) -> int:
     import time
 
+    from ._result import Status
     from ._sweep import run_sweep, Sweep
 
     if args.coordinator:
@@ -185,11 +243,22 @@ def _cmd_sweep(args) -> int:
         "chunk_size": args.chunk_size,
         "meta": {"body": body},
     }
+    if Path(args.out).is_dir():
+        raise ValueError(f"--out {args.out}: is a folder; give a file name")
+    out = Path(args.out).resolve()
+    netcdf = None
+    if not args.pairs and not args.no_netcdf:
+        netcdf = args.nc or str(Path(args.out).with_suffix(".nc"))
+        if Path(netcdf).resolve() == out:
+            default = "" if args.nc else " (the default: --out with suffix .nc)"
+            raise ValueError(
+                f"--nc {netcdf}{default} is the --out file; give another --nc, or --no-netcdf"
+            )
+    if args.pairs and Path(args.pairs).resolve() == out:
+        raise ValueError(f"--out {args.out} is the --pairs input; give another file")
     if args.pairs:
         if args.a_log or args.a_lin or args.r0_log or args.r0_lin:
             raise ValueError("give either --pairs or grids for a and r0, not both")
-        if Path(args.pairs).resolve() == Path(args.out).resolve():
-            raise ValueError(f"--out {args.out} is the --pairs input; give another file")
         a, r0 = _read_pairs(args.pairs)
         sweep = Sweep(a, r0, mu, **options)
     else:
@@ -203,9 +272,6 @@ def _cmd_sweep(args) -> int:
             lo, hi, n = _grid(log or lin, units, what)
             axes.append(np.geomspace(lo, hi, n) if log else np.linspace(lo, hi, n))
         sweep = Sweep.from_grid(*axes, mu, **options)
-    netcdf = None
-    if sweep.grid is not None and not args.no_netcdf:
-        netcdf = args.nc or str(Path(args.out).with_suffix(".nc"))
     t0 = time.perf_counter()
     import jax
 
@@ -219,10 +285,12 @@ def _cmd_sweep(args) -> int:
         solve_kwargs={"max_steps": args.max_steps},
     )
     status = table["status"]
+    failures = _failures(status)
     summary = {
         "pairs": int(status.size),
         "ok": int(np.sum(status == 0)),
         "failed": int(np.sum(status != 0)),
+        "failures": failures,
         "csv": str(args.out),
         "netcdf": netcdf,
         "seconds": time.perf_counter() - t0,
@@ -235,9 +303,15 @@ def _cmd_sweep(args) -> int:
             f"{summary['ok']:,} of {summary['pairs']:,} pairs solved in "
             f"{summary['seconds']:.1f} s; wrote {args.out}" + (f" and {netcdf}" if netcdf else "")
         )
-        if summary["failed"]:
-            print(f"{summary['failed']:,} pairs have no result: see the status column")
-    return 0
+    if not failures:
+        return 0
+    reasons = ", ".join(f"{n:,} x {k} ({Status[k].message})" for k, n in failures.items())
+    print(
+        f"escape-jax sweep: {summary['failed']:,} of {summary['pairs']:,} pairs failed: "
+        f"{reasons}; see the status column of {args.out}",
+        file=sys.stderr,
+    )
+    return 3
 
 
 def _cmd_boundary(args) -> int:
@@ -466,9 +540,17 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("--a-lin", nargs=3, metavar=("LO", "HI", "N"), help="linear a grid")
     g.add_argument("--r0-log", nargs=3, metavar=("LO", "HI", "N"), help="log-spaced r0 grid")
     g.add_argument("--r0-lin", nargs=3, metavar=("LO", "HI", "N"), help="linear r0 grid")
-    g.add_argument("--pairs", help="CSV with columns a, r0 (units as in `solve`)")
+    g.add_argument(
+        "--pairs",
+        help="UTF-8 CSV with a header naming columns a and r0 (units as in `solve`); "
+        "other named columns are ignored",
+    )
     _add_body_options(p)
-    p.add_argument("--out", default="escape-sweep.csv", help="CSV to write")
+    p.add_argument(
+        "--out",
+        default="escape-sweep.csv",
+        help="CSV to write (checkpoints in OUT.parts/, lock file OUT.lock)",
+    )
     p.add_argument("--nc", help="NetCDF to write for grids (default: --out with .nc)")
     p.add_argument("--no-netcdf", action="store_true")
     p.add_argument("--resume", action="store_true", help="finish an interrupted sweep")
@@ -479,7 +561,7 @@ def build_parser() -> argparse.ArgumentParser:
         type=int,
         default=2048,
         dest="chunk_size",
-        help="pairs per checkpoint",
+        help="pairs per checkpoint, a positive integer (default 2048)",
     )
     _add_max_steps(p)
     p.add_argument("--no-progress", action="store_true")
