@@ -209,12 +209,14 @@ def _load_chunk(parts: Path, i: int, idx: np.ndarray) -> dict[str, np.ndarray] |
         return None
     if not checksum.exists():
         raise _BadChunk(f"has no checksum file {checksum.name} (stopped while saving?)")
+    if not chunk.exists():
+        raise _BadChunk(f"is missing, though its checksum file {checksum.name} is there")
     try:
         data = chunk.read_bytes()
-        expected = checksum.read_text().split()
-    except (OSError, ValueError) as exc:
+        expected = checksum.read_bytes().split()
+    except OSError as exc:
         raise _BadChunk(f"cannot be read ({exc})") from None
-    if not expected or hashlib.sha256(data).hexdigest() != expected[0]:
+    if not expected or hashlib.sha256(data).hexdigest().encode() != expected[0]:
         raise _BadChunk(f"does not match its checksum in {checksum.name}")
     try:
         with np.load(io.BytesIO(data), allow_pickle=False) as z:
