@@ -54,9 +54,15 @@ class SweepWarning(UserWarning):
 
 
 _CHUNK_KEYS = ("idx", "eps", *FIELDS, "status", "num_steps")
-# Set by run_sweep itself, or by Sweep's own fields.
-_RESERVED = {"a": None, "r0": None, "mu": "Sweep", "rtol": "Sweep", "atol": "Sweep"}
-_RESERVED["throw"] = "run_sweep (always throw=False: failed pairs get a status)"
+# Options of `solve` that a sweep sets itself, and where they come from.
+_SET_BY_SWEEP = {
+    "a": "the sweep's pairs",
+    "r0": "the sweep's pairs",
+    "mu": "Sweep(mu=...)",
+    "rtol": "Sweep(rtol=...)",
+    "atol": "Sweep(atol=...)",
+    "throw": "run_sweep (always throw=False: failed pairs get a status)",
+}
 _SOLVE_OPTIONS = frozenset(inspect.signature(solve).parameters)
 
 
@@ -149,9 +155,8 @@ def _json_value(v):
 def _solve_options(sweep: Sweep, solve_kwargs: dict | None) -> dict:
     """The keyword arguments of every chunk's `solve`; refuses options it cannot take."""
     for k in solve_kwargs or {}:
-        if k in _RESERVED:
-            by = _RESERVED[k] or "the sweep's pairs"
-            raise ValueError(f"solve_kwargs: {k} is set by {by}, not in solve_kwargs")
+        if k in _SET_BY_SWEEP:
+            raise ValueError(f"solve_kwargs: {k} is set by {_SET_BY_SWEEP[k]}, not here")
         if k not in _SOLVE_OPTIONS:
             raise ValueError(f"solve_kwargs: solve has no option {k!r}")
     return {"rtol": sweep.rtol, "atol": sweep.atol, **(solve_kwargs or {})}
@@ -284,8 +289,12 @@ def _remove_leftovers(out: Path, parts: Path) -> None:
     """Temporary files and folders of this output left by a killed run (we hold the lock)."""
     names = rf"\.({re.escape(out.name)}|{re.escape(parts.name)})\.[0-9a-f]{{16}}\.(tmp|trash)"
     for p in out.parent.iterdir():
-        if re.fullmatch(names, p.name):
-            shutil.rmtree(p) if p.is_dir() and not p.is_symlink() else p.unlink()
+        if not re.fullmatch(names, p.name):
+            continue
+        if p.is_dir() and not p.is_symlink():
+            shutil.rmtree(p)
+        else:
+            p.unlink()
 
 
 def run_sweep(
@@ -427,8 +436,9 @@ def _run_locked(sweep, out, parts, netcdf, settings, options, resume, progress):
         for i in np.flatnonzero(missing).tolist():
             idx = pairs[i]
             r = solve(sweep.a[idx], sweep.r0[idx], sweep.mu, throw=False, **options)
-            results[i] = {"idx": idx, **r.to_dict()}
-            _save_chunk(parts, i, results[i])
+            arrays = {"idx": idx, **r.to_dict()}
+            _save_chunk(parts, i, arrays)
+            results[i] = arrays
             if bar is not None:
                 bar.update(chunk_cost[i])
     except Exception:
@@ -441,6 +451,7 @@ def _run_locked(sweep, out, parts, netcdf, settings, options, resume, progress):
         if bar is not None:
             bar.close()
 
+    # From the chunks verified above and those solved since, not read back again.
     table = _assemble(sweep, results)
     _atomic_write(out, lambda p: _write_csv(p, table))
     if netcdf is not None:
