@@ -36,6 +36,7 @@ from filelock import FileLock, Timeout
 
 from ._battin import battin
 from ._fit import corrected
+from ._inputs import as_si
 from ._result import FIELDS, QUANTITIES, relative_error, Status
 from ._solve import DEFAULT_ATOL, DEFAULT_MAX_STEPS, DEFAULT_RTOL, estimated_steps, solve
 
@@ -90,6 +91,8 @@ class Sweep:
     meta: dict = field(default_factory=dict)
 
     def __post_init__(self):
+        self.a, self.r0 = _pairs("a", self.a), _pairs("r0", self.r0)
+        self.mu = float(as_si("mu", self.mu))
         size = self.chunk_size
         if isinstance(size, bool) or not isinstance(size, (int, np.integer)) or size < 1:
             raise ValueError(f"chunk_size must be a positive integer, got chunk_size={size!r}")
@@ -101,7 +104,7 @@ class Sweep:
 
     @classmethod
     def from_grid(cls, a_values, r0_values, mu, **kwargs) -> "Sweep":
-        a_values, r0_values = np.asarray(a_values, float), np.asarray(r0_values, float)
+        a_values, r0_values = _pairs("a", a_values), _pairs("r0", r0_values)
         a, r0 = np.meshgrid(a_values, r0_values, indexing="ij")
         return cls(a.ravel(), r0.ravel(), float(mu), grid=(a_values, r0_values), **kwargs)
 
@@ -139,6 +142,14 @@ class Sweep:
     def fingerprint(self, solve_kwargs: dict | None = None) -> str:
         """A short hash of `settings(solve_kwargs)`: equal for sweeps with equal results."""
         return _fingerprint(self.settings(solve_kwargs))
+
+
+def _pairs(name: str, values) -> np.ndarray:
+    """SI float64 values of a sweep's inputs (quantities converted; masked -> NaN)."""
+    values = as_si(name, values)
+    if isinstance(values, np.ma.MaskedArray):
+        values = values.astype(np.float64).filled(np.nan)
+    return np.asarray(values, dtype=np.float64)
 
 
 def _fingerprint(settings: dict) -> str:

@@ -171,3 +171,20 @@ def test_boundary_takes_quantities():
     assert r.acceleration(7000 * u.km, UREG.Quantity(398600.4418, "km^3/s^2")) == si
     with pytest.raises(ValueError, match="r0 has unit 's'"):
         r.acceleration(7 * u.s, ej.MU_EARTH)
+
+
+def test_sweeps_take_quantities_and_masks(tmp_path):
+    from escape_jax._sweep import run_sweep, Sweep
+
+    a, r0 = np.array([4e-3, 5e-3]), np.array([7e6, 8e6])
+    si = Sweep.from_grid(a, r0, ej.MU_EARTH)
+    with_units = Sweep.from_grid(
+        a * 1e3 * u.mm / u.s**2, UREG.Quantity(r0 / 1e3, "km"), ej.MU_EARTH
+    )
+    assert with_units.fingerprint() == si.fingerprint()
+    with pytest.raises(ValueError, match="r0 has unit 's'"):
+        Sweep(a, r0 * u.s, 1.0)
+    masked = Sweep(np.ma.array(a, mask=[True, False]), r0, ej.MU_EARTH)
+    table = run_sweep(masked, tmp_path / "m.csv", progress=False)
+    assert list(table["status"]) == [ej.Status.invalid_input, 0]
+    assert table["radius"][1] == float(ej.solve(a[1], r0[1]).radius)

@@ -209,3 +209,72 @@ def test_cli_body_names(body):
         assert code == 0 and json.loads(out)["inputs"]["mu"] == ej.BODIES[body.strip().lower()]
     else:
         assert code == 2 and f"unknown body {body!r}" in err
+
+
+# ---- pairs files for `escape-jax sweep --pairs` -------------------------------------
+
+
+@st.composite
+def pairs_file(draw):
+    """`(bytes, expected)`: a pairs CSV and the SI pairs it means (None: malformed)."""
+    columns = draw(st.permutations(["a", "r0"] + draw(st.sampled_from([[], ["note"]]))))
+    malformed = False
+    if draw(st.integers(0, 7)) == 0:
+        columns = columns + [draw(st.sampled_from(columns))]  # a duplicated name
+        malformed = True
+    rows, pairs = [], []
+    for _ in range(draw(st.integers(1, 3))):
+        # 1e-9: eps too small for the step budget, a pair that fails (exit 3).
+        a = draw(st.one_of(PLAUSIBLE["a"], PLAUSIBLE["a"], PLAUSIBLE["a"], st.just(1e-9)))
+        r0 = draw(PLAUSIBLE["r0"])
+        unit = draw(st.sampled_from(["", "km"]))
+        cells = {"a": repr(a), "r0": repr(r0) + unit, "note": draw(st.sampled_from(["x", "é"]))}
+        row = [cells[c] for c in columns]
+        damage = draw(st.integers(0, 9))
+        if damage == 0:
+            row.append("7000km")  # one cell too many (a decimal comma, say)
+        elif damage == 1:
+            row = row[:-1]  # one too few
+        elif damage == 2:
+            row[columns.index("a")] = ""
+        malformed |= damage <= 2
+        rows.append(row)
+        pairs.append((a, r0 * (1e3 if unit else 1.0)))
+    newline = draw(st.sampled_from(["\n", "\r\n"]))
+    text = newline.join(",".join(r) for r in [columns, *rows]) + newline
+    encoding = draw(st.sampled_from(["utf-8", "utf-8", "utf-8-sig", "utf-16", "latin-1"]))
+    if encoding == "utf-16" or (encoding == "latin-1" and "é" in text):
+        malformed = True
+    return text.encode(encoding), None if malformed else pairs
+
+
+@PROFILE
+@given(pairs_file())
+def test_cli_sweep_pairs_files(case):
+    import csv
+    import tempfile
+
+    content, pairs = case
+    with tempfile.TemporaryDirectory() as tmp:
+        source, out = os.path.join(tmp, "pairs.csv"), os.path.join(tmp, "out.csv")
+        with open(source, "wb") as f:
+            f.write(content)
+        argv = ["sweep", "--pairs", source, "--mu", "1", "--out", out, "--no-progress"]
+        code, _, err = run_cli([*argv, "--max-steps", str(MAX_STEPS)])
+        event(f"exit {code}")
+        if pairs is None:
+            assert code == 2 and err.count("\n") == 1 and "Traceback" not in err, err
+            assert os.listdir(tmp) == ["pairs.csv"]  # nothing written
+            return
+        expected = [reference(a, r0, 1.0) for a, r0 in pairs]
+        failed = sum(not isinstance(e, ej.EscapeResult) for e in expected)
+        assert code == (3 if failed else 0), err
+        with open(out, newline="") as f:
+            rows = list(csv.DictReader(f))
+        assert len(rows) == len(pairs)
+        for row, (a, r0), e in zip(rows, pairs, expected):
+            assert float(row["a"]) == a and float(row["r0"]) == r0
+            if isinstance(e, ej.EscapeResult):
+                assert float(row["radius"]) == float(e.radius)
+            else:
+                assert row["radius"] == "" and row["status"] != "0"
