@@ -15,10 +15,10 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ._battin import battin, EPS_BATTIN_MAX
+from ._battin import EPS_BATTIN_MAX
+from ._compare import compare
 from ._inputs import as_si
-from ._result import QUANTITIES, relative_error
-from ._solve import solve
+from ._result import QUANTITIES
 
 
 CHOICES = (*QUANTITIES, "all")
@@ -77,8 +77,7 @@ def _check(quantity, tol, eps_range):
 
 def relative_errors(eps, **solve_kwargs) -> dict[str, jax.Array]:
     """Battin's relative errors at dimensionless `eps` (differentiable in eps)."""
-    num = solve(eps, 1.0, 1.0, throw=False, **solve_kwargs)
-    return relative_error(num, battin(eps, 1.0, 1.0))
+    return compare(eps, 1.0, 1.0, with_corrected=False, throw=False, **solve_kwargs).relative_error
 
 
 def applicability(

@@ -1,61 +1,11 @@
 """The one result type that every path returns, and the per-element status codes."""
 
-import enum
-
 import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float, Int
 
-
-QUANTITIES = ("path", "radius", "time", "delta_v", "revolutions")
-"""The five quantities the seed compares with Battin's closed forms."""
-
-FIELDS = (*QUANTITIES, "flight_path_angle")
-"""Every physical output of a solve, in SI units (angles in radians)."""
-
-
-class Status(enum.IntEnum):
-    """Per-element status of a solve. `0` means the element holds a result."""
-
-    ok = 0
-    max_steps_reached = 1
-    invalid_input = 2
-    solver_failed = 3
-    no_escape = 4
-    budget_exceeded = 5
-    outside_validity = 6
-    masked_input = 7
-    inside_body = 8
-
-    @property
-    def message(self) -> str:
-        return _MESSAGES[self]
-
-
-_MESSAGES = {
-    Status.ok: "ok",
-    Status.max_steps_reached: (
-        "the integrator reached max_steps before escape; the truncated result was "
-        "discarded (raise `max_steps`)"
-    ),
-    Status.invalid_input: (
-        "a, r0 and mu must be positive, finite, normal float64 numbers, and so must eps = a r0^2/mu"
-    ),
-    Status.solver_failed: "the ODE solver failed (step size collapsed or non-finite state)",
-    Status.no_escape: "the Cartesian run reached its time bound without reaching escape",
-    Status.budget_exceeded: (
-        "eps is so small that the revolutions needed exceed the step budget (raise `max_steps`)"
-    ),
-    Status.outside_validity: (
-        "Battin's closed forms do not apply for eps >= 1/sqrt(20) ~ 0.2236 "
-        "(they give zero or negative values)"
-    ),
-    Status.masked_input: "an input is masked (numpy.ma): no value to solve for",
-    Status.inside_body: (
-        "r0 is inside the body whose gravitational parameter mu is (below its mean radius)"
-    ),
-}
+from ._fields import FIELDS, QUANTITIES, Status, units  # noqa: F401 (re-exported)
 
 
 class EscapeResult(eqx.Module):
@@ -101,6 +51,38 @@ class EscapeResult(eqx.Module):
         """The status of every element as text (a NumPy array of str)."""
         codes = np.asarray(self.status)
         return np.vectorize(lambda c: Status(int(c)).message, otypes=[object])(codes)
+
+    def to_xarray(self, dims: tuple[str, ...] | None = None, coords: dict | None = None):
+        """The result as an `xarray.Dataset`, every variable labelled (CF conventions).
+
+        **Arguments:**
+
+        - `dims`: a name per axis of the result, e.g. `("a", "r0")` for a grid solved as
+          `solve(a[:, None], r0[None, :])` (default `dim_0, dim_1, ...`).
+        - `coords`: values along the named dimensions, e.g. `{"a": a, "r0": r0}`, or
+          scalars such as `{"mu": mu}`; known names get their units.
+
+        **Returns:** a Dataset with `eps`, the physical fields, `status` (with
+        `flag_values`/`flag_meanings`) and `num_steps`; units in each variable's
+        `units` attribute (pint-xarray's `.pint.quantify()` reads them).
+        """
+        from ._io import dataset
+
+        dims = tuple(f"dim_{i}" for i in range(len(self.shape))) if dims is None else tuple(dims)
+        if len(dims) != len(self.shape):
+            raise ValueError(
+                f"dims must name each of the {len(self.shape)} axes, got dims={dims!r}"
+            )
+        return dataset(self.to_dict(), dims, coords)
+
+    def to_dataframe(self, dims: tuple[str, ...] | None = None, coords: dict | None = None):
+        """The result as a `pandas.DataFrame`, a row per element (see `to_xarray`).
+
+        Indexed by the dimensions; the units are in `frame.attrs["units"]`.
+        """
+        frame = self.to_xarray(dims, coords).to_dataframe()
+        frame.attrs["units"] = units(frame.columns)
+        return frame
 
     def to_dict(self) -> dict[str, np.ndarray]:
         """Every field as a NumPy array (for CSV, JSON or pandas)."""

@@ -13,7 +13,6 @@ name and renamed into place when complete, so a file at the final name is always
 complete sweep.
 """
 
-import csv
 import hashlib
 import inspect
 import io
@@ -28,16 +27,16 @@ import warnings
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from types import SimpleNamespace
 
 import jax
+import jax.numpy as jnp
 import numpy as np
 from filelock import FileLock, Timeout
 
-from ._battin import battin
-from ._fit import corrected
+from ._compare import compare
 from ._inputs import as_si
-from ._result import FIELDS, QUANTITIES, relative_error, Status
+from ._io import dataset, write_csv
+from ._result import EscapeResult, FIELDS
 from ._solve import DEFAULT_ATOL, DEFAULT_MAX_STEPS, DEFAULT_RTOL, estimated_steps, solve
 
 
@@ -464,9 +463,9 @@ def _run_locked(sweep, out, parts, netcdf, settings, options, resume, progress):
 
     # From the chunks verified above and those solved since, not read back again.
     table = _assemble(sweep, results)
-    _atomic_write(out, lambda p: _write_csv(p, table))
+    _atomic_write(out, lambda p: write_csv(p, table))
     if netcdf is not None:
-        _atomic_write(netcdf, lambda p: _write_netcdf(p, sweep, table))
+        _atomic_write(netcdf, lambda p: _write_netcdf(p, sweep, table, settings))
     _remove_tree(parts)
     return table
 
@@ -530,83 +529,20 @@ def _assemble(sweep: Sweep, chunks: dict[int, dict[str, np.ndarray]]) -> dict[st
     n = sweep.a.size
     numeric = {k: np.full(n, np.nan) for k in ("eps", *FIELDS)}
     numeric["status"] = np.full(n, -1, np.int32)
-    numeric["num_steps"] = np.zeros(n, np.int64)
+    numeric["num_steps"] = np.zeros(n, np.int32)
     for data in chunks.values():
         for k in numeric:
             numeric[k][data["idx"]] = data[k]
     assert np.all(numeric["status"] >= 0), "a chunk is missing"
-    mu = np.full(n, sweep.mu)
-    bat = battin(sweep.a, sweep.r0, sweep.mu)
-    bat_d = bat.to_dict()
-    cor_d = corrected(sweep.a, sweep.r0, sweep.mu).to_dict()
-    rel = relative_error(SimpleNamespace(**numeric), bat)
-    table = {
-        "a": sweep.a,
-        "r0": sweep.r0,
-        "mu": mu,
-        "eps": numeric["eps"],
-        "status": numeric["status"],
-    }
-    table.update({k: numeric[k] for k in FIELDS})
-    table["num_steps"] = numeric["num_steps"]
-    table.update({f"battin_{k}": bat_d[k] for k in QUANTITIES})
-    table.update({f"relative_error_{k}": np.asarray(rel[k]) for k in QUANTITIES})
-    table.update({f"corrected_{k}": cor_d[k] for k in QUANTITIES})
-    return table
+    result = EscapeResult(**{k: jnp.asarray(v) for k, v in numeric.items()})
+    return compare(sweep.a, sweep.r0, sweep.mu, numeric=result).columns()
 
 
-def _write_csv(path: Path, table: dict[str, np.ndarray]) -> None:
-    names = list(table)
-    status_text = [Status(int(s)).name for s in table["status"]]
-    with path.open("w", newline="") as f:
-        w = csv.writer(f)
-        w.writerow([*names, "status_name"])
-        for i in range(len(table["a"])):
-            w.writerow([_cell(table[k][i]) for k in names] + [status_text[i]])
-
-
-def _cell(x):
-    if isinstance(x, (np.integer, int)):
-        return int(x)
-    x = float(x)
-    return repr(x) if np.isfinite(x) else ""
-
-
-def _write_netcdf(path: Path, sweep: Sweep, table: dict[str, np.ndarray]) -> None:
-    import xarray as xr
-
+def _write_netcdf(path: Path, sweep: Sweep, table: dict[str, np.ndarray], settings: dict) -> None:
     a_values, r0_values = sweep.grid
     shape = (a_values.size, r0_values.size)
-    units = {
-        "path": "m",
-        "radius": "m",
-        "time": "s",
-        "delta_v": "m/s",
-        "revolutions": "1",
-        "flight_path_angle": "rad",
-        "eps": "1",
-    }
-    data = {}
-    for k, v in table.items():
-        if k in ("a", "r0", "mu"):
-            continue
-        base = k.removeprefix("battin_").removeprefix("relative_error_")
-        attrs = {"units": "1" if k.startswith("relative_error_") else units.get(base, "1")}
-        data[k] = (("a", "r0"), np.asarray(v).reshape(shape), attrs)
-    ds = xr.Dataset(
-        data,
-        coords={
-            "a": ("a", a_values, {"units": "m/s^2"}),
-            "r0": ("r0", r0_values, {"units": "m"}),
-        },
-        attrs={
-            "mu": sweep.mu,
-            "mu_units": "m^3/s^2",
-            "rtol": sweep.rtol,
-            "atol": sweep.atol,
-            "relative_error": "(numeric - battin) / numeric",
-            "status": "; ".join(f"{s.value}={s.name}" for s in Status),
-            **sweep.meta,
-        },
-    )
+    variables = {k: v.reshape(shape) for k, v in table.items() if k not in ("a", "r0", "mu")}
+    coords = {"a": a_values, "r0": r0_values, "mu": sweep.mu}
+    ds = dataset(variables, ("a", "r0"), coords, settings)
+    ds.attrs.update({k: v for k, v in sweep.meta.items()})
     ds.to_netcdf(path, engine="h5netcdf")

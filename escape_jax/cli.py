@@ -12,15 +12,14 @@ import numpy as np
 from ._units import ACCELERATION_UNITS, LENGTH_UNITS, MU_UNITS, parse_quantity
 
 
-_LABELS = {
-    "path": "path S",
-    "radius": "radius r",
-    "time": "time t",
-    "delta_v": "delta-v",
-    "revolutions": "revolutions N",
-    "flight_path_angle": "flight-path angle",
-}
 _DAY = 86400.0
+
+
+def _label(name: str) -> str:
+    """A table's row label: the field's short label, e.g. `radius at escape`."""
+    from ._fields import field
+
+    return field(name).label
 
 
 def _number(x) -> float | None:
@@ -58,18 +57,26 @@ def _mu_from_args(args) -> tuple[float, str]:
     return body_mu(name), name.strip().capitalize()
 
 
+def _solve_settings(args) -> dict:
+    return {
+        "formulation": args.formulation,
+        "rtol": args.rtol,
+        "atol": args.atol,
+        "max_steps": args.max_steps,
+    }
+
+
 def _cmd_solve(args) -> int:
-    from ._battin import battin, EPS_BATTIN_MAX
-    from ._fit import corrected
+    from ._battin import EPS_BATTIN_MAX
+    from ._compare import compare
+    from ._fields import document, FIELDS, QUANTITIES
     from ._model import ArcLength, Cartesian
-    from ._result import FIELDS, QUANTITIES, relative_error
-    from ._solve import solve
 
     a = parse_quantity(args.a, ACCELERATION_UNITS, "a")
     r0 = parse_quantity(args.r0, LENGTH_UNITS, "r0")
     mu, body = _mu_from_args(args)
     formulation = Cartesian() if args.formulation == "cartesian" else ArcLength()
-    num = solve(
+    c = compare(
         a,
         r0,
         mu,
@@ -78,10 +85,8 @@ def _cmd_solve(args) -> int:
         atol=args.atol,
         max_steps=args.max_steps,
     )
-    bat = battin(a, r0, mu)
-    rel = relative_error(num, bat)
-    cor = corrected(a, r0, mu)
-    rel_cor = relative_error(num, cor)
+    num, bat, cor = c.numeric, c.battin, c.corrected
+    rel, rel_cor = c.relative_error, c.corrected_relative_error
     eps = float(num.eps)
     battin_valid = eps < EPS_BATTIN_MAX
     if args.json:
@@ -96,8 +101,8 @@ def _cmd_solve(args) -> int:
             "battin_valid": battin_valid,
             "num_steps": int(num.num_steps),
         }
-        json.dump(out, sys.stdout)
-        sys.stdout.write("\n")
+        names = ("a", "r0", "mu", "eps", *FIELDS, "num_steps")
+        _print_json(document(out, names=names, settings=_solve_settings(args)))
         return 0
     v0 = math.sqrt(mu / r0)
     print(
@@ -110,14 +115,14 @@ def _cmd_solve(args) -> int:
     )
     print()
     print(
-        f"{'quantity':<19}{'numeric':>30}{'Battin':>30}{'rel. error':>12}"
+        f"{'quantity':<22}{'numeric':>30}{'Battin':>30}{'rel. error':>12}"
         f"{'corrected':>30}{'rel. error':>12}"
     )
     for k in FIELDS:
         err = rel[k] if k in rel else float("nan")
         err_c = rel_cor[k] if k in rel_cor else float("nan")
         print(
-            f"{_LABELS[k]:<19}{_fmt(k, getattr(num, k)):>30}{_fmt(k, getattr(bat, k)):>30}"
+            f"{_label(k):<22}{_fmt(k, getattr(num, k)):>30}{_fmt(k, getattr(bat, k)):>30}"
             f"{_pct(err):>12}{_fmt(k, getattr(cor, k)):>30}{_pct(err_c):>12}"
         )
     print()
@@ -131,6 +136,11 @@ def _cmd_solve(args) -> int:
             f"{EPS_BATTIN_MAX:.4f} (they would give zero or negative values)."
         )
     return 0
+
+
+def _print_json(payload: dict) -> None:
+    json.dump(payload, sys.stdout)
+    sys.stdout.write("\n")
 
 
 def _add_body_options(p: argparse.ArgumentParser) -> None:
@@ -149,6 +159,9 @@ def _grid(spec, units, what):
     if count < 1:
         raise ValueError(f"{what}: the number of grid points must be a positive integer, got {n!r}")
     return lo, hi, count
+
+
+_BARE_NUMBER = re.compile(r"^[-+]?(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?$")
 
 
 def _read_pairs(path: str):
@@ -173,7 +186,7 @@ def _read_pairs(path: str):
                 if not row or (len(row) == 1 and not row[0].strip()):
                     continue
                 if header is None:
-                    header = _pairs_header(row, where)
+                    header, header_units = _pairs_header(row, where)
                     continue
                 if len(row) != len(header):
                     hint = (
@@ -190,9 +203,12 @@ def _read_pairs(path: str):
                     ("a", a, ACCELERATION_UNITS),
                     ("r0", r0, LENGTH_UNITS),
                 ):
-                    if not cells[name].strip():
+                    text = cells[name].strip()
+                    if not text:
                         raise ValueError(f"{where}: the {name} cell is empty")
-                    values.append(parse_quantity(cells[name], units, name, where))
+                    if name in header_units and _BARE_NUMBER.match(text):
+                        text += header_units[name]
+                    values.append(parse_quantity(text, units, name, where))
     except UnicodeDecodeError as exc:
         raise ValueError(f"{source}: not UTF-8 text ({exc.reason}); save it as UTF-8") from None
     except csv.Error as exc:
@@ -204,8 +220,13 @@ def _read_pairs(path: str):
     return np.array(a), np.array(r0)
 
 
-def _pairs_header(row: list[str], where: str) -> list[str]:
-    names = [name.strip() for name in row]
+def _pairs_header(row: list[str], where: str) -> tuple[list[str], dict[str, str]]:
+    """The column names, and the unit given in brackets for a column (`r0 [km]`, as
+    escape_jax writes its CSV headers): the unit of that column's bare numbers."""
+    from ._fields import header_name
+
+    parsed = [header_name(name) for name in row]
+    names = [name for name, _ in parsed]
     for k, name in enumerate(names, start=1):
         if not name:
             raise ValueError(f"{where}: column {k} of the header has no name")
@@ -215,7 +236,7 @@ def _pairs_header(row: list[str], where: str) -> list[str]:
         raise ValueError(
             f"{where}: needs a header with columns 'a' and 'r0', got " + ", ".join(map(repr, names))
         )
-    return names
+    return names, {name: unit for name, unit in parsed if unit}
 
 
 def _failures(status: np.ndarray) -> dict[str, int]:
@@ -230,6 +251,7 @@ def _failures(status: np.ndarray) -> dict[str, int]:
 def _cmd_sweep(args) -> int:
     import time
 
+    from ._fields import document
     from ._result import Status
     from ._sweep import run_sweep, Sweep
 
@@ -297,8 +319,9 @@ def _cmd_sweep(args) -> int:
         "seconds": time.perf_counter() - t0,
     }
     if args.json:
-        json.dump(summary, sys.stdout)
-        sys.stdout.write("\n")
+        settings = {"rtol": args.rtol, "atol": args.atol, "max_steps": args.max_steps}
+        settings.update({"mu": mu, "body": body, "chunk_size": args.chunk_size})
+        _print_json(document(summary, settings=settings))
     else:
         print(
             f"{summary['ok']:,} of {summary['pairs']:,} pairs solved in "
@@ -318,6 +341,7 @@ def _cmd_sweep(args) -> int:
 def _cmd_boundary(args) -> int:
     from ._battin import EPS_BATTIN_MAX
     from ._boundary import applicability
+    from ._fields import document
 
     eps_range = (args.eps_min, args.eps_max if args.eps_max is not None else EPS_BATTIN_MAX)
     mu, body = _mu_from_args(args)  # read before the search, so bad input fails at once
@@ -349,8 +373,8 @@ def _cmd_boundary(args) -> int:
         if r0 is not None:
             out["r0"], out["mu"] = r0, mu
             out["acceleration_intervals"] = [list(iv) for iv in result.acceleration(r0, mu)]
-        json.dump(out, sys.stdout)
-        sys.stdout.write("\n")
+        settings = {"rtol": args.rtol, "max_steps": args.max_steps}
+        _print_json(document(out, names=("eps", "r0", "mu"), settings=settings))
         return 0
     what = "every quantity" if args.quantity == "all" else args.quantity
     print(
@@ -398,8 +422,7 @@ def _cmd_study(args) -> int:
         boundary_eps_min=args.eps_min,
     )
     if args.json:
-        json.dump(summary, sys.stdout)
-        sys.stdout.write("\n")
+        _print_json(summary)
         return 0
     seed = summary["seed_case"]
     print()
@@ -407,10 +430,10 @@ def _cmd_study(args) -> int:
         f"The seed's case: a = {seed['a']} m/s^2 from r0 = {seed['r0'] / 1e3:,.0f} km (Earth),"
         f" eps = {seed['eps']:.4e}"
     )
-    print(f"{'':<14}{'numeric':>28}{'Battin':>28}{'rel. error':>12}{'corrected':>28}")
+    print(f"{'':<22}{'numeric':>28}{'Battin':>28}{'rel. error':>12}{'corrected':>28}")
     for k in ("path", "radius", "time", "delta_v", "revolutions"):
         print(
-            f"{_LABELS[k]:<14}{_fmt(k, seed['numeric'][k]):>28}{_fmt(k, seed['battin'][k]):>28}"
+            f"{_label(k):<22}{_fmt(k, seed['numeric'][k]):>28}{_fmt(k, seed['battin'][k]):>28}"
             f"{_pct(seed['relative_error'][k]):>12}{_fmt(k, seed['corrected'][k]):>28}"
         )
     print()
@@ -432,6 +455,7 @@ def _cmd_study(args) -> int:
 def _cmd_fit(args) -> int:
     import optax
 
+    from ._fields import document
     from ._fit import fit_corrections
 
     optimizer = {"lbfgs": optax.lbfgs(), "adam": optax.adam(args.learning_rate)}[args.optimizer]
@@ -446,35 +470,36 @@ def _cmd_fit(args) -> int:
         seed=args.seed,
         max_steps=args.max_steps,
     )
-    payload = {
-        "coefficients": res.corrections.to_json(),
-        "holdout_error": res.holdout_error,
-        "train_error": res.train_error,
-        "asymptotics": {k: {"value": v, "error": e} for k, (v, e) in res.asymptotics.items()},
-        "settings": {
-            k: getattr(args, k)
-            for k in (
-                "eps_min",
-                "eps_max",
-                "degree",
-                "ripple_degree",
-                "samples",
-                "holdout",
-                "optimizer",
-                "steps",
-                "seed",
-            )
-        },
-        "final_loss": float(res.history[-1]) if res.history.size else None,
-    }
+    payload = document(
+        {
+            "coefficients": res.corrections.to_json(),
+            "holdout_error": res.holdout_error,
+            "train_error": res.train_error,
+            "asymptotics": {k: {"value": v, "error": e} for k, (v, e) in res.asymptotics.items()},
+            "settings": {
+                k: getattr(args, k)
+                for k in (
+                    "eps_min",
+                    "eps_max",
+                    "degree",
+                    "ripple_degree",
+                    "samples",
+                    "holdout",
+                    "optimizer",
+                    "steps",
+                    "seed",
+                )
+            },
+            "final_loss": float(res.history[-1]) if res.history.size else None,
+        }
+    )
     targets = [args.out] if args.out else []
     if args.write_default:
         targets.append(str(Path(__file__).parent / "corrections.json"))
     for path in targets:
         Path(path).write_text(json.dumps(payload, indent=1) + "\n")
     if args.json:
-        json.dump(payload, sys.stdout)
-        sys.stdout.write("\n")
+        _print_json(payload)
         return 0
     print(
         f"Fitted on {args.samples} log-uniform eps in [{args.eps_min:g}, {args.eps_max:g}] "
@@ -494,10 +519,14 @@ def _cmd_fit(args) -> int:
 
 def _cmd_bodies(args) -> int:
     from ._bodies import BODIES, RADII
+    from ._fields import document
 
     if args.json:
-        json.dump(BODIES, sys.stdout)
-        sys.stdout.write("\n")
+        bodies = {name: {"mu": mu, "radius": RADII[name]} for name, mu in BODIES.items()}
+        _print_json(
+            document({"bodies": bodies}, names=("mu",))
+            | {"units": {"mu": "m^3/s^2", "radius": "m"}}
+        )
     else:
         print(f"{'body':<10}{'mu, m^3/s^2':>22}{'mean radius, km':>18}")
         for name, mu in BODIES.items():

@@ -7,16 +7,20 @@ into the given Axes if any, and returns the matplotlib Figure.
 import matplotlib.pyplot as plt
 import numpy as np
 
+from ._fields import field
 from ._result import EscapeResult, QUANTITIES, relative_error
 
 
-LABELS = {
-    "path": ("path to escape $S$", "km", 1e-3),
-    "radius": ("radius at escape $r$", "km", 1e-3),
-    "time": ("time to escape $t$", "days", 1 / 86400),
-    "delta_v": (r"characteristic velocity $\Delta v$", "km/s", 1e-3),
-    "revolutions": ("revolutions $N$", "", 1.0),
+# Units the figures show each quantity in, and the factor from SI (labels: `_fields`).
+DISPLAY = {
+    "path": ("km", 1e-3),
+    "radius": ("km", 1e-3),
+    "time": ("days", 1 / 86400),
+    "delta_v": ("km/s", 1e-3),
+    "revolutions": ("", 1.0),
 }
+A_LABEL = field("a").axis_label("m/s$^2$")
+R0_LABEL = field("r0").axis_label("km")
 COLORS = {"path": "C0", "radius": "C1", "time": "C2", "delta_v": "C3", "revolutions": "C4"}
 
 
@@ -48,8 +52,8 @@ def plot_revolutions(a, numeric: EscapeResult, battin: EscapeResult, *, ax=None)
     fig, ax = _figure(ax, figsize=(7, 4.5))
     ax.loglog(a, numeric.revolutions, "-", color="C4", label="numeric")
     ax.loglog(a, battin.revolutions, "--", color="k", lw=1, label="Battin")
-    ax.set_xlabel("thrust acceleration $a$, m/s$^2$")
-    ax.set_ylabel("revolutions to escape $N$")
+    ax.set_xlabel(A_LABEL)
+    ax.set_ylabel(field("revolutions").axis_label())
     ax.grid(alpha=0.3, which="both")
     ax.legend()
     ax.set_title("Revolutions to escape, N(a)")
@@ -64,20 +68,21 @@ def plot_quantity(quantity: str, a, numeric: EscapeResult, battin: EscapeResult,
         )
     top, bottom = axes
     fig = top.figure
-    name, unit, scale = LABELS[quantity]
+    unit, scale = DISPLAY[quantity]
+    name = field(quantity).label
     num = np.asarray(getattr(numeric, quantity)) * scale
     bat = np.asarray(getattr(battin, quantity)) * scale
     color = COLORS[quantity]
     top.loglog(a, num, "-", color=color, label="numeric")
     top.loglog(a, bat, "--", color="k", lw=1, label="Battin")
-    top.set_ylabel(f"{name}, {unit}" if unit else name)
+    top.set_ylabel(field(quantity).axis_label(unit))
     top.grid(alpha=0.3, which="both")
     top.legend()
     rel = np.asarray(relative_error(numeric, battin)[quantity]) * 100
     bottom.semilogx(a, rel, color=color)
     bottom.axhline(0, color="k", lw=0.5)
     bottom.set_ylabel("relative error, %")
-    bottom.set_xlabel("thrust acceleration $a$, m/s$^2$")
+    bottom.set_xlabel(A_LABEL)
     bottom.grid(alpha=0.3, which="both")
     top.set_title(f"{name[0].upper()}{name[1:]}: numeric and Battin")
     return fig
@@ -109,7 +114,7 @@ def plot_relative_errors(eps, numeric: EscapeResult, approximations: dict, *, ax
         va="top",
         transform=ax.get_xaxis_transform(),
     )
-    ax.set_xlabel(r"$\varepsilon = a r_0^2/\mu$")
+    ax.set_xlabel(field("eps").axis_label())
     ax.set_ylabel("|relative error|")
     ax.grid(alpha=0.3, which="both")
     ax.legend(fontsize=8, ncol=2, loc="lower right")
@@ -136,8 +141,8 @@ def plot_sweep_heatmap(
     )
     ax.set_xscale("log")
     ax.set_yscale("log")
-    ax.set_xlabel("initial orbit radius $r_0$, km")
-    ax.set_ylabel("thrust acceleration $a$, m/s$^2$")
+    ax.set_xlabel(R0_LABEL)
+    ax.set_ylabel(A_LABEL)
     fig.colorbar(mesh, ax=ax, label=label)
     ax.set_title(title or label)
     return fig
@@ -173,8 +178,8 @@ def plot_boundary(
                 ax.plot(r0 / 1e3, lo * k, color=color, lw=0.8, ls="--")
     ax.set_xscale("log")
     ax.set_yscale("log")
-    ax.set_xlabel("initial orbit radius $r_0$, km")
-    ax.set_ylabel("thrust acceleration $a$, m/s$^2$")
+    ax.set_xlabel(R0_LABEL)
+    ax.set_ylabel(A_LABEL)
     ax.grid(alpha=0.3, which="both")
     ax.legend(fontsize=8)
     ax.set_title(f"Where Battin's forms hold ({body}): shaded = within tolerance")

@@ -50,7 +50,7 @@ def test_outside_battin_validity(capsys):
 def test_table(capsys):
     assert main(["solve", "--a", "0.005", "--r0", "7000km"]) == 0
     text = capsys.readouterr().out
-    for word in ("numeric", "Battin", "rel. error", "revolutions N", "km", "m/s", " d)"):
+    for word in ("numeric", "Battin", "rel. error", "revolutions to escape", "km", "m/s", " d)"):
         assert word in text
 
 

@@ -24,6 +24,7 @@ import pytest
 from hypothesis import event, given, HealthCheck, settings, strategies as st
 
 import escape_jax as ej
+from escape_jax._fields import header_name
 from escape_jax.cli import main
 
 
@@ -270,7 +271,7 @@ def test_cli_sweep_pairs_files(case):
         failed = sum(not isinstance(e, ej.EscapeResult) for e in expected)
         assert code == (3 if failed else 0), err
         with open(out, newline="") as f:
-            rows = list(csv.DictReader(f))
+            rows = [{header_name(k)[0]: v for k, v in r.items()} for r in csv.DictReader(f)]
         assert len(rows) == len(pairs)
         for row, (a, r0), e in zip(rows, pairs, expected):
             assert float(row["a"]) == a and float(row["r0"]) == r0

@@ -13,6 +13,7 @@ import pytest
 import xarray as xr
 
 import escape_jax as ej
+from escape_jax._fields import header_name
 from escape_jax._sweep import run_sweep, Sweep, SweepExistsError, SweepWarning
 from escape_jax.cli import main
 
@@ -26,8 +27,10 @@ def small_grid(**kwargs):
 
 
 def read_csv(path):
+    """The rows of an escape_jax CSV, keyed by name (headers carry units: `radius [m]`)."""
     with open(path, newline="") as f:
-        return list(csv.DictReader(f))
+        rows = list(csv.DictReader(f))
+    return [{header_name(k)[0]: v for k, v in row.items()} for row in rows]
 
 
 def test_grid_sweep_writes_csv_and_netcdf(tmp_path):

@@ -1,0 +1,99 @@
+"""One comparison: the numeric solution against the closed forms, with named columns.
+
+The command line, the study, sweeps and the boundary search all compare the same way:
+solve, evaluate Battin's and the corrected closed forms at the same inputs, and take
+the seed's relative error `(numeric - approximation) / numeric` per quantity.
+"""
+
+import equinox as eqx
+import jax.numpy as jnp
+import numpy as np
+from jaxtyping import Array, ArrayLike
+
+from ._battin import battin
+from ._bodies import MU_EARTH
+from ._fields import FIELDS, QUANTITIES
+from ._fit import corrected
+from ._inputs import as_si
+from ._result import EscapeResult, relative_error
+from ._solve import solve
+
+
+class Comparison(eqx.Module):
+    """A numeric solution beside the closed forms at the same inputs.
+
+    **Fields:** `a`, `r0`, `mu` (SI, broadcast), `numeric`, `battin`, `corrected`
+    (`EscapeResult`s; `corrected` is None when not asked for), `relative_error` and
+    `corrected_relative_error` (dicts quantity -> array, `(numeric - approx.) / numeric`).
+    """
+
+    a: Array
+    r0: Array
+    mu: Array
+    numeric: EscapeResult
+    battin: EscapeResult
+    corrected: EscapeResult | None
+    relative_error: dict[str, Array]
+    corrected_relative_error: dict[str, Array] | None
+
+    def columns(self) -> dict[str, np.ndarray]:
+        """Every value as a flat NumPy column, named as in the field table.
+
+        `a, r0, mu, eps, status`, the physical fields, `num_steps`, then per quantity
+        `battin_<q>`, `relative_error_<q>` and, with the corrected forms,
+        `corrected_<q>` and `corrected_relative_error_<q>`.
+        """
+        flat = {"a": self.a, "r0": self.r0, "mu": self.mu, "eps": self.numeric.eps}
+        flat["status"] = self.numeric.status
+        flat.update({k: getattr(self.numeric, k) for k in FIELDS})
+        flat["num_steps"] = self.numeric.num_steps
+        flat.update({f"battin_{q}": getattr(self.battin, q) for q in QUANTITIES})
+        flat.update({f"relative_error_{q}": self.relative_error[q] for q in QUANTITIES})
+        if self.corrected is not None:
+            flat.update({f"corrected_{q}": getattr(self.corrected, q) for q in QUANTITIES})
+            flat.update(
+                {
+                    f"corrected_relative_error_{q}": self.corrected_relative_error[q]
+                    for q in QUANTITIES
+                }
+            )
+        shape = jnp.shape(self.numeric.eps)
+        return {k: np.broadcast_to(np.asarray(v), shape).reshape(-1) for k, v in flat.items()}
+
+
+def compare(
+    a: ArrayLike,
+    r0: ArrayLike,
+    mu: ArrayLike = MU_EARTH,
+    *,
+    numeric: EscapeResult | None = None,
+    with_corrected: bool = True,
+    **solve_kwargs,
+) -> Comparison:
+    """Solve (unless `numeric` is given) and compare with the closed forms.
+
+    **Arguments:**
+
+    - `a`, `r0`, `mu`: as for `escape_jax.solve` (quantities with units are converted).
+    - `numeric`: an `EscapeResult` already solved at these inputs (a sweep's chunks).
+    - `with_corrected`: also evaluate the corrected closed forms (`escape_jax.corrected`).
+    - `solve_kwargs`: passed to `escape_jax.solve`.
+
+    Differentiable like `solve`: `jax.grad` of a relative error works.
+    """
+    a, r0, mu = as_si("a", a), as_si("r0", r0), as_si("mu", mu)
+    num = solve(a, r0, mu, **solve_kwargs) if numeric is None else numeric
+    bat = battin(a, r0, mu)
+    cor = corrected(a, r0, mu) if with_corrected else None
+    shape = jnp.shape(num.eps)
+    a, r0, mu = (jnp.broadcast_to(jnp.asarray(x, jnp.float64), shape) for x in (a, r0, mu))
+    return Comparison(
+        a=a,
+        r0=r0,
+        mu=mu,
+        numeric=num,
+        battin=bat,
+        corrected=cor,
+        relative_error=relative_error(num, bat),
+        corrected_relative_error=None if cor is None else relative_error(num, cor),
+    )
