@@ -25,6 +25,7 @@ from ._boundary import (  # noqa: E402
     applicability_table as applicability_table,
     Crossing as Crossing,
 )
+from ._compare import compare as compare, Comparison as Comparison  # noqa: E402
 from ._fit import (  # noqa: E402
     corrected as corrected,
     Corrections as Corrections,

@@ -60,6 +60,22 @@ class Comparison(eqx.Module):
         shape = jnp.shape(self.numeric.eps)
         return {k: np.broadcast_to(np.asarray(v), shape).reshape(-1) for k, v in flat.items()}
 
+    def to_xarray(self, dims: tuple[str, ...] | None = None, coords: dict | None = None):
+        """Every column as an `xarray.Dataset` over `dims`, CF-labelled (units, names).
+
+        As `EscapeResult.to_xarray`; the inputs `a`, `r0`, `mu` become variables unless
+        `coords` gives them.
+        """
+        from ._io import dataset
+
+        shape = jnp.shape(self.numeric.eps)
+        dims = tuple(f"dim_{i}" for i in range(len(shape))) if dims is None else tuple(dims)
+        if len(dims) != len(shape):
+            raise ValueError(f"dims must name each of the {len(shape)} axes, got dims={dims!r}")
+        coords = coords or {}
+        variables = {k: v.reshape(shape) for k, v in self.columns().items() if k not in coords}
+        return dataset(variables, dims, coords)
+
 
 def compare(
     a: ArrayLike,
