@@ -5,7 +5,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: run test fit bench clean
+.PHONY: run test docs fit bench clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -20,6 +20,10 @@ test: $(STAMP)
 	$(BIN)/ruff check escape_jax tests benchmarks notebooks
 	$(BIN)/ruff format --check escape_jax tests benchmarks notebooks
 	$(BIN)/python -m pytest -q
+
+# The documentation site, into site/ (mkdocs.yml; every warning is an error).
+docs: $(STAMP)
+	$(BIN)/mkdocs build --strict --site-dir site
 
 # Refit the shipped correction coefficients (escape_jax/corrections.json).
 fit: $(STAMP)

@@ -1,0 +1,116 @@
+"""The documentation site builds with `mkdocs build --strict`, as `make docs` does.
+
+Strict mode turns every warning into an error: a link to a missing page or anchor, a
+page left out of the navigation, an API object mkdocstrings cannot find. The tests build
+the real site into a temporary folder and check its pages, that every public name of
+`escape_jax/__init__.py` has its entry in the API reference, and that the notebooks are
+rendered with their outputs; then they break copies of the docs and check that the same
+strict build fails, naming what broke.
+"""
+
+import ast
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+
+ROOT = Path(__file__).resolve().parent.parent
+PAGES = ("index", "physics", "method", "study", "cli", "formats", "performance", "api")
+NOTEBOOKS = sorted(p.stem for p in (ROOT / "notebooks").glob("*.ipynb"))
+
+
+def build(config: Path, site: Path) -> subprocess.CompletedProcess:
+    """`mkdocs build --strict` of `config` into `site`, in a subprocess."""
+    env = {**os.environ, "NO_MKDOCS_2_WARNING": "1"}
+    return subprocess.run(
+        [sys.executable, "-m", "mkdocs", "build", "--strict"]
+        + ["--config-file", str(config), "--site-dir", str(site)],
+        cwd=config.parent,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+
+
+def public_names() -> list[str]:
+    """The names `escape_jax/__init__.py` re-exports (`from .x import y as y`)."""
+    tree = ast.parse((ROOT / "escape_jax" / "__init__.py").read_text())
+    return [
+        alias.asname or alias.name
+        for node in tree.body
+        if isinstance(node, ast.ImportFrom) and node.level == 1
+        for alias in node.names
+    ]
+
+
+@pytest.fixture(scope="module")
+def site(tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("docs") / "site"
+    result = build(ROOT / "mkdocs.yml", out)
+    assert result.returncode == 0, f"mkdocs build --strict failed:\n{result.stderr}"
+    return out
+
+
+def test_every_page_is_built(site):
+    for page in PAGES:
+        html = site / ("index.html" if page == "index" else f"{page}/index.html")
+        assert html.is_file(), page
+    assert len(NOTEBOOKS) == 4
+    for name in NOTEBOOKS:
+        html = (site / "notebooks" / name / "index.html").read_text()
+        # Rendered from the committed outputs (not executed): printed text and figures.
+        assert "data:image/png;base64" in html, name
+    seed = (site / "notebooks" / "01_seed_study" / "index.html").read_text()
+    assert "eps = a r0^2 / mu = 6.1465e-04" in seed
+
+
+def test_every_public_name_is_in_the_api_reference(site):
+    html = (site / "api" / "index.html").read_text()
+    names = public_names()
+    assert "solve" in names and "run_sweep" in names
+    missing = [n for n in [*names, "plots"] if f'id="escape_jax.{n}"' not in html]
+    assert not missing, f"public names without an entry in docs/api.md: {missing}"
+    # The docstrings' Markdown lists are rendered as lists, not as raw text.
+    assert "<strong>Arguments:</strong>" in html
+
+
+def test_figures_are_referenced_and_copied(site):
+    study = (site / "study" / "index.html").read_text()
+    for png in sorted((ROOT / "docs" / "figures").glob("*.png")):
+        assert (site / "figures" / png.name).is_file(), png.name
+        assert f"figures/{png.name}" in study, png.name
+
+
+BREAKAGES = {
+    "link to a missing page": (
+        "study.md",
+        "\nSee [nowhere](no-such-page.md).\n",
+        "no-such-page.md",
+    ),
+    "link to a missing anchor": (
+        "cli.md",
+        "\nSee [the ripple](physics.md#no-such-section).\n",
+        "no-such-section",
+    ),
+    "missing API object": ("api.md", "\n::: escape_jax.no_such_function\n", "no_such_function"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(BREAKAGES))
+def test_a_broken_doc_fails_the_build(tmp_path, case):
+    # A copy of what the build reads: the configuration, the pages (notebooks included,
+    # through the link), and the package source that mkdocstrings reads.
+    shutil.copy(ROOT / "mkdocs.yml", tmp_path / "mkdocs.yml")
+    shutil.copytree(ROOT / "docs", tmp_path / "docs", symlinks=False)
+    shutil.copytree(ROOT / "escape_jax", tmp_path / "escape_jax")
+    page, text, named = BREAKAGES[case]
+    with open(tmp_path / "docs" / page, "a") as f:
+        f.write(text)
+    result = build(tmp_path / "mkdocs.yml", tmp_path / "site")
+    assert result.returncode != 0, f"{case}: the strict build passed"
+    assert named in result.stderr, result.stderr
