@@ -1,4 +1,5 @@
-"""The standard sweep, every competitor side by side in one run (DESIGN.md section 5).
+"""The standard sweep, every competitor side by side in one run
+(docs/performance.md, The standard sweep).
 
 100 values of `a` log-spaced over [1e-4, 1e-1] m/s^2 times 100 values of `r0` log-spaced
 over [6.6e6, 4.2e7] m, Earth: 10,000 pairs, eps from 1.1e-5 to 0.44. Competitors, each in

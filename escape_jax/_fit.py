@@ -2,7 +2,7 @@
 
 With `x = eps^(1/4)` the exact solution behaves like Battin's forms with other constants
 (`1 - delta_v/v0 ~ c1 x`, `radius sqrt(eps)/r0 -> c2`, `revolutions - 1/(8 pi eps) -> c3`)
-plus a ripple whose phase follows the revolution count (DESIGN.md section 2). The model
+plus a ripple whose phase follows the revolution count (docs/physics.md, The ripple). The model
 family keeps both:
 
 $$N = \\frac{1}{8\\pi\\varepsilon} + S(x) + \\cos\\theta\\, S_c(x) + \\sin\\theta\\, S_s(x),

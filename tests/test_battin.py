@@ -49,7 +49,7 @@ def test_battin_outside_validity_is_flagged_not_negative():
 
 
 def test_radius_error_stays_large_for_small_eps():
-    # Planning measured Battin's radius about 46% low for small eps (DESIGN.md section 2).
+    # Battin's radius is about 46% low for small eps (docs/physics.md, Battin's closed forms).
     eps = np.array([1e-5, 1e-3])
     err = ej.relative_error(ej.solve(eps, 1.0, 1.0), ej.battin(eps, 1.0, 1.0))["radius"]
     assert np.all((0.45 < err) & (err < 0.47))

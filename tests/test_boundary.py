@@ -24,7 +24,8 @@ def test_path_boundary_is_analytic():
 
 
 def test_radius_is_never_within_ten_percent():
-    # Battin's radius is more than 30% off everywhere (DESIGN.md section 2): an empty set.
+    # Battin's radius is more than 30% off everywhere (docs/physics.md, Battin's closed
+    # forms): an empty set.
     res = ej.applicability("radius", 0.1, (1e-5, ej.EPS_BATTIN_MAX), points_per_decade=3)
     assert res.intervals == [] and res.crossings == []
     res = ej.applicability("radius", 0.9, (1e-5, 1e-2), points_per_decade=3)

@@ -1,7 +1,7 @@
 """Derivatives through the solver against Richardson-extrapolated central differences.
 
 The outputs carry a ripple with period about one revolution, `d eps ~ 8 pi eps^2`
-(DESIGN.md section 2): the difference steps are a small fraction of it, and the solves
+(docs/physics.md, The ripple): the difference steps are a small fraction of it, and the solves
 are tight (rtol = atol = 1e-14) so that rounding in the differences stays far below the
 tolerance checked.
 """
