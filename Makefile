@@ -23,7 +23,7 @@ test: $(STAMP)
 
 # The documentation site, into site/ (mkdocs.yml; every warning is an error).
 docs: $(STAMP)
-	$(BIN)/mkdocs build --strict --site-dir site
+	NO_MKDOCS_2_WARNING=1 $(BIN)/mkdocs build --strict --site-dir site
 
 # Refit the shipped correction coefficients (escape_jax/corrections.json).
 fit: $(STAMP)
