@@ -1,59 +1,80 @@
 """escape_jax: when does a spacecraft under small tangential thrust reach escape speed?
 
-Importing escape_jax enables 64-bit floats in JAX (`jax_enable_x64`): every result is
-float64, and `solve` refuses to run if they are switched off again.
+64-bit floats: escape_jax switches JAX to 64-bit floats (`jax_enable_x64`) for the whole
+process, and every result is float64. `import escape_jax` does it at once if JAX is
+loaded already; otherwise it sets the environment variable JAX_ENABLE_X64=1 (unless you
+set JAX_ENABLE_X64 yourself), which JAX reads when it is first imported, and the first
+part of escape_jax that uses JAX switches it on too. There is no opting out: escape_jax
+results cannot be computed in float32. Set JAX_ENABLE_X64=0 (or switch x64 off with
+`jax.config.update`) and `solve` refuses to run, with a RuntimeError.
+
+The package loads lazily: `import escape_jax` imports neither JAX nor NumPy; each public
+name loads its module on first use (`escape_jax.solve`, `from escape_jax import solve`).
 """
 
+import importlib
 import importlib.metadata
+import os
+import sys
 
-import jax
+
+if "jax" in sys.modules:
+    from . import _x64  # noqa: F401 (switches JAX to 64-bit floats now)
+else:
+    os.environ.setdefault("JAX_ENABLE_X64", "1")  # read by JAX when it is imported
+
+# Each public name and the private module that defines it.
+_MODULES = {
+    "battin": "_battin",
+    "EPS_BATTIN_MAX": "_battin",
+    "BODIES": "_bodies",
+    "body_mu": "_bodies",
+    "body_radius": "_bodies",
+    "MU_EARTH": "_bodies",
+    "RADII": "_bodies",
+    "Applicability": "_boundary",
+    "applicability": "_boundary",
+    "applicability_table": "_boundary",
+    "Crossing": "_boundary",
+    "DEFAULT_MAX_STEPS": "_defaults",
+    "corrected": "_fit",
+    "Corrections": "_fit",
+    "default_corrections": "_fit",
+    "fit_corrections": "_fit",
+    "FitResult": "_fit",
+    "as_si": "_inputs",
+    "SI_UNITS": "_inputs",
+    "AbstractFormulation": "_model",
+    "ArcLength": "_model",
+    "Cartesian": "_model",
+    "EscapeResult": "_result",
+    "FIELDS": "_result",
+    "QUANTITIES": "_result",
+    "relative_error": "_result",
+    "Status": "_result",
+    "EscapeSolveError": "_solve",
+    "estimated_revolutions": "_solve",
+    "estimated_steps": "_solve",
+    "solve": "_solve",
+    "run_sweep": "_sweep",
+    "Sweep": "_sweep",
+    "trajectory": "_trajectory",
+}
+
+__all__ = [*_MODULES, "__version__"]
 
 
-jax.config.update("jax_enable_x64", True)
+def __getattr__(name: str):
+    module = _MODULES.get(name)
+    if module is None:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    value = getattr(importlib.import_module(f".{module}", __name__), name)
+    globals()[name] = value  # found directly from now on
+    return value
 
-from ._battin import battin as battin, EPS_BATTIN_MAX as EPS_BATTIN_MAX  # noqa: E402
-from ._bodies import (  # noqa: E402
-    BODIES as BODIES,
-    body_mu as body_mu,
-    body_radius as body_radius,
-    MU_EARTH as MU_EARTH,
-    RADII as RADII,
-)
-from ._boundary import (  # noqa: E402
-    Applicability as Applicability,
-    applicability as applicability,
-    applicability_table as applicability_table,
-    Crossing as Crossing,
-)
-from ._fit import (  # noqa: E402
-    corrected as corrected,
-    Corrections as Corrections,
-    default_corrections as default_corrections,
-    fit_corrections as fit_corrections,
-    FitResult as FitResult,
-)
-from ._inputs import as_si as as_si, SI_UNITS as SI_UNITS  # noqa: E402
-from ._model import (  # noqa: E402
-    AbstractFormulation as AbstractFormulation,
-    ArcLength as ArcLength,
-    Cartesian as Cartesian,
-)
-from ._result import (  # noqa: E402
-    EscapeResult as EscapeResult,
-    FIELDS as FIELDS,
-    QUANTITIES as QUANTITIES,
-    relative_error as relative_error,
-    Status as Status,
-)
-from ._solve import (  # noqa: E402
-    DEFAULT_MAX_STEPS as DEFAULT_MAX_STEPS,
-    EscapeSolveError as EscapeSolveError,
-    estimated_revolutions as estimated_revolutions,
-    estimated_steps as estimated_steps,
-    solve as solve,
-)
-from ._sweep import run_sweep as run_sweep, Sweep as Sweep  # noqa: E402
-from ._trajectory import trajectory as trajectory  # noqa: E402
+
+def __dir__() -> list[str]:
+    return sorted({*globals(), *__all__})
 
 
 try:

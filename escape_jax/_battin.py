@@ -12,6 +12,7 @@ N = \\frac{1 - \\sqrt{20}\\,\\varepsilon}{8\\pi\\varepsilon}.$$
 import jax.numpy as jnp
 from jaxtyping import Array, ArrayLike, Float
 
+from . import _x64  # noqa: F401 (switches JAX to 64-bit floats; see _x64)
 from ._bodies import MU_EARTH
 from ._inputs import as_inputs, eps_of
 from ._result import closed_form_result, EscapeResult

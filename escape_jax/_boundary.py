@@ -15,7 +15,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from . import _x64  # noqa: F401 (switches JAX to 64-bit floats; see _x64)
 from ._battin import battin, EPS_BATTIN_MAX
+from ._defaults import DEFAULT_EPS_MIN
 from ._inputs import as_si
 from ._result import QUANTITIES, relative_error
 from ._solve import solve
@@ -84,7 +86,7 @@ def relative_errors(eps, **solve_kwargs) -> dict[str, jax.Array]:
 def applicability(
     quantity: str,
     tol: float,
-    eps_range: tuple[float, float] = (1e-7, EPS_BATTIN_MAX),
+    eps_range: tuple[float, float] = (DEFAULT_EPS_MIN, EPS_BATTIN_MAX),
     *,
     points_per_decade: int = 12,
     xtol: float = 1e-10,
@@ -124,7 +126,7 @@ def applicability(
 def applicability_table(
     quantities,
     tols,
-    eps_range: tuple[float, float] = (1e-7, EPS_BATTIN_MAX),
+    eps_range: tuple[float, float] = (DEFAULT_EPS_MIN, EPS_BATTIN_MAX),
     *,
     points_per_decade: int = 12,
     xtol: float = 1e-10,

@@ -21,6 +21,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
+from . import _x64  # noqa: F401 (switches JAX to 64-bit floats; see _x64)
 from ._model import arc_length_vector_field, CODE_FAILED, CODE_MAX_STEPS, CODE_OK, pack
 
 

@@ -20,12 +20,15 @@ is fixed by a first fit of `S`), then an optax optimiser refines all coefficient
 together, the phase included, on the mean squared relative error of batched solves.
 """
 
+import errno
 import functools
 import json
 import math
+import os
 import time
 from dataclasses import dataclass
 from importlib import resources
+from pathlib import Path
 
 import equinox as eqx
 import jax
@@ -34,14 +37,24 @@ import numpy as np
 import optax
 from jaxtyping import Array, ArrayLike, Float
 
+from . import _x64  # noqa: F401 (switches JAX to 64-bit floats; see _x64)
 from ._bodies import MU_EARTH
+from ._defaults import (
+    DEFAULT_FIT_DEGREE,
+    DEFAULT_FIT_HOLDOUT,
+    DEFAULT_FIT_RANGE,
+    DEFAULT_FIT_RIPPLE_DEGREE,
+    DEFAULT_FIT_SAMPLES,
+    DEFAULT_FIT_SEED,
+    DEFAULT_FIT_STEPS,
+)
 from ._inputs import as_inputs, eps_of
 from ._result import closed_form_result, EscapeResult, QUANTITIES
 from ._solve import solve
 
 
 FITTED = ("radius", "delta_v", "revolutions")
-DEFAULT_RANGE = (1e-6, 0.1)
+DEFAULT_RANGE = DEFAULT_FIT_RANGE
 
 
 class Corrections(eqx.Module):
@@ -91,15 +104,74 @@ class Corrections(eqx.Module):
         return cls(coeffs, phase, eps_range=tuple(data["eps_range"]))
 
 
-@functools.cache
-def default_corrections() -> Corrections:
-    """The shipped coefficients (`escape-jax fit --write-default`, i.e. `make fit`).
+CORRECTIONS_ENV = "ESCAPE_JAX_CORRECTIONS"
+"""The environment variable naming a corrections file to use instead of the shipped one."""
 
-    Read once per process: `corrected` calls this on every call, and the coefficients
-    are immutable.
+
+def user_corrections_path() -> Path:
+    """Where `escape-jax fit --write-default` writes the coefficients, and where
+    `default_corrections` looks first: the file named by $ESCAPE_JAX_CORRECTIONS if set,
+    else `corrections.json` in the user data folder (`platformdirs.user_data_dir`)."""
+    named = os.environ.get(CORRECTIONS_ENV, "")
+    if named:
+        return Path(named).expanduser()
+    import platformdirs
+
+    return Path(platformdirs.user_data_dir("escape_jax")) / "corrections.json"
+
+
+def save_user_corrections(payload: dict) -> Path:
+    """Write `payload` (the JSON of `escape-jax fit`, with its "coefficients") to
+    `user_corrections_path()`, making its folder if needed; returns the path.
+
+    The file is replaced atomically: a process reading it meanwhile sees the old or the
+    new coefficients, never part of a file.
     """
+    Corrections.from_json(payload["coefficients"])  # refuse what could not be read back
+    path = user_corrections_path()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    try:
+        tmp.write_text(json.dumps(payload, indent=1) + "\n")
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
+    return path
+
+
+def default_corrections() -> Corrections:
+    """The coefficients `corrected` uses by default: those of the file named by
+    $ESCAPE_JAX_CORRECTIONS if set, else of the user data file if there is one (both
+    written by `escape-jax fit --write-default`), else the shipped ones
+    (escape_jax/corrections.json, read-only).
+
+    A file is read once per process while it is unchanged (`corrected` calls this on
+    every call); a rewritten file is read again.
+    """
+    path = user_corrections_path()
+    if os.environ.get(CORRECTIONS_ENV, ""):
+        if not path.is_file():
+            raise FileNotFoundError(
+                errno.ENOENT,
+                f"{CORRECTIONS_ENV} names no file (write one with `escape-jax fit "
+                f"--write-default`, or unset {CORRECTIONS_ENV})",
+                str(path),
+            )
+    elif not path.is_file():
+        return _shipped_corrections()
+    stat = path.stat()
+    return _read_corrections(str(path.resolve()), stat.st_mtime_ns, stat.st_size)
+
+
+@functools.cache
+def _shipped_corrections() -> Corrections:
     text = resources.files("escape_jax").joinpath("corrections.json").read_text()
     return Corrections.from_json(json.loads(text)["coefficients"])
+
+
+@functools.lru_cache(maxsize=8)
+def _read_corrections(path: str, mtime_ns: int, size: int) -> Corrections:
+    return Corrections.from_json(json.loads(Path(path).read_text())["coefficients"])
 
 
 def corrected(
@@ -223,13 +295,13 @@ def asymptotic_constants(eps, targets, degrees=(4, 5, 6, 7, 8)) -> dict[str, tup
 def fit_corrections(
     eps_range: tuple[float, float] = DEFAULT_RANGE,
     *,
-    degree: int = 6,
-    ripple_degree: int = 8,
-    samples: int = 600,
-    holdout: int = 300,
+    degree: int = DEFAULT_FIT_DEGREE,
+    ripple_degree: int = DEFAULT_FIT_RIPPLE_DEGREE,
+    samples: int = DEFAULT_FIT_SAMPLES,
+    holdout: int = DEFAULT_FIT_HOLDOUT,
     optimizer: optax.GradientTransformation | None = None,
-    steps: int = 200,
-    seed: int = 0,
+    steps: int = DEFAULT_FIT_STEPS,
+    seed: int = DEFAULT_FIT_SEED,
     **solve_kwargs,
 ) -> FitResult:
     """Fit the correction coefficients to batched solves over log-uniform eps.

@@ -14,6 +14,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, ArrayLike, Float, Int
 
+from . import _x64  # noqa: F401 (switches JAX to 64-bit floats; see _x64)
 from ._bodies import BODIES, RADII
 from ._result import Status
 

@@ -25,6 +25,7 @@ import jax.numpy as jnp
 import optimistix as optx
 from jaxtyping import Array, Float, Scalar
 
+from . import _x64  # noqa: F401 (switches JAX to 64-bit floats; see _x64)
 from ._result import Status
 
 

@@ -7,6 +7,8 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float, Int
 
+from . import _x64  # noqa: F401 (switches JAX to 64-bit floats; see _x64)
+
 
 QUANTITIES = ("path", "radius", "time", "delta_v", "revolutions")
 """The five quantities the seed compares with Battin's closed forms."""

@@ -20,6 +20,8 @@ import numpy as np
 from jax.sharding import Mesh, PartitionSpec
 from jaxtyping import Array, Float
 
+from . import _x64  # noqa: F401 (switches JAX to 64-bit floats; see _x64)
+
 
 @eqx.filter_jit
 def solve_bucket(eps: Float[Array, " bucket"], run: eqx.Module) -> Float[Array, "bucket k"]:

@@ -11,24 +11,21 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, ArrayLike, Float
 
+from . import _x64  # noqa: F401 (switches JAX to 64-bit floats; see _x64)
 from ._bodies import MU_EARTH
+from ._defaults import (
+    DEFAULT_ATOL as DEFAULT_ATOL,
+    DEFAULT_BUCKET_SIZE as DEFAULT_BUCKET_SIZE,
+    DEFAULT_MAX_STEPS as DEFAULT_MAX_STEPS,
+    DEFAULT_RTOL as DEFAULT_RTOL,
+    MIN_TOL as MIN_TOL,
+)
 from ._fast import fast_solve
 from ._inputs import as_inputs, eps_of
 from ._model import AbstractFormulation, ArcLength, COLUMNS
 from ._result import EscapeResult, Status
 from ._schedule import run_sorted
 
-
-DEFAULT_RTOL = 1e-13
-DEFAULT_ATOL = 1e-13
-DEFAULT_MAX_STEPS = 2**24
-# Tolerances below this cannot be met in float64 (measured: atol = 1e-300 exhausts 2^24
-# steps at eps = 6e-4, where 1e-16 takes 2,000).
-MIN_TOL = 1e-16
-# Trajectories per bucket and device. On a CPU core, 128 keeps a bucket's Runge-Kutta
-# stages in cache (measured on the standard sweep: 64 -> 1.03 s, 128 -> 0.87 s,
-# 256 -> 1.10 s on two cores); a GPU wants thousands of lanes to fill it.
-DEFAULT_BUCKET_SIZE = {"cpu": 128, "gpu": 4096, "tpu": 4096}
 
 _COL = {name: i for i, name in enumerate(COLUMNS)}
 

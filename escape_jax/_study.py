@@ -16,6 +16,7 @@ import numpy as np
 from ._battin import battin, EPS_BATTIN_MAX
 from ._bodies import BODIES, MU_EARTH
 from ._boundary import applicability_table, CHOICES
+from ._defaults import DEFAULT_EPS_MIN, DEFAULT_STUDY_A_POINTS, DEFAULT_STUDY_GRID_POINTS
 from ._fit import corrected
 from ._result import FIELDS, QUANTITIES, relative_error
 from ._solve import solve
@@ -47,9 +48,9 @@ def _write_table(path: Path | None, columns: dict) -> None:
 def run_study(
     out: str | Path = "escape-study",
     *,
-    a_points: int = 120,
-    grid_points: int = 40,
-    boundary_eps_min: float = 1e-7,
+    a_points: int = DEFAULT_STUDY_A_POINTS,
+    grid_points: int = DEFAULT_STUDY_GRID_POINTS,
+    boundary_eps_min: float = DEFAULT_EPS_MIN,
     points_per_decade: int = 8,
     fmt: str = "png",
     tables: bool = True,

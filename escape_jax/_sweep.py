@@ -34,11 +34,13 @@ import jax
 import numpy as np
 from filelock import FileLock, Timeout
 
+from . import _x64  # noqa: F401 (switches JAX to 64-bit floats; see _x64)
 from ._battin import battin
+from ._defaults import DEFAULT_ATOL, DEFAULT_CHUNK_SIZE, DEFAULT_MAX_STEPS, DEFAULT_RTOL
 from ._fit import corrected
 from ._inputs import as_si
 from ._result import FIELDS, QUANTITIES, relative_error, Status
-from ._solve import DEFAULT_ATOL, DEFAULT_MAX_STEPS, DEFAULT_RTOL, estimated_steps, solve
+from ._solve import estimated_steps, solve
 
 
 class SweepExistsError(RuntimeError):
@@ -87,7 +89,7 @@ class Sweep:
     grid: tuple[np.ndarray, np.ndarray] | None = None
     rtol: float = DEFAULT_RTOL
     atol: float = DEFAULT_ATOL
-    chunk_size: int = 2048
+    chunk_size: int = DEFAULT_CHUNK_SIZE
     meta: dict = field(default_factory=dict)
 
     def __post_init__(self):

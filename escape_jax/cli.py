@@ -6,10 +6,14 @@ import math
 import re
 import sys
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-import numpy as np
-
+from . import __version__, _defaults as defaults
 from ._units import ACCELERATION_UNITS, LENGTH_UNITS, MU_UNITS, parse_quantity
+
+
+if TYPE_CHECKING:
+    import numpy as np
 
 
 _LABELS = {
@@ -25,6 +29,8 @@ _DAY = 86400.0
 
 def _number(x) -> float | None:
     """A float for JSON; NaN (no value) becomes null."""
+    import numpy as np
+
     x = float(np.asarray(x))
     return x if math.isfinite(x) else None
 
@@ -56,6 +62,42 @@ def _mu_from_args(args) -> tuple[float, str]:
         return parse_quantity(args.mu, MU_UNITS, "mu"), "mu given"
     name = "earth" if args.body is None else args.body
     return body_mu(name), name.strip().capitalize()
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with its errors on one line (the usage is one `--help` away)."""
+
+    def error(self, message):
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
+def _add_body_options(p: argparse.ArgumentParser) -> None:
+    g = p.add_mutually_exclusive_group()
+    g.add_argument("--mu", help="gravitational parameter, m^3/s^2 (or km^3/s^2)")
+    g.add_argument("--body", help="body by name (default earth); see `escape-jax bodies`")
+
+
+def _add_max_steps(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--max-steps",
+        type=int,
+        default=defaults.DEFAULT_MAX_STEPS,
+        dest="max_steps",
+        help="integrator step budget per trajectory (default 2^24; small eps need more)",
+    )
+
+
+def _add_solve_parser(sub) -> None:
+    p = sub.add_parser("solve", help="one (a, r0) case: numeric, Battin, relative error")
+    p.add_argument("--a", required=True, help="thrust acceleration, m/s^2 (or mm/s^2)")
+    p.add_argument("--r0", required=True, help="initial orbit radius: m, km or au (7000km)")
+    _add_body_options(p)
+    p.add_argument("--formulation", choices=("arc-length", "cartesian"), default="arc-length")
+    p.add_argument("--rtol", type=float, default=defaults.DEFAULT_RTOL)
+    p.add_argument("--atol", type=float, default=defaults.DEFAULT_ATOL)
+    _add_max_steps(p)
+    p.add_argument("--json", action="store_true", help="print one JSON object, SI units")
+    p.set_defaults(func=_cmd_solve)
 
 
 def _cmd_solve(args) -> int:
@@ -133,12 +175,6 @@ def _cmd_solve(args) -> int:
     return 0
 
 
-def _add_body_options(p: argparse.ArgumentParser) -> None:
-    g = p.add_mutually_exclusive_group()
-    g.add_argument("--mu", help="gravitational parameter, m^3/s^2 (or km^3/s^2)")
-    g.add_argument("--body", help="body by name (default earth); see `escape-jax bodies`")
-
-
 def _grid(spec, units, what):
     lo, hi, n = spec
     lo, hi = parse_quantity(lo, units, what), parse_quantity(hi, units, what)
@@ -159,6 +195,8 @@ def _read_pairs(path: str):
     fine) is an error naming the file and line. Blank lines are skipped.
     """
     import csv
+
+    import numpy as np
 
     source = f"--pairs {path}"
     if not Path(path).is_file():
@@ -218,8 +256,10 @@ def _pairs_header(row: list[str], where: str) -> list[str]:
     return names
 
 
-def _failures(status: np.ndarray) -> dict[str, int]:
+def _failures(status: "np.ndarray") -> dict[str, int]:
     """Pairs without a result, counted by status name, the most frequent first."""
+    import numpy as np
+
     from ._result import Status
 
     codes, counts = np.unique(status[status != 0], return_counts=True)
@@ -227,8 +267,50 @@ def _failures(status: np.ndarray) -> dict[str, int]:
     return {Status(code).name: count for count, code in ranked}
 
 
+def _add_sweep_parser(sub) -> None:
+    p = sub.add_parser("sweep", help="many (a, r0) pairs: CSV and NetCDF, resumable")
+    g = p.add_argument_group("pairs: a grid for a and r0, or a CSV")
+    g.add_argument("--a-log", nargs=3, metavar=("LO", "HI", "N"), help="log-spaced a grid")
+    g.add_argument("--a-lin", nargs=3, metavar=("LO", "HI", "N"), help="linear a grid")
+    g.add_argument("--r0-log", nargs=3, metavar=("LO", "HI", "N"), help="log-spaced r0 grid")
+    g.add_argument("--r0-lin", nargs=3, metavar=("LO", "HI", "N"), help="linear r0 grid")
+    g.add_argument(
+        "--pairs",
+        help="UTF-8 CSV with a header naming columns a and r0 (units as in `solve`); "
+        "other named columns are ignored",
+    )
+    _add_body_options(p)
+    p.add_argument(
+        "--out",
+        default="escape-sweep.csv",
+        help="CSV to write (checkpoints in OUT.parts/, lock file OUT.lock)",
+    )
+    p.add_argument("--nc", help="NetCDF to write for grids (default: --out with .nc)")
+    p.add_argument("--no-netcdf", action="store_true")
+    p.add_argument("--resume", action="store_true", help="finish an interrupted sweep")
+    p.add_argument("--rtol", type=float, default=defaults.DEFAULT_RTOL)
+    p.add_argument("--atol", type=float, default=defaults.DEFAULT_ATOL)
+    p.add_argument(
+        "--chunk-size",
+        type=int,
+        default=defaults.DEFAULT_CHUNK_SIZE,
+        dest="chunk_size",
+        help=f"pairs per checkpoint, a positive integer (default {defaults.DEFAULT_CHUNK_SIZE})",
+    )
+    _add_max_steps(p)
+    p.add_argument("--no-progress", action="store_true")
+    p.add_argument("--json", action="store_true", help="print a JSON summary")
+    g = p.add_argument_group("several processes or machines (jax.distributed)")
+    g.add_argument("--coordinator", help="HOST:PORT of process 0")
+    g.add_argument("--num-processes", type=int)
+    g.add_argument("--process-id", type=int)
+    p.set_defaults(func=_cmd_sweep)
+
+
 def _cmd_sweep(args) -> int:
     import time
+
+    import numpy as np
 
     from ._result import Status
     from ._sweep import run_sweep, Sweep
@@ -315,6 +397,24 @@ def _cmd_sweep(args) -> int:
     return 3
 
 
+def _add_boundary_parser(sub) -> None:
+    p = sub.add_parser("boundary", help="where Battin's forms are within a tolerance")
+    p.add_argument(
+        "--quantity",
+        required=True,
+        choices=("path", "radius", "time", "delta_v", "revolutions", "all"),
+    )
+    p.add_argument("--tol", required=True, type=float, help="e.g. 0.01 for 1%%")
+    p.add_argument("--eps-min", type=float, default=defaults.DEFAULT_EPS_MIN, dest="eps_min")
+    p.add_argument("--eps-max", type=float, default=None, dest="eps_max", help="default 1/sqrt(20)")
+    p.add_argument("--r0", help="also give the boundary as thrust a for this orbit radius")
+    _add_body_options(p)
+    p.add_argument("--rtol", type=float, default=defaults.DEFAULT_RTOL)
+    _add_max_steps(p)
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=_cmd_boundary)
+
+
 def _cmd_boundary(args) -> int:
     from ._battin import EPS_BATTIN_MAX
     from ._boundary import applicability
@@ -377,6 +477,14 @@ def _cmd_boundary(args) -> int:
     return 0
 
 
+def _add_figures_parser(sub) -> None:
+    p = sub.add_parser("figures", help="every figure of the study, into a folder")
+    p.add_argument("--out", default="escape-figures", help="folder to write")
+    p.add_argument("--format", default="png", choices=("png", "svg", "pdf"))
+    p.add_argument("--no-progress", action="store_true")
+    p.set_defaults(func=_cmd_figures)
+
+
 def _cmd_figures(args) -> int:
     from ._study import run_study
 
@@ -384,6 +492,26 @@ def _cmd_figures(args) -> int:
     figures = [f for f in summary["files"] if f.endswith(f".{args.format}")]
     print(f"Wrote {len(figures)} figures to {summary['out']}/: " + ", ".join(figures))
     return 0
+
+
+def _add_study_parser(sub) -> None:
+    p = sub.add_parser("study", help="the seed's study end to end: tables, boundaries, figures")
+    p.add_argument("--out", default="escape-study", help="folder to write (default ./escape-study)")
+    p.add_argument("--format", default="png", choices=("png", "svg", "pdf"))
+    p.add_argument("--a-points", type=int, default=defaults.DEFAULT_STUDY_A_POINTS, dest="a_points")
+    p.add_argument(
+        "--grid-points", type=int, default=defaults.DEFAULT_STUDY_GRID_POINTS, dest="grid_points"
+    )
+    p.add_argument(
+        "--eps-min",
+        type=float,
+        default=defaults.DEFAULT_EPS_MIN,
+        dest="eps_min",
+        help="lower end of the boundary search",
+    )
+    p.add_argument("--no-progress", action="store_true")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=_cmd_study)
 
 
 def _cmd_study(args) -> int:
@@ -429,10 +557,46 @@ def _cmd_study(args) -> int:
     return 0
 
 
+def _add_fit_parser(sub) -> None:
+    p = sub.add_parser("fit", help="fit the corrected closed forms (optax)")
+    p.add_argument("--eps-min", type=float, default=defaults.DEFAULT_FIT_RANGE[0], dest="eps_min")
+    p.add_argument("--eps-max", type=float, default=defaults.DEFAULT_FIT_RANGE[1], dest="eps_max")
+    p.add_argument("--degree", type=int, default=defaults.DEFAULT_FIT_DEGREE)
+    p.add_argument(
+        "--ripple-degree",
+        type=int,
+        default=defaults.DEFAULT_FIT_RIPPLE_DEGREE,
+        dest="ripple_degree",
+    )
+    p.add_argument("--samples", type=int, default=defaults.DEFAULT_FIT_SAMPLES)
+    p.add_argument("--holdout", type=int, default=defaults.DEFAULT_FIT_HOLDOUT)
+    p.add_argument("--optimizer", choices=("lbfgs", "adam"), default=defaults.DEFAULT_FIT_OPTIMIZER)
+    p.add_argument(
+        "--learning-rate",
+        type=float,
+        default=defaults.DEFAULT_FIT_LEARNING_RATE,
+        dest="learning_rate",
+    )
+    p.add_argument("--steps", type=int, default=defaults.DEFAULT_FIT_STEPS)
+    p.add_argument("--seed", type=int, default=defaults.DEFAULT_FIT_SEED)
+    _add_max_steps(p)
+    p.add_argument("--out", help="write the coefficients and errors as JSON here")
+    p.add_argument(
+        "--write-default",
+        action="store_true",
+        dest="write_default",
+        help="write the coefficients where escape_jax.default_corrections() reads them: "
+        "$ESCAPE_JAX_CORRECTIONS if set, else corrections.json in the user data folder "
+        "(never the shipped escape_jax/corrections.json: refresh that with --out)",
+    )
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=_cmd_fit)
+
+
 def _cmd_fit(args) -> int:
     import optax
 
-    from ._fit import fit_corrections
+    from ._fit import fit_corrections, save_user_corrections
 
     optimizer = {"lbfgs": optax.lbfgs(), "adam": optax.adam(args.learning_rate)}[args.optimizer]
     res = fit_corrections(
@@ -468,10 +632,10 @@ def _cmd_fit(args) -> int:
         "final_loss": float(res.history[-1]) if res.history.size else None,
     }
     targets = [args.out] if args.out else []
-    if args.write_default:
-        targets.append(str(Path(__file__).parent / "corrections.json"))
     for path in targets:
         Path(path).write_text(json.dumps(payload, indent=1) + "\n")
+    if args.write_default:
+        targets.append(str(save_user_corrections(payload)))
     if args.json:
         json.dump(payload, sys.stdout)
         sys.stdout.write("\n")
@@ -492,6 +656,12 @@ def _cmd_fit(args) -> int:
     return 0
 
 
+def _add_bodies_parser(sub) -> None:
+    p = sub.add_parser("bodies", help="gravitational parameters known by name")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=_cmd_bodies)
+
+
 def _cmd_bodies(args) -> int:
     from ._bodies import BODIES, RADII
 
@@ -505,145 +675,21 @@ def _cmd_bodies(args) -> int:
     return 0
 
 
-def _add_max_steps(p: argparse.ArgumentParser) -> None:
-    # The default is escape_jax.DEFAULT_MAX_STEPS, written out so that the parser does not
-    # import JAX (tests check the two agree).
-    p.add_argument(
-        "--max-steps",
-        type=int,
-        default=2**24,
-        dest="max_steps",
-        help="integrator step budget per trajectory (default 2^24; small eps need more)",
-    )
-
-
-class _Parser(argparse.ArgumentParser):
-    """argparse with its errors on one line (the usage is one `--help` away)."""
-
-    def error(self, message):
-        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
-
-
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(
         prog="escape-jax",
         description="Escape from a circular orbit under constant tangential thrust: "
         "numeric solution against Battin's closed forms.",
     )
+    parser.add_argument("--version", action="version", version=f"escape-jax {__version__}")
     sub = parser.add_subparsers(dest="command", required=True)
-
-    p = sub.add_parser("solve", help="one (a, r0) case: numeric, Battin, relative error")
-    p.add_argument("--a", required=True, help="thrust acceleration, m/s^2 (or mm/s^2)")
-    p.add_argument("--r0", required=True, help="initial orbit radius: m, km or au (7000km)")
-    _add_body_options(p)
-    p.add_argument("--formulation", choices=("arc-length", "cartesian"), default="arc-length")
-    p.add_argument("--rtol", type=float, default=1e-13)
-    p.add_argument("--atol", type=float, default=1e-13)
-    _add_max_steps(p)
-    p.add_argument("--json", action="store_true", help="print one JSON object, SI units")
-    p.set_defaults(func=_cmd_solve)
-
-    p = sub.add_parser("sweep", help="many (a, r0) pairs: CSV and NetCDF, resumable")
-    g = p.add_argument_group("pairs: a grid for a and r0, or a CSV")
-    g.add_argument("--a-log", nargs=3, metavar=("LO", "HI", "N"), help="log-spaced a grid")
-    g.add_argument("--a-lin", nargs=3, metavar=("LO", "HI", "N"), help="linear a grid")
-    g.add_argument("--r0-log", nargs=3, metavar=("LO", "HI", "N"), help="log-spaced r0 grid")
-    g.add_argument("--r0-lin", nargs=3, metavar=("LO", "HI", "N"), help="linear r0 grid")
-    g.add_argument(
-        "--pairs",
-        help="UTF-8 CSV with a header naming columns a and r0 (units as in `solve`); "
-        "other named columns are ignored",
-    )
-    _add_body_options(p)
-    p.add_argument(
-        "--out",
-        default="escape-sweep.csv",
-        help="CSV to write (checkpoints in OUT.parts/, lock file OUT.lock)",
-    )
-    p.add_argument("--nc", help="NetCDF to write for grids (default: --out with .nc)")
-    p.add_argument("--no-netcdf", action="store_true")
-    p.add_argument("--resume", action="store_true", help="finish an interrupted sweep")
-    p.add_argument("--rtol", type=float, default=1e-13)
-    p.add_argument("--atol", type=float, default=1e-13)
-    p.add_argument(
-        "--chunk-size",
-        type=int,
-        default=2048,
-        dest="chunk_size",
-        help="pairs per checkpoint, a positive integer (default 2048)",
-    )
-    _add_max_steps(p)
-    p.add_argument("--no-progress", action="store_true")
-    p.add_argument("--json", action="store_true", help="print a JSON summary")
-    g = p.add_argument_group("several processes or machines (jax.distributed)")
-    g.add_argument("--coordinator", help="HOST:PORT of process 0")
-    g.add_argument("--num-processes", type=int)
-    g.add_argument("--process-id", type=int)
-    p.set_defaults(func=_cmd_sweep)
-
-    p = sub.add_parser("boundary", help="where Battin's forms are within a tolerance")
-    p.add_argument(
-        "--quantity",
-        required=True,
-        choices=("path", "radius", "time", "delta_v", "revolutions", "all"),
-    )
-    p.add_argument("--tol", required=True, type=float, help="e.g. 0.01 for 1%%")
-    p.add_argument("--eps-min", type=float, default=1e-7, dest="eps_min")
-    p.add_argument("--eps-max", type=float, default=None, dest="eps_max", help="default 1/sqrt(20)")
-    p.add_argument("--r0", help="also give the boundary as thrust a for this orbit radius")
-    _add_body_options(p)
-    p.add_argument("--rtol", type=float, default=1e-13)
-    _add_max_steps(p)
-    p.add_argument("--json", action="store_true")
-    p.set_defaults(func=_cmd_boundary)
-
-    p = sub.add_parser("study", help="the seed's study end to end: tables, boundaries, figures")
-    p.add_argument("--out", default="escape-study", help="folder to write (default ./escape-study)")
-    p.add_argument("--format", default="png", choices=("png", "svg", "pdf"))
-    p.add_argument("--a-points", type=int, default=120, dest="a_points")
-    p.add_argument("--grid-points", type=int, default=40, dest="grid_points")
-    p.add_argument(
-        "--eps-min",
-        type=float,
-        default=1e-7,
-        dest="eps_min",
-        help="lower end of the boundary search",
-    )
-    p.add_argument("--no-progress", action="store_true")
-    p.add_argument("--json", action="store_true")
-    p.set_defaults(func=_cmd_study)
-
-    p = sub.add_parser("figures", help="every figure of the study, into a folder")
-    p.add_argument("--out", default="escape-figures", help="folder to write")
-    p.add_argument("--format", default="png", choices=("png", "svg", "pdf"))
-    p.add_argument("--no-progress", action="store_true")
-    p.set_defaults(func=_cmd_figures)
-
-    p = sub.add_parser("fit", help="fit the corrected closed forms (optax)")
-    p.add_argument("--eps-min", type=float, default=1e-6, dest="eps_min")
-    p.add_argument("--eps-max", type=float, default=0.1, dest="eps_max")
-    p.add_argument("--degree", type=int, default=6)
-    p.add_argument("--ripple-degree", type=int, default=8, dest="ripple_degree")
-    p.add_argument("--samples", type=int, default=600)
-    p.add_argument("--holdout", type=int, default=300)
-    p.add_argument("--optimizer", choices=("lbfgs", "adam"), default="lbfgs")
-    p.add_argument("--learning-rate", type=float, default=1e-4, dest="learning_rate")
-    p.add_argument("--steps", type=int, default=200)
-    p.add_argument("--seed", type=int, default=0)
-    _add_max_steps(p)
-    p.add_argument("--out", help="write the coefficients and errors as JSON here")
-    p.add_argument(
-        "--write-default",
-        action="store_true",
-        dest="write_default",
-        help="replace the shipped coefficients (escape_jax/corrections.json)",
-    )
-    p.add_argument("--json", action="store_true")
-    p.set_defaults(func=_cmd_fit)
-
-    p = sub.add_parser("bodies", help="gravitational parameters known by name")
-    p.add_argument("--json", action="store_true")
-    p.set_defaults(func=_cmd_bodies)
+    _add_solve_parser(sub)
+    _add_sweep_parser(sub)
+    _add_boundary_parser(sub)
+    _add_study_parser(sub)
+    _add_figures_parser(sub)
+    _add_fit_parser(sub)
+    _add_bodies_parser(sub)
     return parser
 
 
