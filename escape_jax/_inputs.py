@@ -7,6 +7,7 @@ converted is refused with a message naming the argument and the unit. A unit is 
 dropped. NumPy masked arrays keep their mask: masked elements get their own status.
 """
 
+import os
 import sys
 
 import jax
@@ -14,7 +15,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, ArrayLike, Float, Int
 
-from . import _x64  # noqa: F401 (switches JAX to 64-bit floats; see _x64)
+from . import _x64  # switches JAX to 64-bit floats (see _x64)
 from ._bodies import BODIES, RADII
 from ._result import Status
 
@@ -35,10 +36,19 @@ _TINY = float(np.finfo(np.float64).tiny)  # the smallest normal float64
 def require_x64() -> None:
     """Refuse to compute in float32: escape_jax needs 64-bit floats throughout."""
     if not jax.config.jax_enable_x64:
+        if _x64.opted_out():
+            why = (
+                f"JAX_ENABLE_X64={os.environ['JAX_ENABLE_X64']} in the environment switches "
+                "them off, and escape_jax results cannot be computed in float32. Unset it."
+            )
+        else:
+            why = (
+                "`import escape_jax` enables them; something turned them off again. Call "
+                "`jax.config.update('jax_enable_x64', True)`."
+            )
         raise RuntimeError(
             "escape_jax computes in float64, but 64-bit floats are disabled in JAX "
-            "(jax_enable_x64=False). `import escape_jax` enables them; something turned "
-            "them off again. Call `jax.config.update('jax_enable_x64', True)`."
+            f"(jax_enable_x64=False). {why}"
         )
 
 

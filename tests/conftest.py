@@ -15,3 +15,13 @@ settings.load_profile("ci")
 def _x64_stays_on():
     yield
     jax.config.update("jax_enable_x64", True)
+
+
+@pytest.fixture(autouse=True, scope="session")
+def _no_user_corrections(tmp_path_factory):
+    # default_corrections() prefers $ESCAPE_JAX_CORRECTIONS and the user data file (made
+    # by `escape-jax fit --write-default`); the tests check the shipped coefficients.
+    with pytest.MonkeyPatch.context() as mp:
+        mp.delenv("ESCAPE_JAX_CORRECTIONS", raising=False)
+        mp.setenv("XDG_DATA_HOME", str(tmp_path_factory.mktemp("user-data")))
+        yield

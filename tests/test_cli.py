@@ -1,5 +1,6 @@
 """The `escape-jax` command: JSON contract, table, and one-line errors."""
 
+import inspect
 import json
 import shutil
 import subprocess
@@ -96,6 +97,53 @@ def test_max_steps_option_default_is_the_library_default():
         ["fit"],
     ):
         assert build_parser().parse_args(argv).max_steps == ej.DEFAULT_MAX_STEPS
+
+
+def _defaults_of(fn) -> dict:
+    return {
+        k: p.default
+        for k, p in inspect.signature(fn).parameters.items()
+        if p.default is not inspect.Parameter.empty
+    }
+
+
+def test_option_defaults_are_the_library_defaults():
+    from escape_jax._study import run_study
+    from escape_jax.cli import build_parser
+
+    def parsed(*argv):
+        return vars(build_parser().parse_args(list(argv)))
+
+    solve = _defaults_of(ej.solve)
+    args = parsed("solve", "--a", "1", "--r0", "1")
+    assert (args["rtol"], args["atol"]) == (solve["rtol"], solve["atol"])
+    args = parsed("sweep")
+    fields = ej.Sweep.__dataclass_fields__
+    assert args["rtol"] == fields["rtol"].default and args["atol"] == fields["atol"].default
+    assert args["chunk_size"] == fields["chunk_size"].default
+    args = parsed("boundary", "--quantity", "path", "--tol", "0.1")
+    assert args["rtol"] == solve["rtol"]
+    assert args["eps_min"] == _defaults_of(ej.applicability)["eps_range"][0]
+    study = _defaults_of(run_study)
+    args = parsed("study")
+    assert (args["a_points"], args["grid_points"], args["eps_min"]) == (
+        study["a_points"],
+        study["grid_points"],
+        study["boundary_eps_min"],
+    )
+    fit = _defaults_of(ej.fit_corrections)
+    args = parsed("fit")
+    assert (args["eps_min"], args["eps_max"]) == fit["eps_range"]
+    for k in ("degree", "ripple_degree", "samples", "holdout", "steps", "seed"):
+        assert args[k] == fit[k], k
+    assert args["optimizer"] == "lbfgs"  # fit_corrections' default optimizer
+
+
+def test_version(capsys):
+    with pytest.raises(SystemExit) as exit:
+        main(["--version"])
+    assert exit.value.code == 0
+    assert capsys.readouterr().out == f"escape-jax {ej.__version__}\n"
 
 
 def test_boundary_reads_its_input_before_searching(capsys, monkeypatch):
