@@ -21,9 +21,10 @@ test: $(STAMP)
 	$(BIN)/ruff format --check escape_jax tests benchmarks notebooks
 	$(BIN)/python -m pytest -q
 
-# Refit the shipped correction coefficients (escape_jax/corrections.json).
+# Refit the shipped correction coefficients (escape_jax/corrections.json, in this source
+# tree; `escape-jax fit --write-default` writes a user's own file instead, see README).
 fit: $(STAMP)
-	$(BIN)/escape-jax fit --write-default
+	$(BIN)/escape-jax fit --out escape_jax/corrections.json
 
 bench: $(STAMP)
 	$(BIN)/python benchmarks/accuracy.py
