@@ -4,9 +4,10 @@
 process, and every result is float64. `import escape_jax` does it at once if JAX is
 loaded already; otherwise it sets the environment variable JAX_ENABLE_X64=1 (unless you
 set JAX_ENABLE_X64 yourself), which JAX reads when it is first imported, and the first
-part of escape_jax that uses JAX switches it on too. There is no opting out: escape_jax
-results cannot be computed in float32. Set JAX_ENABLE_X64=0 (or switch x64 off with
-`jax.config.update`) and `solve` refuses to run, with a RuntimeError.
+use of a name that needs JAX switches it on as well (escape_jax._x64, once per process).
+There is no opting out: escape_jax results cannot be computed in float32. With
+JAX_ENABLE_X64=0 in the environment, or x64 switched off with `jax.config.update` once
+escape_jax is in use, `solve` refuses to run, with a RuntimeError.
 
 The package loads lazily: `import escape_jax` imports neither JAX nor NumPy; each public
 name loads its module on first use (`escape_jax.solve`, `from escape_jax import solve`).
