@@ -25,9 +25,10 @@ test: $(STAMP)
 docs: $(STAMP)
 	NO_MKDOCS_2_WARNING=1 $(BIN)/mkdocs build --strict --site-dir site
 
-# Refit the shipped correction coefficients (escape_jax/corrections.json).
+# Refit the shipped correction coefficients (escape_jax/corrections.json, in this source
+# tree; `escape-jax fit --write-default` writes a user's own file instead, see README).
 fit: $(STAMP)
-	$(BIN)/escape-jax fit --write-default
+	$(BIN)/escape-jax fit --out escape_jax/corrections.json
 
 bench: $(STAMP)
 	$(BIN)/python benchmarks/accuracy.py

@@ -5,6 +5,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float, Int
 
+from . import _x64  # noqa: F401 (switches JAX to 64-bit floats; see _x64)
 from ._fields import FIELDS, QUANTITIES, Status, units  # noqa: F401 (re-exported)
 
 

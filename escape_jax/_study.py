@@ -19,6 +19,7 @@ from ._battin import battin, EPS_BATTIN_MAX
 from ._bodies import BODIES, MU_EARTH
 from ._boundary import Applicability, applicability_table, CHOICES
 from ._compare import compare, Comparison
+from ._defaults import DEFAULT_EPS_MIN, DEFAULT_STUDY_A_POINTS, DEFAULT_STUDY_GRID_POINTS
 from ._fields import document, FIELDS, QUANTITIES
 from ._fit import corrected
 from ._io import write_csv
@@ -128,9 +129,9 @@ def figures(out: Path, fmt: str, seed, sweep_a, found, grid, eps_min: float) -> 
 def run_study(
     out: str | Path = "escape-study",
     *,
-    a_points: int = 120,
-    grid_points: int = 40,
-    boundary_eps_min: float = 1e-7,
+    a_points: int = DEFAULT_STUDY_A_POINTS,
+    grid_points: int = DEFAULT_STUDY_GRID_POINTS,
+    boundary_eps_min: float = DEFAULT_EPS_MIN,
     points_per_decade: int = 8,
     fmt: str = "png",
     tables: bool = True,

@@ -33,11 +33,13 @@ import jax.numpy as jnp
 import numpy as np
 from filelock import FileLock, Timeout
 
+from . import _x64  # noqa: F401 (switches JAX to 64-bit floats; see _x64)
 from ._compare import compare
+from ._defaults import DEFAULT_ATOL, DEFAULT_CHUNK_SIZE, DEFAULT_MAX_STEPS, DEFAULT_RTOL
 from ._inputs import as_si
 from ._io import dataset, write_csv
 from ._result import EscapeResult, FIELDS
-from ._solve import DEFAULT_ATOL, DEFAULT_MAX_STEPS, DEFAULT_RTOL, estimated_steps, solve
+from ._solve import estimated_steps, solve
 
 
 class SweepExistsError(RuntimeError):
@@ -86,7 +88,7 @@ class Sweep:
     grid: tuple[np.ndarray, np.ndarray] | None = None
     rtol: float = DEFAULT_RTOL
     atol: float = DEFAULT_ATOL
-    chunk_size: int = 2048
+    chunk_size: int = DEFAULT_CHUNK_SIZE
     meta: dict = field(default_factory=dict)
 
     def __post_init__(self):
