@@ -38,14 +38,14 @@ def build(config: Path, site: Path) -> subprocess.CompletedProcess:
 
 
 def public_names() -> list[str]:
-    """The names `escape_jax/__init__.py` re-exports (`from .x import y as y`)."""
+    """The names `escape_jax/__init__.py` exports lazily (the keys of its `_MODULES`)."""
     tree = ast.parse((ROOT / "escape_jax" / "__init__.py").read_text())
-    return [
-        alias.asname or alias.name
+    (table,) = [
+        node.value
         for node in tree.body
-        if isinstance(node, ast.ImportFrom) and node.level == 1
-        for alias in node.names
+        if isinstance(node, ast.Assign) and getattr(node.targets[0], "id", "") == "_MODULES"
     ]
+    return list(ast.literal_eval(table))
 
 
 @pytest.fixture(scope="module")
