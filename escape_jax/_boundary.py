@@ -20,6 +20,7 @@ from ._battin import EPS_BATTIN_MAX
 from ._compare import compare
 from ._defaults import DEFAULT_EPS_MIN
 from ._inputs import as_si
+from ._progress import logger, progress_bar
 from ._result import QUANTITIES
 
 
@@ -90,6 +91,7 @@ def applicability(
     points_per_decade: int = 12,
     xtol: float = 1e-10,
     max_iterations: int = 60,
+    progress: bool = False,
     **solve_kwargs,
 ) -> Applicability:
     """The set of eps where Battin's `quantity` is within `tol` of the numeric solution.
@@ -104,6 +106,7 @@ def applicability(
       than the grid spacing can be missed; the ripple makes such pairs possible only
       where `|err|` stays within the ripple amplitude of `tol`.
     - `xtol`: the relative width in eps to which each crossing is refined.
+    - `progress`: show a progress bar over the refinement's iterations (tqdm).
     - `solve_kwargs`: passed to `escape_jax.solve` (tolerances, budget, devices).
 
     **Returns:** an `Applicability` with the `intervals` (a list of `(lo, hi)` in eps,
@@ -118,6 +121,7 @@ def applicability(
         points_per_decade=points_per_decade,
         xtol=xtol,
         max_iterations=max_iterations,
+        progress=progress,
         **solve_kwargs,
     )[(quantity, tol)]
 
@@ -130,6 +134,7 @@ def applicability_table(
     points_per_decade: int = 12,
     xtol: float = 1e-10,
     max_iterations: int = 60,
+    progress: bool = False,
     **solve_kwargs,
 ) -> dict[tuple[str, float], Applicability]:
     """`applicability` for every `(quantity, tol)` pair, sharing one grid solve and one
@@ -164,7 +169,8 @@ def applicability_table(
         for i in np.nonzero(inside[1:] != inside[:-1])[0]:
             side = float(np.sign(err[i] if abs(err[i]) > tol else err[i + 1]))
             brackets.append((name, tol, side * tol, grid[i], grid[i + 1]))
-    refined = _refine(brackets, xtol, max_iterations, solve_kwargs)
+    logger.info("applicability: %d grid points solved, %d crossings to refine", n, len(brackets))
+    refined = _refine(brackets, xtol, max_iterations, solve_kwargs, progress)
     by_key: dict = {}
     for (name, tol, *_), crossing in zip(brackets, refined):
         by_key.setdefault((name, tol), []).append(crossing)
@@ -200,7 +206,7 @@ def _intervals(lo, hi, starts, crossings) -> list[tuple[float, float]]:
     return intervals
 
 
-def _refine(brackets, xtol, max_iterations, solve_kwargs) -> list[Crossing]:
+def _refine(brackets, xtol, max_iterations, solve_kwargs, progress=False) -> list[Crossing]:
     """Safeguarded Newton in log eps on `err(eps) - target`, all crossings at once."""
     if not brackets:
         return []
@@ -224,24 +230,29 @@ def _refine(brackets, xtol, max_iterations, solve_kwargs) -> list[Crossing]:
     iterations = np.zeros(len(brackets), int)
     newton = np.zeros(len(brackets), int)
     active = np.ones(len(brackets), bool)
-    for _ in range(max_iterations):
-        f, slope = residual_and_slope(x)
-        iterations += active
-        # Keep the bracket: the root lies where the residual changes sign.
-        same = np.sign(f) == np.sign(f_lo)
-        lo = np.where(active & same, x, lo)
-        f_lo = np.where(active & same, f, f_lo)
-        hi = np.where(active & ~same, x, hi)
-        width = hi - lo
-        step_newton = x - f / np.where(slope == 0, np.nan, slope)
-        ok = np.isfinite(step_newton) & (step_newton > lo) & (step_newton < hi)
-        converged = (width <= xtol) | (f == 0) | (ok & (np.abs(step_newton - x) <= 0.25 * xtol))
-        x_next = np.where(ok, step_newton, 0.5 * (lo + hi))
-        newton += active & ok
-        x = np.where(active & ~converged, x_next, x)
-        active &= ~converged
-        if not active.any():
-            break
+    with progress_bar(
+        progress, total=max_iterations, desc="applicability", unit=" iteration"
+    ) as bar:
+        for _ in range(max_iterations):
+            bar.set_postfix_str(f"{int(active.sum())} of {active.size} crossings left")
+            bar.update(1)
+            f, slope = residual_and_slope(x)
+            iterations += active
+            # Keep the bracket: the root lies where the residual changes sign.
+            same = np.sign(f) == np.sign(f_lo)
+            lo = np.where(active & same, x, lo)
+            f_lo = np.where(active & same, f, f_lo)
+            hi = np.where(active & ~same, x, hi)
+            width = hi - lo
+            step_newton = x - f / np.where(slope == 0, np.nan, slope)
+            ok = np.isfinite(step_newton) & (step_newton > lo) & (step_newton < hi)
+            converged = (width <= xtol) | (f == 0) | (ok & (np.abs(step_newton - x) <= 0.25 * xtol))
+            x_next = np.where(ok, step_newton, 0.5 * (lo + hi))
+            newton += active & ok
+            x = np.where(active & ~converged, x_next, x)
+            active &= ~converged
+            if not active.any():
+                break
     return [
         Crossing(
             float(np.exp(x[i])),

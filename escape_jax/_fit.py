@@ -49,6 +49,7 @@ from ._defaults import (
     DEFAULT_FIT_STEPS,
 )
 from ._inputs import as_inputs, eps_of
+from ._progress import logger, progress_bar
 from ._result import closed_form_result, EscapeResult, QUANTITIES
 from ._solve import solve
 
@@ -302,6 +303,7 @@ def fit_corrections(
     optimizer: optax.GradientTransformation | None = None,
     steps: int = DEFAULT_FIT_STEPS,
     seed: int = DEFAULT_FIT_SEED,
+    progress: bool = False,
     **solve_kwargs,
 ) -> FitResult:
     """Fit the correction coefficients to batched solves over log-uniform eps.
@@ -314,6 +316,7 @@ def fit_corrections(
     - `samples`, `holdout`: sizes of the training and held-out samples (other seeds).
     - `optimizer`: an optax `GradientTransformation` (default `optax.lbfgs()`).
     - `steps`: optimiser steps after the linear start.
+    - `progress`: show a progress bar over the optimiser steps (tqdm).
     - `solve_kwargs`: passed to `escape_jax.solve`.
 
     **Returns:** a `FitResult` with the coefficients, the loss history, the worst
@@ -365,9 +368,13 @@ def fit_corrections(
         return optax.apply_updates(p, updates), state, value
 
     history = []
-    for _ in range(steps):
-        params, state, value = step(params, state)
-        history.append(float(value))
+    with progress_bar(progress, total=steps, desc="fit", unit=" step") as bar:
+        for _ in range(steps):
+            params, state, value = step(params, state)
+            history.append(float(value))
+            bar.set_postfix_str(f"loss {history[-1]:.3e}")
+            bar.update(1)
+    logger.info("fit: loss %s after %d optimiser steps", history[-1] if history else None, steps)
     return FitResult(
         corrections=params,
         history=np.asarray(history),

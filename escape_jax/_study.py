@@ -23,6 +23,7 @@ from ._defaults import DEFAULT_EPS_MIN, DEFAULT_STUDY_A_POINTS, DEFAULT_STUDY_GR
 from ._fields import document, FIELDS, QUANTITIES
 from ._fit import corrected
 from ._io import write_csv
+from ._progress import logger, progress_bar
 from ._solve import DEFAULT_ATOL, DEFAULT_MAX_STEPS, DEFAULT_RTOL, solve
 from ._trajectory import trajectory
 
@@ -152,23 +153,18 @@ def run_study(
         "boundaries": lambda: boundaries(boundary_eps_min, points_per_decade),
         "grid sweep": lambda: grid_sweep(grid_points),
     }
-    bar = None
-    if progress:
-        from tqdm.auto import tqdm
-
-        bar = tqdm(total=len(stages) + 1, desc="study", unit=" stage", dynamic_ncols=True)
     data = {}
-    for label, stage in stages.items():
-        data[label] = stage()
-        if bar is not None:
+    with progress_bar(progress, total=len(stages) + 1, desc="study", unit=" stage") as bar:
+        for label, stage in stages.items():
+            started = time.perf_counter()
+            data[label] = stage()
+            logger.info("study: %s in %.1f s", label, time.perf_counter() - started)
             bar.set_postfix_str(label)
             bar.update(1)
-    seed, sweep_a, found, grid = data.values()
-    files = figures(out, fmt, seed, sweep_a, found, grid, boundary_eps_min)
-    if bar is not None:
+        seed, sweep_a, found, grid = data.values()
+        files = figures(out, fmt, seed, sweep_a, found, grid, boundary_eps_min)
         bar.set_postfix_str("figures")
         bar.update(1)
-        bar.close()
     if tables:
         for name, columns in (
             ("seed_case.csv", seed.columns()),

@@ -38,6 +38,7 @@ from ._compare import compare
 from ._defaults import DEFAULT_ATOL, DEFAULT_CHUNK_SIZE, DEFAULT_MAX_STEPS, DEFAULT_RTOL
 from ._inputs import as_si
 from ._io import dataset, write_csv
+from ._progress import logger, progress_bar
 from ._result import EscapeResult, FIELDS
 from ._solve import estimated_steps, solve
 
@@ -432,36 +433,37 @@ def _run_locked(sweep, out, parts, netcdf, settings, options, resume, progress):
     missing = np.array([i not in results for i in range(len(pairs))], bool)
     missing = _missing_on_any_process(missing)
 
-    bar = None
-    if progress:
-        from tqdm.auto import tqdm
-
-        bar = tqdm(
-            total=sum(chunk_cost),
-            initial=sum(c for c, m in zip(chunk_cost, missing) if not m),
-            unit=" steps",
-            unit_scale=True,
-            desc=f"sweep {sweep.a.size:,} pairs",
-            dynamic_ncols=True,
-        )
-    try:
-        for i in np.flatnonzero(missing).tolist():
-            idx = pairs[i]
-            r = solve(sweep.a[idx], sweep.r0[idx], sweep.mu, throw=False, **options)
-            arrays = {"idx": idx, **r.to_dict()}
-            _save_chunk(parts, i, arrays)
-            results[i] = arrays
-            if bar is not None:
+    todo = np.flatnonzero(missing).tolist()
+    logger.info(
+        "sweep %s: %d of %d chunks verified on disk, %d to solve",
+        out,
+        len(pairs) - len(todo),
+        len(pairs),
+        len(todo),
+    )
+    with progress_bar(
+        progress,
+        total=sum(chunk_cost),
+        initial=sum(c for c, m in zip(chunk_cost, missing) if not m),
+        unit=" steps",
+        unit_scale=True,
+        desc=f"sweep {sweep.a.size:,} pairs",
+    ) as bar:
+        try:
+            for i in todo:
+                idx = pairs[i]
+                r = solve(sweep.a[idx], sweep.r0[idx], sweep.mu, throw=False, **options)
+                arrays = {"idx": idx, **r.to_dict()}
+                _save_chunk(parts, i, arrays)
+                results[i] = arrays
                 bar.update(chunk_cost[i])
-    except Exception:
-        # Bad options (say max_steps=0) fail on the first chunk: leave nothing behind
-        # that would ask for a resume.
-        if created and not results:
-            _remove_tree(parts)
-        raise
-    finally:
-        if bar is not None:
-            bar.close()
+                logger.debug("sweep %s: chunk %d saved", out, i)
+        except Exception:
+            # Bad options (say max_steps=0) fail on the first chunk: leave nothing behind
+            # that would ask for a resume.
+            if created and not results:
+                _remove_tree(parts)
+            raise
 
     # From the chunks verified above and those solved since, not read back again.
     table = _assemble(sweep, results)

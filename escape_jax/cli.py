@@ -710,6 +710,12 @@ def build_parser() -> argparse.ArgumentParser:
         "numeric solution against Battin's closed forms.",
     )
     parser.add_argument("--version", action="version", version=f"escape-jax {__version__}")
+    parser.add_argument(
+        "-v",
+        "--verbose",
+        action="store_true",
+        help="also print what escape_jax logs (stages, resumed chunks, caches) to stderr",
+    )
     sub = parser.add_subparsers(dest="command", required=True)
     _add_solve_parser(sub)
     _add_sweep_parser(sub)
@@ -759,6 +765,13 @@ def main(argv: list[str] | None = None) -> int:
 
     argv = _attach_negative_values(sys.argv[1:] if argv is None else list(argv))
     args = build_parser().parse_args(argv)
+    if args.verbose:
+        import logging
+
+        handler = logging.StreamHandler(sys.stderr)
+        handler.setFormatter(logging.Formatter(f"escape-jax {args.command}: %(message)s"))
+        logging.getLogger("escape_jax").addHandler(handler)
+        logging.getLogger("escape_jax").setLevel(logging.INFO)
     _enable_compilation_cache()
 
     default_show = warnings.showwarning
