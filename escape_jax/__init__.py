@@ -56,6 +56,7 @@ _MODULES = {
     "QUANTITIES": "_result",
     "relative_error": "_result",
     "Status": "_result",
+    "AbstractEngine": "_solve",
     "EscapeSolveError": "_solve",
     "estimated_revolutions": "_solve",
     "estimated_steps": "_solve",
@@ -114,6 +115,7 @@ if TYPE_CHECKING:  # what the lazy names are, for type checkers and documentatio
         Status as Status,
     )
     from ._solve import (
+        AbstractEngine as AbstractEngine,
         EscapeSolveError as EscapeSolveError,
         estimated_revolutions as estimated_revolutions,
         estimated_steps as estimated_steps,

@@ -10,7 +10,7 @@ the same size. Under `jax.distributed`, processes take alternate groups and the 
 are gathered.
 """
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from functools import cache
 
 import equinox as eqx
@@ -125,8 +125,13 @@ def run_sorted(
     run: eqx.Module,
     bucket_size: int,
     devices: Sequence[jax.Device] | None = None,
+    on_group: Callable[[int], None] | None = None,
 ) -> Float[Array, "n k"]:
-    """Solve every element of sorted `work`: groups over devices, then over processes."""
+    """Solve every element of sorted `work`: groups over devices, then over processes.
+
+    `on_group(count)`, if given, is called as each group of `count` items is done (for
+    progress bars; concrete `work` only).
+    """
     devices = list(jax.local_devices() if devices is None else devices)
     n = work.shape[0]
     width = run.width  # columns per trajectory
@@ -145,9 +150,10 @@ def run_sorted(
                 mine[start : start + count] = np.asarray(run_group(chunk, run, per_device, devices))
         # Each element was solved by exactly one process; the others hold zeros.
         return jnp.asarray(np.asarray(multihost_utils.process_allgather(mine)).sum(axis=0))
-    return jnp.concatenate(
-        [
-            run_group(work[start : start + count], run, per_device, devices)
-            for start, count, per_device in plan
-        ]
-    )
+    parts = []
+    for start, count, per_device in plan:
+        parts.append(run_group(work[start : start + count], run, per_device, devices))
+        if on_group is not None and concrete:
+            parts[-1].block_until_ready()
+            on_group(count)
+    return jnp.concatenate(parts)

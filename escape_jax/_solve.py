@@ -1,5 +1,6 @@
 """`solve`: validation, eps, scheduling of batches, the diffrax call, rescaling to SI."""
 
+import abc
 import math
 from collections.abc import Sequence
 from typing import ClassVar
@@ -23,6 +24,7 @@ from ._defaults import (
 from ._fast import fast_solve
 from ._inputs import as_inputs, eps_of
 from ._model import AbstractFormulation, ArcLength, COLUMNS
+from ._progress import progress_bar
 from ._result import EscapeResult, Status
 from ._schedule import run_sorted
 
@@ -44,7 +46,31 @@ def estimated_steps(eps: ArrayLike, formulation: AbstractFormulation = ArcLength
     return formulation.steps_per_revolution * estimated_revolutions(eps) + 100.0
 
 
-class _DiffraxRun(eqx.Module):
+class AbstractEngine(eqx.Module):
+    """How a bucket of dimensionless trajectories is integrated: the engine interface.
+
+    An engine is an equinox Module (a pytree, so it passes through `jax.jit`) with
+
+    - `width`, a class variable: the number of columns it returns per trajectory;
+    - `__call__(eps)`: for a 1-D array of eps (one bucket, already sorted and padded by
+      the scheduler), a `[len(eps), width]` array whose rows are the dimensionless
+      results in the order of `escape_jax._model.COLUMNS` (path, radius, time,
+      revolutions, flight-path angle, steps taken, status code). It must be a pure JAX
+      function of `eps`, differentiable in forward mode (`jax.jvp`): `solve` puts one
+      derivative rule above the scheduler that calls the engine on the tangent too.
+
+    `solve(..., engine=...)` takes `"auto"`, `"fast"`, `"diffrax"` or an instance of a
+    subclass (an engine of one's own).
+    """
+
+    width: eqx.AbstractClassVar[int]
+
+    @abc.abstractmethod
+    def __call__(self, eps: Float[Array, " bucket"]) -> Float[Array, "bucket width"]:
+        """The dimensionless results of a bucket of eps, a row per trajectory."""
+
+
+class _DiffraxRun(AbstractEngine):
     """The integrator of record: `diffrax.diffeqsolve` vmapped over a bucket."""
 
     formulation: AbstractFormulation
@@ -59,7 +85,7 @@ class _DiffraxRun(eqx.Module):
         )(eps)
 
 
-class _FastRun(eqx.Module):
+class _FastRun(AbstractEngine):
     """The lean batched Dopri8 of `_fast.py` (arc-length system, PID on rtol/atol)."""
 
     rtol: float = eqx.field(static=True)
@@ -71,7 +97,7 @@ class _FastRun(eqx.Module):
         return fast_solve(eps, self.rtol, self.atol, self.max_steps)
 
 
-class _WithTangent(eqx.Module):
+class _WithTangent(AbstractEngine):
     """An engine's outputs and their derivatives with respect to eps, side by side.
 
     Every output of a trajectory depends on its one scalar eps, so forward mode is the
@@ -79,7 +105,7 @@ class _WithTangent(eqx.Module):
     the whole bucket.
     """
 
-    run: eqx.Module
+    run: AbstractEngine
     width: ClassVar[int] = 2 * len(COLUMNS)
 
     def __call__(self, eps: Float[Array, " bucket"]) -> Float[Array, "bucket 14"]:
@@ -87,7 +113,7 @@ class _WithTangent(eqx.Module):
         return jnp.concatenate([out, dout_deps], axis=1)
 
 
-def _solve_all(work, run, bucket_size, devices):
+def _solve_all(work, run, bucket_size, devices, progress=False):
     """Every element of `work` through `run`, in sorted buckets."""
     if isinstance(work, jax.core.Tracer):  # jit, vmap: sort, keep every element
         order = jnp.argsort(work)
@@ -96,10 +122,14 @@ def _solve_all(work, run, bucket_size, devices):
     # eps stay a NumPy array: under reverse mode this runs inside JAX's partial
     # evaluation, where `jnp.asarray` of a constant would hand the scheduler a tracer.
     unique, inverse = np.unique(np.asarray(work), return_inverse=True)
-    return run_sorted(unique, run, bucket_size, devices)[inverse.reshape(-1)]
+    desc = "solve" if run.width == len(COLUMNS) else "solve with derivatives"
+    with progress_bar(progress, total=unique.size, desc=desc, unit=" eps") as bar:
+        on_group = bar.update if progress else None
+        out = run_sorted(unique, run, bucket_size, devices, on_group=on_group)
+    return out[inverse.reshape(-1)]
 
 
-def _dimensionless(work, run, bucket_size, devices) -> Float[Array, "n 7"]:
+def _dimensionless(work, run, bucket_size, devices, progress=False) -> Float[Array, "n 7"]:
     """The dimensionless outputs of every eps in `work`, with their derivative rule.
 
     The rule sits here, above the scheduler, rather than on each bucket: under `jax.jvp`
@@ -110,19 +140,21 @@ def _dimensionless(work, run, bucket_size, devices) -> Float[Array, "n 7"]:
 
     @jax.custom_jvp
     def outputs(w):
-        return _solve_all(w, run, bucket_size, devices)
+        return _solve_all(w, run, bucket_size, devices, progress)
 
     @outputs.defjvp
     def outputs_jvp(primals, tangents):
         (w,), (dw,) = primals, tangents
-        both = _solve_all(w, _WithTangent(run), bucket_size, devices)
+        both = _solve_all(w, _WithTangent(run), bucket_size, devices, progress)
         k = run.width
         return both[:, :k], both[:, k:] * dw[:, None]
 
     return outputs(work)
 
 
-def _engine(engine, formulation, solver, controller, rtol, atol, max_steps) -> eqx.Module:
+def _engine(engine, formulation, solver, controller, rtol, atol, max_steps) -> AbstractEngine:
+    if isinstance(engine, AbstractEngine):
+        return engine
     fast_ok = (
         isinstance(formulation, ArcLength) and type(solver) is dfx.Dopri8 and controller is None
     )
@@ -184,8 +216,9 @@ def solve(
     max_steps: int = DEFAULT_MAX_STEPS,
     throw: bool | None = None,
     bucket_size: int | None = None,
-    engine: str = "auto",
+    engine: str | AbstractEngine = "auto",
     devices: Sequence[jax.Device] | None = None,
+    progress: bool = False,
 ) -> EscapeResult:
     """Escape conditions of the tangential-thrust spiral from a circular orbit.
 
@@ -215,7 +248,9 @@ def solve(
       `"fast"` runs a lean batched Dopri8 with diffrax's tableau and error control,
       several times faster on batches, for the arc-length system with the default
       solver and PID controller; `"auto"` (default) picks `"fast"` when those are the
-      settings and `"diffrax"` otherwise.
+      settings and `"diffrax"` otherwise; or an `AbstractEngine` of one's own.
+    - `progress`: show a progress bar (tqdm) over the distinct eps as their buckets
+      finish; for large batches solved eagerly (not under `jax.jit`).
     - `devices`: the local JAX devices to spread buckets over (default: all of the
       default backend's, e.g. every host CPU device made with
       `--xla_force_host_platform_device_count`, or the GPUs). Under `jax.distributed`
@@ -261,30 +296,27 @@ def solve(
     if concrete and raise_now and bool(over.any()):
         first = float(flat_eps[jnp.argmax(over)])
         raise ValueError(_budget_message(first, formulation, max_steps))
-    out = _dimensionless(work, run, bucket_size, devices)
+    out = _dimensionless(work, run, bucket_size, devices, progress)
 
     code = out[:, _COL["code"]].astype(jnp.int32)
     status = jnp.where(bad.reshape(-1), input_code.reshape(-1), code)
     status = jnp.where(over, Status.budget_exceeded, status).reshape(eps.shape)
     ok = status == Status.ok
-    if raise_now:
-        if concrete and not bool(ok.all()):
-            flat_status = np.asarray(status).reshape(-1)
-            i = int(np.argmax(flat_status != Status.ok))
-            raise EscapeSolveError(
-                _failure_message(
-                    float(flat_eps[i]), Status(int(flat_status[i])), formulation, max_steps
-                )
+    if raise_now and concrete and not bool(ok.all()):
+        flat_status = np.asarray(status).reshape(-1)
+        i = int(np.argmax(flat_status != Status.ok))
+        raise EscapeSolveError(
+            _failure_message(
+                float(flat_eps[i]), Status(int(flat_status[i])), formulation, max_steps
             )
-        elif not concrete:
-            out = eqx.error_if(out, ~ok.all(), "escape_jax.solve: an element failed")
+        )
 
     def col(name):
         return jnp.where(ok, out[:, _COL[name]].reshape(eps.shape), jnp.nan)
 
     v0 = jnp.sqrt(mu / r0)
     time = col("time") * r0 / v0
-    return EscapeResult(
+    result = EscapeResult(
         eps=jnp.where(bad, jnp.nan, eps),
         path=col("path") * r0,
         radius=col("radius") * r0,
@@ -295,3 +327,11 @@ def solve(
         status=status.astype(jnp.int32),
         num_steps=out[:, _COL["num_steps"]].reshape(eps.shape).astype(jnp.int32),
     )
+    if raise_now and not concrete:
+        # Under jit the status is known only at run time; the error names it. It guards
+        # the returned arrays themselves, so that XLA cannot drop the check where it
+        # finds the outputs constant (an input known invalid when compiling).
+        first = jnp.argmax(~ok.reshape(-1))
+        messages = [f"escape_jax.solve: no result for an element: {s.message}" for s in Status]
+        result = eqx.branched_error_if(result, ~ok.all(), status.reshape(-1)[first], messages)
+    return result

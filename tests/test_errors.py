@@ -110,3 +110,38 @@ def test_refuses_float32():
             ej.solve(0.01, 1.0, 1.0)
     finally:
         jax.config.update("jax_enable_x64", True)
+
+
+def test_jitted_solve_failure_names_the_status():
+    import equinox as eqx
+
+    # Under jit the status is known only at run time; the error still says which. At
+    # rtol 1e-16, eps = 1e-3 takes 1,760 steps: over a budget of 1,000 that its estimate
+    # (752) passes.
+    f = eqx.filter_jit(
+        lambda a: ej.solve(a, 1.0, 1.0, throw=True, rtol=1e-16, atol=1e-16, max_steps=1000).radius
+    )
+    assert np.isfinite(float(f(0.1)))
+    with pytest.raises(eqx.EquinoxRuntimeError, match="reached max_steps before escape"):
+        f(1e-3)
+    with pytest.raises(eqx.EquinoxRuntimeError, match="positive, finite, normal float64"):
+        f(-1.0)
+    with pytest.raises(eqx.EquinoxRuntimeError, match="exceed the step budget"):
+        f(1e-5)
+
+
+def test_an_engine_of_ones_own():
+    from escape_jax._solve import _FastRun
+
+    class Halved(ej.AbstractEngine):
+        """The fast engine, with every radius halved: proves the engine is the one used."""
+
+        inner: _FastRun
+        width = _FastRun.width
+
+        def __call__(self, eps):
+            return self.inner(eps).at[:, 1].multiply(0.5)
+
+    eps = np.array([0.01, 0.02])
+    ours = ej.solve(eps, 1.0, 1.0, engine=Halved(_FastRun(1e-13, 1e-13, 2**24)))
+    np.testing.assert_array_equal(2 * np.asarray(ours.radius), ej.solve(eps, 1.0, 1.0).radius)

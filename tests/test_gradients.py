@@ -147,9 +147,9 @@ def test_eager_derivatives_solve_each_distinct_eps_once(monkeypatch):
     seen = []
     real = _solve.run_sorted
 
-    def spy(work, run, *args):
+    def spy(work, run, *args, **kwargs):
         seen.append((type(run).__name__, isinstance(work, jax.core.Tracer), work.size))
-        return real(work, run, *args)
+        return real(work, run, *args, **kwargs)
 
     monkeypatch.setattr(_solve, "run_sorted", spy)
     eps = np.array([0.05, 2e-3, 0.05, 0.2])

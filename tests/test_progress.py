@@ -27,3 +27,11 @@ def test_sweep_and_study_log_to_the_package_logger(tmp_path, caplog):
         run_sweep(sweep, tmp_path / "s.csv", progress=False)
     assert "0 of 2 chunks verified on disk, 2 to solve" in caplog.text
     assert all(r.name == "escape_jax" for r in caplog.records)
+
+
+def test_solve_shows_progress_for_its_buckets(capsys):
+    eps = np.geomspace(1e-3, 1.0, 300)
+    shown = ej.solve(eps, 1.0, 1.0, progress=True)
+    err = capsys.readouterr().err
+    assert "solve" in err and "300/300" in err
+    np.testing.assert_array_equal(shown.radius, ej.solve(eps, 1.0, 1.0).radius)
