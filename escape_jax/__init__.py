@@ -2,14 +2,26 @@
 
 Importing escape_jax enables 64-bit floats in JAX (`jax_enable_x64`): every result is
 float64, and `solve` refuses to run if they are switched off again.
+
+It also appends an XLA:CPU option to `XLA_FLAGS` (unless the user's flags already carry
+`xla_backend_extra_options`, a backend is already running, or `ESCAPE_JAX_NO_XLA_TUNING=1`)
+and points JAX's persistent compilation cache at the user cache directory (unless the user
+configured one, or `ESCAPE_JAX_NO_CACHE=1`; `ESCAPE_JAX_CACHE_DIR` picks the directory).
+See `escape_jax/_config.py`.
 """
 
 import importlib.metadata
 
-import jax
+from ._config import enable_compilation_cache as _enable_compilation_cache, tune_xla as _tune_xla
+
+
+_tune_xla()  # before anything creates a JAX backend: XLA reads XLA_FLAGS once
+
+import jax  # noqa: E402
 
 
 jax.config.update("jax_enable_x64", True)
+_enable_compilation_cache()
 
 from ._battin import battin as battin, EPS_BATTIN_MAX as EPS_BATTIN_MAX  # noqa: E402
 from ._bodies import (  # noqa: E402

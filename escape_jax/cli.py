@@ -566,16 +566,14 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _enable_compilation_cache() -> None:
-    """Reuse compiled solvers across invocations (JAX's persistent compilation cache)."""
-    import os
+    """Reuse compiled solvers across invocations: the library's own setting (`_config`).
 
-    import jax
+    `import escape_jax` has already enabled it; the call is kept so that the CLI states
+    its intent, and is a no-op when the cache is on, the user's, or opted out of.
+    """
+    from ._config import enable_compilation_cache
 
-    default = Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "escape_jax"
-    path = os.environ.get("ESCAPE_JAX_CACHE_DIR", str(default / "xla"))
-    jax.config.update("jax_compilation_cache_dir", path)
-    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
-    jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
+    enable_compilation_cache()
 
 
 _NEGATIVE = re.compile(r"^-(\d|\.\d|inf|nan)", re.IGNORECASE)

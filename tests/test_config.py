@@ -1,0 +1,173 @@
+"""Settings made at import: the XLA:CPU loop option and the persistent compilation cache.
+
+Each case runs in a fresh interpreter, since both settings are taken once per process.
+"""
+
+import json
+import logging
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import jax
+import numpy as np
+import pytest
+
+from escape_jax import _config
+from escape_jax._config import XLA_CPU_OPTION
+
+
+ROOT = Path(__file__).resolve().parents[1]
+OPTION = f"--xla_backend_extra_options={XLA_CPU_OPTION}"
+OTHER = "--xla_force_host_platform_device_count=2"
+USERS = "--xla_backend_extra_options=xla_cpu_use_thunk_runtime=true"
+
+# Prints the environment and settings escape_jax leaves, and, when asked, solves a small
+# batch and counts persistent-cache hits.
+SCRIPT = """
+import json, logging, os, sys
+import jax, jax.monitoring
+hits = []
+jax.monitoring.register_event_listener(
+    lambda name, **kw: hits.append(name) if name == "/jax/compilation_cache/cache_hits" else None
+)
+logging.basicConfig(level=logging.INFO, stream=sys.stderr)
+import numpy as np
+import escape_jax as ej
+out = {
+    "XLA_FLAGS": os.environ.get("XLA_FLAGS"),
+    "cache_dir": jax.config.jax_compilation_cache_dir,
+}
+if "solve" in sys.argv:
+    eps = np.array([0.02, 0.05, 0.1, 0.3])
+    r = ej.solve(eps, 1.0, 1.0)
+    out["values"] = [np.asarray(r.radius).tolist(), np.asarray(r.time).tolist(),
+                     np.asarray(r.num_steps).tolist()]
+    out["hits"] = len(hits)
+print(json.dumps(out))
+"""
+
+
+def _start(env_extra: dict, *args: str) -> subprocess.Popen:
+    env = {
+        k: v
+        for k, v in os.environ.items()
+        if not (k.startswith("ESCAPE_JAX_") or k in ("XLA_FLAGS", "JAX_COMPILATION_CACHE_DIR"))
+    }
+    env["PYTHONPATH"] = str(ROOT) + os.pathsep + env.get("PYTHONPATH", "")
+    env["JAX_PLATFORMS"] = "cpu"
+    env.update(env_extra)
+    cmd = [sys.executable, "-c", SCRIPT, *args]
+    return subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
+def _result(proc: subprocess.Popen) -> tuple[dict, str]:
+    stdout, stderr = proc.communicate(timeout=300)
+    assert proc.returncode == 0, stderr[-3000:]
+    return json.loads(stdout.strip().splitlines()[-1]), stderr
+
+
+def _run(env: dict, *args: str) -> tuple[dict, str]:
+    return _result(_start(env, *args))
+
+
+@pytest.fixture(scope="module")
+def runs(tmp_path_factory):
+    """The interpreters of this module, started side by side (then the warm-cache one)."""
+    tmp = tmp_path_factory.mktemp("config")
+    blocker = tmp / "file"
+    blocker.write_text("not a directory")  # mkdir under a file fails, even as root
+    cache = {"ESCAPE_JAX_CACHE_DIR": str(tmp / "xla")}
+    untuned = {"ESCAPE_JAX_NO_CACHE": "1", "ESCAPE_JAX_NO_XLA_TUNING": "1"}
+    procs = {
+        "cold": _start(cache, "solve"),  # tuned, and the first user of the cache
+        "untuned": _start(untuned, "solve"),
+        "unwritable": _start({"ESCAPE_JAX_CACHE_DIR": str(blocker / "xla")}, "solve"),
+    }
+    out = {name: _result(proc) for name, proc in procs.items()}
+    out["entries"] = [p.name for p in (tmp / "xla").iterdir() if not p.name.startswith(".")]
+    out["warm"] = _run(cache, "solve")
+    out["tmp"] = tmp
+    return out
+
+
+@pytest.fixture
+def fresh_process(monkeypatch):
+    """`_config` as a process that has no JAX backend yet sees it."""
+    monkeypatch.setattr(_config, "_backends_initialized", lambda: False)
+    for name in ("XLA_FLAGS", "ESCAPE_JAX_NO_XLA_TUNING"):
+        monkeypatch.delenv(name, raising=False)
+    return monkeypatch
+
+
+@pytest.mark.parametrize(
+    "before, after",
+    [(None, OPTION), (OTHER, f"{OTHER} {OPTION}"), (USERS, USERS)],
+    ids=["unset", "merged", "users-extra-options-kept"],
+)
+def test_xla_flags(fresh_process, before, after):
+    if before is not None:
+        fresh_process.setenv("XLA_FLAGS", before)
+    assert _config.tune_xla() == (after != before)
+    assert os.environ["XLA_FLAGS"] == after
+
+
+def test_xla_flags_opt_out(fresh_process):
+    fresh_process.setenv("ESCAPE_JAX_NO_XLA_TUNING", "1")
+    assert not _config.tune_xla() and "XLA_FLAGS" not in os.environ
+
+
+def test_xla_flags_not_changed_once_a_backend_runs(monkeypatch, caplog):
+    jax.devices()  # this process's backend exists
+    monkeypatch.delenv("XLA_FLAGS", raising=False)
+    monkeypatch.delenv("ESCAPE_JAX_NO_XLA_TUNING", raising=False)
+    with caplog.at_level(logging.INFO, logger="escape_jax"):
+        assert not _config.tune_xla()
+    assert "XLA_FLAGS" not in os.environ
+    assert "initialised before" in caplog.text
+
+
+def test_import_applies_the_option(runs):
+    assert runs["cold"][0]["XLA_FLAGS"] == OPTION
+    assert runs["untuned"][0]["XLA_FLAGS"] is None
+
+
+def test_xla_option_gives_bit_identical_results(runs):
+    tuned, untuned = runs["cold"][0], runs["untuned"][0]
+    assert tuned["XLA_FLAGS"] == OPTION and untuned["XLA_FLAGS"] is None
+    # The solve is bit-identical. (A forward-mode tangent solve is not: measured 1 ulp
+    # in 3 of 4 elements, as XLA fuses the tangent differently; not tested, to keep this
+    # module short.)
+    for a, b in zip(tuned["values"], untuned["values"]):
+        np.testing.assert_array_equal(np.array(a), np.array(b))
+
+
+def test_compilation_cache_reused_by_a_second_process(runs):
+    first, second = runs["cold"][0], runs["warm"][0]
+    assert first["cache_dir"] == str(runs["tmp"] / "xla")
+    assert runs["entries"], "the first process wrote no cache entries"
+    assert first["hits"] == 0 and second["hits"] >= 1
+    assert second["values"] == first["values"]
+
+
+def test_unwritable_cache_directory_still_solves(runs):
+    out, stderr = runs["unwritable"]
+    assert out["cache_dir"] is None
+    assert "cannot be written" in stderr
+    assert all(np.isfinite(out["values"][0]))
+
+
+def test_cache_opt_out_and_user_setting_respected(monkeypatch, tmp_path):
+    monkeypatch.setenv("ESCAPE_JAX_CACHE_DIR", str(tmp_path / "ours"))
+    monkeypatch.setenv("ESCAPE_JAX_NO_CACHE", "1")
+    assert _config.enable_compilation_cache() is None
+    monkeypatch.delenv("ESCAPE_JAX_NO_CACHE")
+    before = jax.config.jax_compilation_cache_dir
+    try:
+        jax.config.update("jax_compilation_cache_dir", str(tmp_path / "user"))
+        assert _config.enable_compilation_cache() is None
+        assert jax.config.jax_compilation_cache_dir == str(tmp_path / "user")
+    finally:
+        jax.config.update("jax_compilation_cache_dir", before)
+    assert not (tmp_path / "ours").exists()
