@@ -65,6 +65,7 @@ from ._solve import (  # noqa: E402
     solve as solve,
 )
 from ._sweep import run_sweep as run_sweep, Sweep as Sweep  # noqa: E402
+from ._tableaus import Vern9 as Vern9  # noqa: E402
 from ._trajectory import trajectory as trajectory  # noqa: E402
 
 

@@ -1,19 +1,23 @@
 """A lean batched stepper for the seed's arc-length system.
 
 diffrax is the integrator of record. This is the same method written for the batch:
-Dormand-Prince 8(7) with diffrax's own tableau (`diffrax.Dopri8.tableau`), its error
+an explicit Runge-Kutta pair with the tableau of a diffrax solver (`Dopri8`, Dormand-
+Prince 8(7), FSAL; or `Vern9`, Verner's 9(8), `_tableaus.py`, not FSAL), diffrax's error
 norm (RMS of `err / (atol + rtol max(|y0|, |y1|))`), its I-controller (safety 0.9,
 factors clipped to [1, 10] after an accepted step and [0.2, 0.9] after a rejected one,
-exponent 1/8), its initial step selection (Hairer, Norsett & Wanner, Sec. II.4) and its
-FSAL reuse, but on a struct-of-arrays state `[4, B]` with one step size per trajectory
-and none of the generic loop's bookkeeping. Each trajectory takes the steps diffrax
-would take for it alone, up to rounding; the test suite and `benchmarks/` check the
-agreement.
+exponent 1/order: 1/8, 1/9), its initial step selection (Hairer, Norsett & Wanner,
+Sec. II.4) and its FSAL reuse where the pair has it, but on a struct-of-arrays state
+`[4, B]` with one step size per trajectory and none of the generic loop's bookkeeping.
+Each trajectory takes the steps diffrax would take for it alone, up to rounding (which
+can flip a step's acceptance: the counts differ by up to 2 in about 300 steps); the test
+suite and `benchmarks/` check the agreement.
 
 It differentiates in forward mode (`lax.while_loop` supports `jvp`), with the vector
 field's hand-written tangent; `_solve` wraps both engines in one custom JVP rule, so
 `jax.grad` works too. As in diffrax, the step-size control is not differentiated.
 """
+
+from typing import NamedTuple
 
 import diffrax as dfx
 import jax
@@ -22,16 +26,35 @@ import numpy as np
 from jaxtyping import Array, Float
 
 from ._model import arc_length_vector_field, CODE_FAILED, CODE_MAX_STEPS, CODE_OK, pack
+from ._tableaus import Vern9
 
 
-_TABLEAU = dfx.Dopri8.tableau
-_A = [np.asarray(row, dtype=np.float64) for row in _TABLEAU.a_lower]
-_C = np.asarray(_TABLEAU.c, dtype=np.float64)
-_B_SOL = np.asarray(_TABLEAU.b_sol, dtype=np.float64)
-_B_ERR = np.asarray(_TABLEAU.b_error, dtype=np.float64)
-_ERROR_ORDER = 8.0
+class _Method(NamedTuple):
+    a: list  # rows 2..s of the lower triangle
+    c: np.ndarray
+    b_sol: np.ndarray
+    b_err: np.ndarray
+    error_order: float  # diffrax's `solver.error_order(terms)` for an ODE
+    fsal: bool
+
+
+def _method(solver: dfx.AbstractERK) -> _Method:
+    tableau = solver.tableau
+    m = _Method(
+        a=[np.asarray(row, dtype=np.float64) for row in tableau.a_lower],
+        c=np.asarray(tableau.c, dtype=np.float64),
+        b_sol=np.asarray(tableau.b_sol, dtype=np.float64),
+        b_err=np.asarray(tableau.b_error, dtype=np.float64),
+        error_order=float(solver.error_order(dfx.ODETerm(arc_length_vector_field))),
+        fsal=bool(tableau.fsal),
+    )
+    assert not m.fsal or m.b_sol[-1] == 0.0
+    return m
+
+
+# The solvers the fast engine runs, by name; `_solve` maps a diffrax solver to its name.
+METHODS = {"dopri8": _method(dfx.Dopri8()), "vern9": _method(Vern9())}
 _SAFETY, _FACTORMIN, _FACTORMAX = 0.9, 0.2, 10.0
-assert _TABLEAU.fsal and _B_SOL[-1] == 0.0
 
 
 def _combine(coeffs, ks):
@@ -47,7 +70,7 @@ def _rms(x):  # diffrax's default norm, per trajectory (over the state axis 0)
     return jnp.sqrt(jnp.mean(x * x, axis=0))
 
 
-def _initial_step(f0, y0, eps, rtol, atol):
+def _initial_step(f0, y0, eps, rtol, atol, error_order):
     scale = atol + jnp.abs(y0) * rtol
     d0, d1 = _rms(y0 / scale), _rms(f0 / scale)
     small = (d0 < 1e-5) | (d1 < 1e-5)
@@ -56,20 +79,22 @@ def _initial_step(f0, y0, eps, rtol, atol):
     d2 = _rms((f1 - f0) / scale) / h0
     max_d = jnp.maximum(d1, d2)
     h1 = jnp.where(
-        max_d <= 1e-15, jnp.maximum(1e-6, h0 * 1e-3), (0.01 / max_d) ** (1 / _ERROR_ORDER)
+        max_d <= 1e-15, jnp.maximum(1e-6, h0 * 1e-3), (0.01 / max_d) ** (1 / error_order)
     )
     return jnp.minimum(100 * h0, h1)
 
 
 def fast_solve(
-    eps: Float[Array, " batch"], rtol: float, atol: float, max_steps: int
+    eps: Float[Array, " batch"], rtol: float, atol: float, max_steps: int, method: str = "dopri8"
 ) -> Float[Array, "batch 7"]:
     """Dimensionless escape values for a batch of eps, in the order of `COLUMNS`."""
+    m = METHODS[method]
     batch = eps.shape[0]
     y0 = jnp.broadcast_to(jnp.array([1.0, 0.0, 0.0, 0.0])[:, None], (4, batch))
     sigma0 = jnp.zeros(batch)
     f0 = arc_length_vector_field(sigma0, y0, eps)
-    h0 = jax.lax.stop_gradient(jnp.minimum(_initial_step(f0, y0, eps, rtol, atol), 1.0))
+    h0 = _initial_step(f0, y0, eps, rtol, atol, m.error_order)
+    h0 = jax.lax.stop_gradient(jnp.minimum(h0, 1.0))
 
     def cond(carry):
         it, _, _, _, _, done, _ = carry
@@ -77,18 +102,19 @@ def fast_solve(
 
     def body(carry):
         it, sigma, h, y, k0, done, steps = carry
-        ks = [k0]
-        for i in range(len(_A)):
-            yi = y + h * _combine(_A[i], ks)
-            ks.append(arc_length_vector_field(sigma + _C[i] * h, yi, eps))
-        y1 = y + h * _combine(_B_SOL, ks)
-        err = h * _combine(_B_ERR, ks)
+        # FSAL: the first stage is the last one of the step before; else evaluated here.
+        ks = [k0 if m.fsal else arc_length_vector_field(sigma, y, eps)]
+        for i in range(len(m.a)):
+            yi = y + h * _combine(m.a[i], ks)
+            ks.append(arc_length_vector_field(sigma + m.c[i] * h, yi, eps))
+        y1 = y + h * _combine(m.b_sol, ks)
+        err = h * _combine(m.b_err, ks)
         scaled = _rms(err / (atol + jnp.maximum(jnp.abs(y), jnp.abs(y1)) * rtol))
         scaled = jax.lax.stop_gradient(scaled)
         keep = scaled < 1.0
         finite = jnp.isfinite(scaled)
         factor = jnp.clip(
-            _SAFETY * (1.0 / scaled) ** (1.0 / _ERROR_ORDER),
+            _SAFETY * (1.0 / scaled) ** (1.0 / m.error_order),
             jnp.where(keep, 1.0, _FACTORMIN),
             jnp.where(keep, _FACTORMAX, _SAFETY),
         )
@@ -98,7 +124,8 @@ def fast_solve(
         last = h >= 1.0 - sigma
         sigma_new = jnp.where(accept, jnp.where(last, 1.0, sigma + h), sigma)
         y = jnp.where(accept, y1, y)
-        k0 = jnp.where(accept, ks[-1], k0)
+        if m.fsal:
+            k0 = jnp.where(accept, ks[-1], k0)
         h_new = jnp.where(active, jnp.minimum(h * factor, 1.0 - sigma_new), h)
         done = done | (accept & last)
         return it + 1, sigma_new, h_new, y, k0, done, steps + active

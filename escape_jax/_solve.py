@@ -17,11 +17,13 @@ from ._inputs import as_inputs, eps_of
 from ._model import AbstractFormulation, ArcLength, COLUMNS
 from ._result import EscapeResult, Status
 from ._schedule import run_sorted
+from ._tableaus import Vern9
 
 
 DEFAULT_RTOL = 1e-13
 DEFAULT_ATOL = 1e-13
 DEFAULT_MAX_STEPS = 2**24
+
 # Tolerances below this cannot be met in float64 (measured: atol = 1e-300 exhausts 2^24
 # steps at eps = 6e-4, where 1e-16 takes 2,000).
 MIN_TOL = 1e-16
@@ -63,15 +65,16 @@ class _DiffraxRun(eqx.Module):
 
 
 class _FastRun(eqx.Module):
-    """The lean batched Dopri8 of `_fast.py` (arc-length system, PID on rtol/atol)."""
+    """The lean batched stepper of `_fast.py` (arc-length system, PID on rtol/atol)."""
 
     rtol: float = eqx.field(static=True)
     atol: float = eqx.field(static=True)
     max_steps: int = eqx.field(static=True)
+    method: str = eqx.field(static=True, default="dopri8")
     width: ClassVar[int] = len(COLUMNS)
 
     def __call__(self, eps: Float[Array, " bucket"]) -> Float[Array, "bucket 7"]:
-        return fast_solve(eps, self.rtol, self.atol, self.max_steps)
+        return fast_solve(eps, self.rtol, self.atol, self.max_steps, self.method)
 
 
 class _WithTangent(eqx.Module):
@@ -125,20 +128,27 @@ def _dimensionless(work, run, bucket_size, devices) -> Float[Array, "n 7"]:
     return outputs(work)
 
 
+# The diffrax solvers the fast engine runs, and their names in `_fast.METHODS`. Dopri8
+# stays the default at every tolerance: Vern9 takes up to 13% fewer steps at rtol 1e-14
+# and 1e-15 but 16 field evaluations a step to Dopri8's 13, and was 1.2-1.3x slower at
+# matched accuracy on the CPU (benchmarks/bench_order.py, benchmarks/README.md).
+_FAST_METHODS = {dfx.Dopri8: "dopri8", Vern9: "vern9"}
+
+
 def _engine(engine, formulation, solver, controller, rtol, atol, max_steps) -> eqx.Module:
     fast_ok = (
-        isinstance(formulation, ArcLength) and type(solver) is dfx.Dopri8 and controller is None
+        isinstance(formulation, ArcLength) and type(solver) in _FAST_METHODS and controller is None
     )
     if engine not in ("auto", "diffrax", "fast"):
         raise ValueError(f"engine must be 'auto', 'diffrax' or 'fast', got engine={engine!r}")
     if engine == "fast" and not fast_ok:
         raise ValueError(
-            "engine='fast' integrates the arc-length system with Dopri8 and the PID "
+            "engine='fast' integrates the arc-length system with Dopri8 or Vern9 and the PID "
             "controller on rtol/atol; use engine='diffrax' for formulation="
             f"{formulation!r}, solver={solver!r}, controller={controller!r}"
         )
     if engine == "fast" or (engine == "auto" and fast_ok):
-        return _FastRun(float(rtol), float(atol), max_steps)
+        return _FastRun(float(rtol), float(atol), max_steps, _FAST_METHODS[type(solver)])
     if controller is None:
         controller = dfx.PIDController(rtol=rtol, atol=atol)
     return _DiffraxRun(formulation, solver, controller, max_steps)
@@ -204,7 +214,9 @@ def solve(
     - `r0`: radius of the initial circular orbit, m. Broadcastable against `a`.
     - `mu`: gravitational parameter, m^3/s^2 (default: Earth's). See `BODIES`.
     - `formulation`: `ArcLength()` (the seed's system, default) or `Cartesian()`.
-    - `solver`: a diffrax solver (default `diffrax.Dopri8()`).
+    - `solver`: a diffrax solver (default `diffrax.Dopri8()`; `escape_jax.Vern9()` is
+      Verner's 9(8) pair, about 5x more accurate at a given tolerance but slower at
+      matched accuracy here).
     - `rtol`, `atol`: tolerances of the default PID controller (dimensionless state).
     - `controller`: a diffrax step-size controller; overrides `rtol`/`atol`.
     - `max_steps`: the step budget per trajectory. A request whose estimated step count
@@ -215,10 +227,10 @@ def solve(
     - `bucket_size`: trajectories per compiled batch and device, sorted by eps
       (default: 128 on CPU, 4096 on GPU).
     - `engine`: `"diffrax"` runs `diffrax.diffeqsolve` (the integrator of record);
-      `"fast"` runs a lean batched Dopri8 with diffrax's tableau and error control,
-      several times faster on batches, for the arc-length system with the default
-      solver and PID controller; `"auto"` (default) picks `"fast"` when those are the
-      settings and `"diffrax"` otherwise.
+      `"fast"` runs a lean batched stepper with the solver's tableau and diffrax's error
+      control, several times faster on batches, for the arc-length system with
+      `Dopri8` or `Vern9` and the PID controller; `"auto"` (default) picks `"fast"`
+      when those are the settings and `"diffrax"` otherwise.
     - `devices`: the local JAX devices to spread buckets over (default: all of the
       default backend's, e.g. every host CPU device made with
       `--xla_force_host_platform_device_count`, or the GPUs). Under `jax.distributed`
