@@ -58,7 +58,7 @@ def worker_xla(repeats):
     import escape_jax as ej
 
     out = {"XLA_FLAGS": os.environ.get("XLA_FLAGS"), "single": {}}
-    digest = hashlib.sha256()
+    digest, grad_digest = hashlib.sha256(), hashlib.sha256()
     for eps in SINGLE_EPS:
 
         def solve(eps=eps):
@@ -67,7 +67,8 @@ def worker_xla(repeats):
         def grad(eps=eps):
             return np.asarray(jax.grad(lambda e: ej.solve(e, 1.0, 1.0).delta_v)(eps))
 
-        digest.update(solve().tobytes() + grad().tobytes())
+        digest.update(solve().tobytes())
+        grad_digest.update(grad().tobytes())
         out["single"][str(eps)] = {
             "solve_s": _median_time(solve, repeats),
             "grad_s": _median_time(grad, max(1, repeats // 2)),
@@ -84,6 +85,8 @@ def worker_xla(repeats):
     out["sweep_s"] = _median_time(sweep, max(1, repeats // 2))
     out["sweep_steps"] = int(steps.sum())
     out["digest"] = digest.hexdigest()
+    out["grad_digest"] = grad_digest.hexdigest()
+    out["grad"] = [float(jax.grad(lambda e: ej.solve(e, 1.0, 1.0).delta_v)(e)) for e in SINGLE_EPS]
     return out
 
 
@@ -132,7 +135,15 @@ def run_xla(rounds, repeats):
         for name, env in (("tuned", {}), ("untuned", {"ESCAPE_JAX_NO_XLA_TUNING": "1"})):
             env = {**env, "ESCAPE_JAX_NO_CACHE": "1"}
             runs[name].append(_spawn(["--worker", "xla", "--repeats", str(repeats)], env))
-    summary = {"bit_identical": len({r["digest"] for v in runs.values() for r in v}) == 1}
+    every = [r for v in runs.values() for r in v]
+    grads = [r["grad"] for r in every]
+    summary = {
+        "solve_bit_identical": len({r["digest"] for r in every}) == 1,
+        "grad_bit_identical": len({r["grad_digest"] for r in every}) == 1,
+        "grad_max_rel_difference": max(
+            abs(g / h - 1) for other in grads for g, h in zip(other, grads[0])
+        ),
+    }
     for name, rs in runs.items():
         summary[name] = {
             "sweep_s": statistics.median(r["sweep_s"] for r in rs),
@@ -147,7 +158,11 @@ def run_xla(rounds, repeats):
             },
         }
     t, u = summary["tuned"], summary["untuned"]
-    print(f"XLA option; outputs bit-identical: {summary['bit_identical']}")
+    print(
+        f"XLA option; solves bit-identical: {summary['solve_bit_identical']}, gradients: "
+        f"{summary['grad_bit_identical']} (max rel difference "
+        f"{summary['grad_max_rel_difference']:.1e})"
+    )
     print(f"{'':>16}{'untuned s':>11}{'tuned s':>10}{'speed-up':>10}")
     for e in t["single"]:
         for k in ("solve_s", "grad_s"):

@@ -17,7 +17,9 @@ Both are opt-out and never override what the user configured:
   `$XDG_CACHE_HOME` or `~/.cache`, then `escape_jax/xla`) unless the user set
   `jax_compilation_cache_dir` (or `JAX_COMPILATION_CACHE_DIR`) themselves; opt-out with
   `ESCAPE_JAX_NO_CACHE=1`. A directory that cannot be created or written leaves the cache
-  off, with one message on the `escape_jax` logger.
+  off, with one message on the `escape_jax` logger. Unless the user changed it, the
+  minimum compile time for an entry to be written drops from JAX's 1 s to 0: every
+  compilation of the process is cached, the small ones too.
 """
 
 import logging
@@ -30,9 +32,11 @@ logger = logging.getLogger("escape_jax")
 
 XLA_CPU_OPTION = "xla_cpu_small_while_loop_byte_threshold=1000000000"
 _EXTRA_OPTIONS = "xla_backend_extra_options"
-# Entries compiled faster than this are not written (JAX's default is 1 s, which leaves
-# out the small buckets of a sweep: measured 0.3-0.9 s each).
-MIN_COMPILE_TIME_S = 0.1
+# Entries compiled faster than this are not written. JAX's default, 1 s, leaves out all
+# but 2 of the 88 compilations of a first standard-sweep solve (the many small eager
+# ops around the solve: 2.7 s of compiling together); with 0 the 88 entries take 0.5 MB
+# and a warm first call falls from 5.3-5.6 s to 3.5-3.9 s (benchmarks/README.md).
+MIN_COMPILE_TIME_S = 0.0
 
 
 def _set(name: str) -> bool:

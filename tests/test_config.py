@@ -136,9 +136,9 @@ def test_import_applies_the_option(runs):
 def test_xla_option_gives_bit_identical_results(runs):
     tuned, untuned = runs["cold"][0], runs["untuned"][0]
     assert tuned["XLA_FLAGS"] == OPTION and untuned["XLA_FLAGS"] is None
-    # The solve is bit-identical. (A forward-mode tangent solve is not: measured 1 ulp
-    # in 3 of 4 elements, as XLA fuses the tangent differently; not tested, to keep this
-    # module short.)
+    # Bit-identical here and over the standard sweep (measured), but not guaranteed: the
+    # option changes how XLA fuses, so rounding may differ (measured: eps = 1e-6 alone,
+    # 285,285 vs 285,283 steps, 2e-14 relative; a tangent solve, 1 ulp).
     for a, b in zip(tuned["values"], untuned["values"]):
         np.testing.assert_array_equal(np.array(a), np.array(b))
 
