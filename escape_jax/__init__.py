@@ -11,6 +11,12 @@ escape_jax is in use, `solve` refuses to run, with a RuntimeError.
 
 The package loads lazily: `import escape_jax` imports neither JAX nor NumPy; each public
 name loads its module on first use (`escape_jax.solve`, `from escape_jax import solve`).
+It also appends an XLA:CPU option to `XLA_FLAGS` (unless the user's flags already carry
+`xla_backend_extra_options`, a backend is already running, or `ESCAPE_JAX_NO_XLA_TUNING=1`)
+and, once JAX is loaded, points JAX's persistent compilation cache at the user cache
+directory (unless the user configured one, or `ESCAPE_JAX_NO_CACHE=1`;
+`ESCAPE_JAX_CACHE_DIR` picks the directory). See `escape_jax/_config.py`.
+
 """
 
 import importlib
@@ -19,7 +25,10 @@ import os
 import sys
 from typing import TYPE_CHECKING
 
+from ._config import tune_xla as _tune_xla
 
+
+_tune_xla()  # before anything creates a JAX backend: XLA reads XLA_FLAGS once
 if "jax" in sys.modules:
     from . import _x64  # noqa: F401 (switches JAX to 64-bit floats now)
 else:
@@ -64,6 +73,7 @@ _MODULES = {
     "run_sweep": "_sweep",
     "Sweep": "_sweep",
     "trajectory": "_trajectory",
+    "Vern9": "_tableaus",
 }
 
 if TYPE_CHECKING:  # what the lazy names are, for type checkers and documentation tools
@@ -124,6 +134,9 @@ if TYPE_CHECKING:  # what the lazy names are, for type checkers and documentatio
     from ._sweep import (
         run_sweep as run_sweep,
         Sweep as Sweep,
+    )
+    from ._tableaus import (
+        Vern9 as Vern9,
     )
     from ._trajectory import (
         trajectory as trajectory,

@@ -1,4 +1,5 @@
-"""Switch JAX to 64-bit floats, once per process, as `import escape_jax` promises.
+"""Switch JAX to 64-bit floats, once per process, as `import escape_jax` promises, and
+turn on the persistent compilation cache (`_config.enable_compilation_cache`).
 
 Every module of escape_jax that imports JAX imports this one first; its body runs once,
 either at `import escape_jax` (when JAX is loaded already) or when the first of those
@@ -9,6 +10,8 @@ value: then `escape_jax.solve` refuses to run (`_inputs.require_x64`).
 import os
 
 import jax
+
+from ._config import enable_compilation_cache
 
 
 # The values JAX itself reads as false (jax._src.config.bool_env).
@@ -22,3 +25,4 @@ def opted_out() -> bool:
 
 if not opted_out():
     jax.config.update("jax_enable_x64", True)
+enable_compilation_cache()

@@ -727,19 +727,6 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def _enable_compilation_cache() -> None:
-    """Reuse compiled solvers across invocations (JAX's persistent compilation cache)."""
-    import os
-
-    import jax
-
-    default = Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "escape_jax"
-    path = os.environ.get("ESCAPE_JAX_CACHE_DIR", str(default / "xla"))
-    jax.config.update("jax_compilation_cache_dir", path)
-    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
-    jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
-
-
 _NEGATIVE = re.compile(r"^-(\d|\.\d|inf|nan)", re.IGNORECASE)
 
 
@@ -772,7 +759,6 @@ def main(argv: list[str] | None = None) -> int:
         handler.setFormatter(logging.Formatter(f"escape-jax {args.command}: %(message)s"))
         logging.getLogger("escape_jax").addHandler(handler)
         logging.getLogger("escape_jax").setLevel(logging.INFO)
-    _enable_compilation_cache()
 
     default_show = warnings.showwarning
 
