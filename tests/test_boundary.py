@@ -52,7 +52,10 @@ def test_boundary_matches_bisection(quantity, tol):
     res = ej.applicability(quantity, tol, (1e-4, ej.EPS_BATTIN_MAX), points_per_decade=4)
     assert len(res.crossings) == 1
     c = res.crossings[0]
-    ref = _bisect(quantity, tol, *c.bracket)
+    # Bisect on a slightly wider bracket: Newton may stop with the root on a bracket end,
+    # where the tighter solve's sign can differ by rounding.
+    lo, hi = c.bracket
+    ref = _bisect(quantity, tol, lo * (1 - 1e-6), hi * (1 + 1e-6))
     np.testing.assert_allclose(c.eps, ref, rtol=1e-8)
     assert res.intervals == [(1e-4, c.eps)]
     assert c.newton_steps >= 1
