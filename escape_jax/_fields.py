@@ -80,6 +80,18 @@ _BASE = [
         "rad",
         "flight-path angle",
     ),
+    _f(
+        "propellant_fraction",
+        "fraction of the initial mass spent at escape",
+        r"$1 - m/m_0$",
+        "1",
+        "1",
+        "propellant fraction",
+    ),
+    _f("exhaust_velocity", "exhaust velocity of the engine", "$c$", "m/s", "sqrt(mu/r0)"),
+    _f("v_inf", "target hyperbolic excess speed", r"$v_\infty$", "m/s", "sqrt(mu/r0)"),
+    _f("eccentricity", "eccentricity of the initial orbit", "$e_0$", "1", "1"),
+    _f("true_anomaly", "true anomaly at the start of the spiral", r"$\nu_0$", "rad", "rad"),
     _f("status", "status code of the element (0: ok)", "", "", "", "status"),
     _f("status_name", "status of the element, as text", "", "", "", "status"),
     _f("num_steps", "integrator steps taken", "", "1", "1", "integrator steps"),
@@ -98,7 +110,11 @@ QUANTITIES = ("path", "radius", "time", "delta_v", "revolutions")
 """The five quantities the seed compares with Battin's closed forms."""
 
 FIELDS = (*QUANTITIES, "flight_path_angle")
-"""Every physical output of a solve, in SI units (angles in radians)."""
+"""The physical outputs of the seed's problem, in SI units (angles in radians)."""
+
+OUTPUTS = (*FIELDS, "propellant_fraction")
+"""Every physical output of a solve: `FIELDS` and the propellant fraction (0 for
+constant acceleration)."""
 
 
 class Status(enum.IntEnum):
@@ -113,6 +129,8 @@ class Status(enum.IntEnum):
     outside_validity = 6
     masked_input = 7
     inside_body = 8
+    no_escape_needed = 9
+    propellant_exhausted = 10
 
     @property
     def message(self) -> str:
@@ -135,11 +153,20 @@ _MESSAGES = {
     ),
     Status.outside_validity: (
         "Battin's closed forms do not apply for eps >= 1/sqrt(20) ~ 0.2236 "
-        "(they give zero or negative values)"
+        "(they give zero or negative values); the closed forms are not applicable away from "
+        "the seed's case (constant acceleration, circular start, escape at zero energy)"
     ),
     Status.masked_input: "an input is masked (numpy.ma): no value to solve for",
     Status.inside_body: (
         "r0 is inside the body whose gravitational parameter mu is (below its mean radius)"
+    ),
+    Status.no_escape_needed: (
+        "the initial orbit already has the target energy (eccentricity >= 1, or energy "
+        "at or above v_inf^2/2): there is no spiral to fly"
+    ),
+    Status.propellant_exhausted: (
+        "the propellant runs out (or exceeds max_propellant_fraction) before the target "
+        "energy is reached; the truncated result was discarded"
     ),
 }
 

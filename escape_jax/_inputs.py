@@ -22,13 +22,24 @@ from ._result import Status
 
 _NAMES = ("a", "r0", "mu")
 
-SI_UNITS = {"a": "m/s^2", "r0": "m", "mu": "m^3/s^2"}
+SI_UNITS = {
+    "a": "m/s^2",
+    "r0": "m",
+    "mu": "m^3/s^2",
+    "exhaust_velocity": "m/s",
+    "v_inf": "m/s",
+    "eccentricity": "1",
+    "true_anomaly": "rad",
+    "max_propellant_fraction": "1",
+}
 """The SI unit in which each argument is taken (plain numbers are read in it)."""
 
 # The same units as astropy and pint spell them.
 _ASTROPY = {"m/s^2": "m / s2", "m": "m", "m^3/s^2": "m3 / s2", "m/s": "m / s", "s": "s", "1": ""}
+_ASTROPY["rad"] = "rad"
 _PINT = {"m/s^2": "m / s**2", "m": "m", "m^3/s^2": "m**3 / s**2", "m/s": "m / s", "s": "s"}
 _PINT["1"] = "dimensionless"
+_PINT["rad"] = "radian"
 
 _TINY = float(np.finfo(np.float64).tiny)  # the smallest normal float64
 

@@ -6,7 +6,7 @@ import numpy as np
 from jaxtyping import Array, Float, Int
 
 from . import _x64  # noqa: F401 (switches JAX to 64-bit floats; see _x64)
-from ._fields import FIELDS, QUANTITIES, Status, units  # noqa: F401 (re-exported)
+from ._fields import FIELDS, OUTPUTS, QUANTITIES, Status, units  # noqa: F401 (re-exported)
 
 
 class EscapeResult(eqx.Module):
@@ -25,6 +25,8 @@ class EscapeResult(eqx.Module):
     - `delta_v`: characteristic velocity $a t$, m/s.
     - `revolutions`: polar angle swept over $2\\pi$.
     - `flight_path_angle`: angle of the velocity above the local horizontal, rad.
+    - `propellant_fraction`: fraction of the initial mass spent, $1 - m/m_0$ (0 for
+      constant acceleration).
     - `status`: a `Status` code per element.
     - `num_steps`: integrator steps taken (0 for closed forms).
     """
@@ -38,6 +40,7 @@ class EscapeResult(eqx.Module):
     flight_path_angle: Float[Array, "*batch"]
     status: Int[Array, "*batch"]
     num_steps: Int[Array, "*batch"]
+    propellant_fraction: Float[Array, "*batch"]
 
     @property
     def shape(self) -> tuple[int, ...]:
@@ -89,7 +92,7 @@ class EscapeResult(eqx.Module):
         """Every field as a NumPy array (for CSV, JSON or pandas)."""
         return {
             name: np.asarray(getattr(self, name))
-            for name in ("eps", *FIELDS, "status", "num_steps")
+            for name in ("eps", *OUTPUTS, "status", "num_steps")
         }
 
 
@@ -113,6 +116,7 @@ def closed_form_result(a, r0, mu, code, valid, forms, fallback_eps: float) -> Es
         flight_path_angle=jnp.full(eps.shape, jnp.nan, dtype=jnp.float64),
         status=status.astype(jnp.int32),
         num_steps=jnp.zeros(eps.shape, jnp.int32),
+        propellant_fraction=jnp.where(keep, 0.0, jnp.nan),
         **{q: jnp.where(keep, d[q] * scale[q], jnp.nan) for q in QUANTITIES},
     )
 

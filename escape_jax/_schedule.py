@@ -96,8 +96,10 @@ def run_group(
     num = len(devices)
     count = chunk.shape[0]
     size = per_device * num
-    padded = jnp.concatenate([chunk, jnp.broadcast_to(chunk[-1], (size - count,))])
-    dealt = padded.reshape(per_device, num).T.reshape(-1)  # device d: items d, d+num, ...
+    rest = chunk.shape[1:]  # () for eps; a parameter row per item for the general solve
+    padded = jnp.concatenate([chunk, jnp.broadcast_to(chunk[-1], (size - count, *rest))])
+    # device d: items d, d+num, ...
+    dealt = padded.reshape(per_device, num, *rest).swapaxes(0, 1).reshape(size, *rest)
     if num == 1:
         out = solve_bucket(dealt, run)
     else:
@@ -125,15 +127,21 @@ def run_sorted(
     run: eqx.Module,
     bucket_size: int,
     devices: Sequence[jax.Device] | None = None,
+    key: np.ndarray | None = None,
 ) -> Float[Array, "n k"]:
-    """Solve every element of sorted `work`: groups over devices, then over processes."""
+    """Solve every element of sorted `work`: groups over devices, then over processes.
+
+    `work` is 1-D (eps) or has a row per item; `key`, if given, is what the groups are
+    cut by instead of `work` (sorted ascending, steps growing like `1/key`).
+    """
     devices = list(jax.local_devices() if devices is None else devices)
     n = work.shape[0]
     width = run.width  # columns per trajectory
     if n == 0:
         return jnp.zeros((0, width))
     concrete = not isinstance(work, jax.core.Tracer)
-    plan = groups(np.asarray(work) if concrete else None, n, bucket_size, len(devices))
+    spread = np.asarray(work if key is None else key) if concrete else None
+    plan = groups(spread, n, bucket_size, len(devices))
     procs, me = jax.process_count(), jax.process_index()
     if procs > 1 and concrete and _no_transformation_active():
         from jax.experimental import multihost_utils

@@ -21,6 +21,7 @@ from ._defaults import (
     MIN_TOL as MIN_TOL,
 )
 from ._fast import fast_solve
+from ._general import at_defaults, solve_general
 from ._inputs import as_inputs, eps_of
 from ._model import AbstractFormulation, ArcLength, COLUMNS
 from ._result import EscapeResult, Status
@@ -186,6 +187,11 @@ def solve(
     bucket_size: int | None = None,
     engine: str = "auto",
     devices: Sequence[jax.Device] | None = None,
+    exhaust_velocity: ArrayLike = math.inf,
+    v_inf: ArrayLike = 0.0,
+    eccentricity: ArrayLike = 0.0,
+    true_anomaly: ArrayLike = 0.0,
+    max_propellant_fraction: ArrayLike = 1.0,
 ) -> EscapeResult:
     """Escape conditions of the tangential-thrust spiral from a circular orbit.
 
@@ -222,6 +228,22 @@ def solve(
       with several processes, every process must call `solve` with the same inputs:
       the buckets are split between processes and the results gathered.
 
+    - `exhaust_velocity`: the engine's exhaust velocity `c`, m/s (default inf: constant
+      acceleration). With a finite `c` the mass falls as `m/m0 = 1 - a t/c` and the
+      acceleration `a/(m/m0)` rises; `a` is then the initial `T/m0`.
+    - `v_inf`: the target hyperbolic excess speed, m/s (default 0: zero energy).
+    - `eccentricity`, `true_anomaly`: the initial orbit, an ellipse with `r0` the radius
+      at the start point and `true_anomaly` (rad) its true anomaly there (default 0, 0:
+      the circular orbit of radius `r0`). An eccentricity of 1 or more gives
+      `Status.no_escape_needed`.
+    - `max_propellant_fraction`: the largest fraction of the initial mass that may be
+      spent (default 1); beyond it, `Status.propellant_exhausted`.
+
+    All five broadcast with `a` and `r0`. When every one is at its default the seed's
+    path runs (the arc-length system, bit for bit as without them); otherwise the
+    generalised energy formulation (`escape_jax._general`) does, with `formulation`
+    `ArcLength()` mapped to `Energy()` and `Cartesian()` to `CartesianGeneral()`.
+
     **Returns:** an `EscapeResult` of the broadcast shape of the inputs.
 
     Differentiable with `jax.grad`, `jax.jvp`, `jax.jacfwd` with respect to `a`, `r0`
@@ -250,6 +272,21 @@ def solve(
         bucket_size = DEFAULT_BUCKET_SIZE.get(devices[0].platform, 1024)
     if not (isinstance(bucket_size, int) and bucket_size > 0):
         raise ValueError(f"bucket_size must be a positive integer, got bucket_size={bucket_size!r}")
+    if not at_defaults(
+        exhaust_velocity, v_inf, eccentricity, true_anomaly, max_propellant_fraction
+    ):
+        if engine == "fast":
+            raise ValueError(
+                "engine='fast' integrates the seed's case only; use engine='auto' or "
+                "'diffrax' with exhaust_velocity, v_inf, eccentricity or true_anomaly"
+            )
+        return solve_general(
+            a, r0, mu, exhaust_velocity=exhaust_velocity, v_inf=v_inf,
+            eccentricity=eccentricity, true_anomaly=true_anomaly,
+            max_propellant_fraction=max_propellant_fraction, formulation=formulation,
+            solver=solver, rtol=rtol, atol=atol, controller=controller,
+            max_steps=max_steps, throw=throw, bucket_size=bucket_size, devices=devices,
+        )  # fmt: skip
     run = _engine(engine, formulation, solver, controller, rtol, atol, max_steps)
 
     eps = eps_of(a, r0, mu)
@@ -294,4 +331,5 @@ def solve(
         flight_path_angle=col("flight_path_angle"),
         status=status.astype(jnp.int32),
         num_steps=out[:, _COL["num_steps"]].reshape(eps.shape).astype(jnp.int32),
+        propellant_fraction=jnp.where(ok, 0.0, jnp.nan),
     )

@@ -538,6 +538,8 @@ def _assemble(sweep: Sweep, chunks: dict[int, dict[str, np.ndarray]]) -> dict[st
         for k in numeric:
             numeric[k][data["idx"]] = data[k]
     assert np.all(numeric["status"] >= 0), "a chunk is missing"
+    # Sweeps solve the seed's case: constant acceleration spends no propellant.
+    numeric["propellant_fraction"] = np.where(numeric["status"] == 0, 0.0, np.nan)
     result = EscapeResult(**{k: jnp.asarray(v) for k, v in numeric.items()})
     return compare(sweep.a, sweep.r0, sweep.mu, numeric=result).columns()
 
