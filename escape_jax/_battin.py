@@ -9,11 +9,14 @@ T = \\frac{1 - q^{1/8}}{\\varepsilon},\\quad \\frac{\\Delta v}{v_0} = 1 - q^{1/8
 N = \\frac{1 - \\sqrt{20}\\,\\varepsilon}{8\\pi\\varepsilon}.$$
 """
 
+import math
+
 import jax.numpy as jnp
 from jaxtyping import Array, ArrayLike, Float
 
 from . import _x64  # noqa: F401 (switches JAX to 64-bit floats; see _x64)
 from ._bodies import MU_EARTH
+from ._general import seed_case
 from ._inputs import as_inputs, eps_of
 from ._result import closed_form_result, EscapeResult
 
@@ -35,7 +38,16 @@ def battin_dimensionless(eps: Float[Array, "*batch"]) -> dict[str, Array]:
     }
 
 
-def battin(a: ArrayLike, r0: ArrayLike, mu: ArrayLike = MU_EARTH) -> EscapeResult:
+def battin(
+    a: ArrayLike,
+    r0: ArrayLike,
+    mu: ArrayLike = MU_EARTH,
+    *,
+    exhaust_velocity: ArrayLike = math.inf,
+    v_inf: ArrayLike = 0.0,
+    eccentricity: ArrayLike = 0.0,
+    true_anomaly: ArrayLike = 0.0,
+) -> EscapeResult:
     """Battin's closed forms, as an `EscapeResult` in SI units.
 
     **Arguments:** as for `escape_jax.solve`.
@@ -44,7 +56,12 @@ def battin(a: ArrayLike, r0: ArrayLike, mu: ArrayLike = MU_EARTH) -> EscapeResul
     circular spiral). Where `eps >= 1/sqrt(20)` the forms stop making sense (zero or
     negative time): those elements are NaN with `status == Status.outside_validity`.
     Invalid inputs have `status == Status.invalid_input` (a scalar raises `ValueError`).
+    The forms are not applicable away from the seed's case (a finite `exhaust_velocity`,
+    `v_inf > 0`, `eccentricity > 0`): NaN with `Status.outside_validity` there.
     """
     a, r0, mu, code = as_inputs(a, r0, mu, throw=None)
-    valid = eps_of(a, r0, mu) < EPS_BATTIN_MAX
+    a, r0, mu, code, seed = seed_case(
+        a, r0, mu, code, exhaust_velocity, v_inf, eccentricity, true_anomaly
+    )
+    valid = (eps_of(a, r0, mu) < EPS_BATTIN_MAX) & seed
     return closed_form_result(a, r0, mu, code, valid, battin_dimensionless, 0.1)

@@ -5,6 +5,8 @@ solve, evaluate Battin's and the corrected closed forms at the same inputs, and 
 the seed's relative error `(numeric - approximation) / numeric` per quantity.
 """
 
+import math
+
 import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
@@ -84,6 +86,10 @@ def compare(
     *,
     numeric: EscapeResult | None = None,
     with_corrected: bool = True,
+    exhaust_velocity: ArrayLike = math.inf,
+    v_inf: ArrayLike = 0.0,
+    eccentricity: ArrayLike = 0.0,
+    true_anomaly: ArrayLike = 0.0,
     **solve_kwargs,
 ) -> Comparison:
     """Solve (unless `numeric` is given) and compare with the closed forms.
@@ -93,14 +99,23 @@ def compare(
     - `a`, `r0`, `mu`: as for `escape_jax.solve` (quantities with units are converted).
     - `numeric`: an `EscapeResult` already solved at these inputs (a sweep's chunks).
     - `with_corrected`: also evaluate the corrected closed forms (`escape_jax.corrected`).
+    - `exhaust_velocity`, `v_inf`, `eccentricity`, `true_anomaly`: as for `solve`;
+      passed to the solve and to the closed forms (which give NaN with
+      `Status.outside_validity` away from the seed's case: not applicable there).
     - `solve_kwargs`: passed to `escape_jax.solve`.
 
     Differentiable like `solve`: `jax.grad` of a relative error works.
     """
     a, r0, mu = as_si("a", a), as_si("r0", r0), as_si("mu", mu)
-    num = solve(a, r0, mu, **solve_kwargs) if numeric is None else numeric
-    bat = battin(a, r0, mu)
-    cor = corrected(a, r0, mu) if with_corrected else None
+    new = {
+        "exhaust_velocity": exhaust_velocity,
+        "v_inf": v_inf,
+        "eccentricity": eccentricity,
+        "true_anomaly": true_anomaly,
+    }
+    num = solve(a, r0, mu, **new, **solve_kwargs) if numeric is None else numeric
+    bat = battin(a, r0, mu, **new)
+    cor = corrected(a, r0, mu, **new) if with_corrected else None
     shape = jnp.shape(num.eps)
     a, r0, mu = (jnp.broadcast_to(jnp.asarray(x, jnp.float64), shape) for x in (a, r0, mu))
     return Comparison(

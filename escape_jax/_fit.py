@@ -180,17 +180,29 @@ def corrected(
     r0: ArrayLike,
     mu: ArrayLike = MU_EARTH,
     corrections: Corrections | None = None,
+    *,
+    exhaust_velocity: ArrayLike = math.inf,
+    v_inf: ArrayLike = 0.0,
+    eccentricity: ArrayLike = 0.0,
+    true_anomaly: ArrayLike = 0.0,
 ) -> EscapeResult:
     """The corrected closed forms as an `EscapeResult` in SI units.
 
     Elements with eps outside the fitted range (default [1e-6, 0.1]) are NaN with
-    `Status.outside_validity`; `flight_path_angle` is NaN (not modelled).
+    `Status.outside_validity`; `flight_path_angle` is NaN (not modelled). So are
+    elements away from the seed's case (finite `exhaust_velocity`, `v_inf > 0`,
+    `eccentricity > 0`): the forms are not applicable there.
     """
+    from ._general import seed_case
+
     c = default_corrections() if corrections is None else corrections
     a, r0, mu, code = as_inputs(a, r0, mu, throw=None)
+    a, r0, mu, code, seed = seed_case(
+        a, r0, mu, code, exhaust_velocity, v_inf, eccentricity, true_anomaly
+    )
     eps = eps_of(a, r0, mu)
     lo, hi = c.eps_range
-    valid = (eps >= lo * (1 - 1e-12)) & (eps <= hi * (1 + 1e-12))
+    valid = (eps >= lo * (1 - 1e-12)) & (eps <= hi * (1 + 1e-12)) & seed
     return closed_form_result(a, r0, mu, code, valid, c.dimensionless, math.sqrt(lo * hi))
 
 

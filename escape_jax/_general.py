@@ -587,3 +587,21 @@ def solve_general(
         num_steps=out[:, _COL["num_steps"]].reshape(shape).astype(jnp.int32),
         propellant_fraction=col("propellant_fraction"),
     )
+
+
+def seed_case(a, r0, mu, code, exhaust_velocity, v_inf, eccentricity, true_anomaly):
+    """`a, r0, mu, code` broadcast with the new parameters, and where they are the seed's.
+
+    The closed forms (Battin's, the corrected ones) describe constant acceleration from
+    a circular orbit to zero energy only: elsewhere they are not applicable. The true
+    anomaly does not matter on a circle.
+    """
+    from ._inputs import as_float_array, as_si
+
+    names = ("exhaust_velocity", "v_inf", "eccentricity", "true_anomaly")
+    values = (exhaust_velocity, v_inf, eccentricity, true_anomaly)
+    c, v, e, _ = (as_float_array(n, as_si(n, x))[0] for n, x in zip(names, values))
+    seed = (c == jnp.inf) & (v == 0.0) & (e == 0.0)
+    shape = jnp.broadcast_shapes(a.shape, seed.shape)
+    a, r0, mu, code, seed = (jnp.broadcast_to(x, shape) for x in (a, r0, mu, code, seed))
+    return a, r0, mu, code, seed

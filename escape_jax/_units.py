@@ -7,16 +7,26 @@ import re
 LENGTH_UNITS = {"m": 1.0, "km": 1e3, "au": 1.495978707e11}  # IAU 2012 astronomical unit
 ACCELERATION_UNITS = {"m/s^2": 1.0, "m/s2": 1.0, "mm/s^2": 1e-3, "mm/s2": 1e-3}
 MU_UNITS = {"m^3/s^2": 1.0, "m3/s2": 1.0, "km^3/s^2": 1e9, "km3/s2": 1e9}
+# Units are matched in lower case: "mN" is "mn".
+FORCE_UNITS = {"n": 1.0, "mn": 1e-3}
+MASS_UNITS = {"kg": 1.0}
+SPEED_UNITS = {"m/s": 1.0, "km/s": 1e3}
+TIME_UNITS = {"s": 1.0}
+ANGLE_UNITS = {"rad": 1.0, "deg": math.pi / 180.0}
 
 _NUMBER = re.compile(
     r"^\s*([-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?|[-+]?(?:inf|nan))\s*(.*?)\s*$"
 )
 
 
-def parse_quantity(text: str, units: dict[str, float], what: str, where: str = "") -> float:
+def parse_quantity(
+    text: str, units: dict[str, float], what: str, where: str = "", *, sign: str = "positive"
+) -> float:
     """`"7000km"` -> `7e6`. A bare number is in SI units. Raises `ValueError`.
 
-    `what` names the quantity in messages; `where`, if given, says where it was read.
+    `what` names the quantity in messages; `where`, if given, says where it was read;
+    `sign` is what the value must be: `"positive"` (and finite, the default),
+    `"non-negative"` (and finite) or `"finite"`.
     """
     at = f" ({where})" if where else ""
     match = _NUMBER.match(text)
@@ -28,6 +38,8 @@ def parse_quantity(text: str, units: dict[str, float], what: str, where: str = "
             f"{what}{at}: unknown unit {unit!r} in {text!r}; use one of {', '.join(units)}"
         )
     value = number * units.get(unit, 1.0)
-    if not math.isfinite(value) or value <= 0:
-        raise ValueError(f"{what} must be positive and finite, got {what}={text!r}{at}")
+    low = {"positive": value > 0, "non-negative": value >= 0, "finite": True}[sign]
+    if not math.isfinite(value) or not low:
+        shown = "finite" if sign == "finite" else f"{sign} and finite"
+        raise ValueError(f"{what} must be {shown}, got {what}={text!r}{at}")
     return value

@@ -9,7 +9,17 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from . import __version__, _defaults as defaults
-from ._units import ACCELERATION_UNITS, LENGTH_UNITS, MU_UNITS, parse_quantity
+from ._units import (
+    ACCELERATION_UNITS,
+    ANGLE_UNITS,
+    FORCE_UNITS,
+    LENGTH_UNITS,
+    MASS_UNITS,
+    MU_UNITS,
+    parse_quantity,
+    SPEED_UNITS,
+    TIME_UNITS,
+)
 
 
 if TYPE_CHECKING:
@@ -45,6 +55,8 @@ def _fmt(quantity: str, x) -> str:
         return f"{x:,.4f} m/s" if x >= 1 else f"{x:.10g} m/s"
     if quantity == "revolutions":
         return f"{x:,.4f}"
+    if quantity == "propellant_fraction":
+        return f"{100 * x:.4f} %"
     return f"{x:.6f} rad ({math.degrees(x):.3f} deg)"
 
 
@@ -87,9 +99,29 @@ def _add_max_steps(p: argparse.ArgumentParser) -> None:
 
 def _add_solve_parser(sub) -> None:
     p = sub.add_parser("solve", help="one (a, r0) case: numeric, Battin, relative error")
-    p.add_argument("--a", required=True, help="thrust acceleration, m/s^2 (or mm/s^2)")
+    p.add_argument(
+        "--a", help="(initial) thrust acceleration, m/s^2 (or mm/s^2); or --thrust and --mass"
+    )
+    p.add_argument("--thrust", help="thrust, N or mN (with --mass: a = thrust/mass)")
+    p.add_argument("--mass", help="initial mass, kg (with --thrust)")
     p.add_argument("--r0", required=True, help="initial orbit radius: m, km or au (7000km)")
     _add_body_options(p)
+    g = p.add_mutually_exclusive_group()
+    g.add_argument(
+        "--exhaust-velocity",
+        dest="exhaust_velocity",
+        help="exhaust velocity, m/s or km/s (default: infinite, constant acceleration)",
+    )
+    g.add_argument("--isp", help="specific impulse, s (exhaust velocity = isp * 9.80665 m/s)")
+    p.add_argument(
+        "--v-inf", dest="v_inf", help="target hyperbolic excess speed, m/s or km/s (default 0)"
+    )
+    p.add_argument("--ecc", help="eccentricity of the initial orbit (default 0)")
+    p.add_argument(
+        "--true-anomaly",
+        dest="true_anomaly",
+        help="true anomaly at the start, rad (or deg: 90deg); r0 is the radius there",
+    )
     p.add_argument("--formulation", choices=("arc-length", "cartesian"), default="arc-length")
     p.add_argument("--rtol", type=float, default=defaults.DEFAULT_RTOL)
     p.add_argument("--atol", type=float, default=defaults.DEFAULT_ATOL)
@@ -107,13 +139,49 @@ def _solve_settings(args) -> dict:
     }
 
 
+_G0 = 9.80665  # standard gravity, m/s^2 (Isp in seconds -> exhaust velocity)
+
+
+def _thrust_args(args) -> dict:
+    """The acceleration and the thrust/orbit parameters of `escape-jax solve`, in SI."""
+    if args.a is not None and (args.thrust is not None or args.mass is not None):
+        raise ValueError("give either --a or --thrust with --mass, not both")
+    if args.a is not None:
+        a = parse_quantity(args.a, ACCELERATION_UNITS, "a")
+    elif args.thrust is not None and args.mass is not None:
+        a = parse_quantity(args.thrust, FORCE_UNITS, "thrust") / parse_quantity(
+            args.mass, MASS_UNITS, "mass"
+        )
+    else:
+        raise ValueError("the thrust acceleration is needed: --a, or --thrust with --mass")
+    c = math.inf
+    if args.exhaust_velocity is not None:
+        c = parse_quantity(args.exhaust_velocity, SPEED_UNITS, "exhaust_velocity")
+    elif args.isp is not None:
+        c = parse_quantity(args.isp, TIME_UNITS, "isp") * _G0
+    return {
+        "a": a,
+        "exhaust_velocity": c,
+        "v_inf": 0.0
+        if args.v_inf is None
+        else parse_quantity(args.v_inf, SPEED_UNITS, "v_inf", sign="non-negative"),
+        "eccentricity": 0.0
+        if args.ecc is None
+        else parse_quantity(args.ecc, {}, "eccentricity", sign="non-negative"),
+        "true_anomaly": 0.0
+        if args.true_anomaly is None
+        else parse_quantity(args.true_anomaly, ANGLE_UNITS, "true_anomaly", sign="finite"),
+    }
+
+
 def _cmd_solve(args) -> int:
     from ._battin import EPS_BATTIN_MAX
     from ._compare import compare
-    from ._fields import document, FIELDS, QUANTITIES
+    from ._fields import document, FIELDS, OUTPUTS, QUANTITIES
     from ._model import ArcLength, Cartesian
 
-    a = parse_quantity(args.a, ACCELERATION_UNITS, "a")
+    given = _thrust_args(args)
+    a = given.pop("a")
     r0 = parse_quantity(args.r0, LENGTH_UNITS, "r0")
     mu, body = _mu_from_args(args)
     formulation = Cartesian() if args.formulation == "cartesian" else ArcLength()
@@ -125,31 +193,45 @@ def _cmd_solve(args) -> int:
         rtol=args.rtol,
         atol=args.atol,
         max_steps=args.max_steps,
+        **given,
     )
     num, bat, cor = c.numeric, c.battin, c.corrected
     rel, rel_cor = c.relative_error, c.corrected_relative_error
     eps = float(num.eps)
-    battin_valid = eps < EPS_BATTIN_MAX
+    seed_case = (
+        given["exhaust_velocity"] == math.inf and given["v_inf"] == 0 and given["eccentricity"] == 0
+    )
+    battin_valid = eps < EPS_BATTIN_MAX and seed_case
     if args.json:
+        inputs = {"a": a, "r0": r0, "mu": mu}
+        # An infinite exhaust velocity (constant acceleration) is null in JSON.
+        inputs.update({k: _number(v) for k, v in given.items()})
         out = {
             "eps": eps,
-            "numeric": {k: _number(getattr(num, k)) for k in FIELDS},
+            "numeric": {k: _number(getattr(num, k)) for k in OUTPUTS},
             "battin": {k: _number(getattr(bat, k)) for k in FIELDS},
             "relative_error": {k: _number(rel[k]) for k in QUANTITIES},
             "corrected": {k: _number(getattr(cor, k)) for k in FIELDS},
             "corrected_relative_error": {k: _number(rel_cor[k]) for k in QUANTITIES},
-            "inputs": {"a": a, "r0": r0, "mu": mu},
+            "inputs": inputs,
             "battin_valid": battin_valid,
             "num_steps": int(num.num_steps),
         }
-        names = ("a", "r0", "mu", "eps", *FIELDS, "num_steps")
+        names = ("a", "r0", "mu", *given, "eps", *OUTPUTS, "num_steps")
         _print_json(document(out, names=names, settings=_solve_settings(args)))
         return 0
     v0 = math.sqrt(mu / r0)
+    orbit = "a circular orbit" if given["eccentricity"] == 0 else "an elliptic orbit at"
     print(
-        f"Tangential thrust a = {a:g} m/s^2 from a circular orbit r0 = {r0 / 1e3:,.3f} km"
+        f"Tangential thrust a = {a:g} m/s^2 from {orbit} r0 = {r0 / 1e3:,.3f} km"
         f" ({body}, mu = {mu:.10g} m^3/s^2)"
     )
+    if not seed_case or given["true_anomaly"] != 0:
+        print(
+            f"exhaust velocity = {given['exhaust_velocity']:g} m/s    v_inf = "
+            f"{given['v_inf']:g} m/s    eccentricity = {given['eccentricity']:g}    "
+            f"true anomaly = {given['true_anomaly']:g} rad"
+        )
     print(
         f"eps = a r0^2/mu = {eps:.6e}    v0 = {v0:,.3f} m/s"
         f"    integrator steps: {int(num.num_steps):,}"
@@ -159,7 +241,7 @@ def _cmd_solve(args) -> int:
         f"{'quantity':<22}{'numeric':>30}{'Battin':>30}{'rel. error':>12}"
         f"{'corrected':>30}{'rel. error':>12}"
     )
-    for k in FIELDS:
+    for k in OUTPUTS:
         err = rel[k] if k in rel else float("nan")
         err_c = rel_cor[k] if k in rel_cor else float("nan")
         print(
@@ -171,7 +253,12 @@ def _cmd_solve(args) -> int:
         "relative error = (numeric - approximation) / numeric; corrected = the fitted "
         "closed forms (escape_jax.corrected, valid for eps in [1e-6, 0.1])"
     )
-    if not battin_valid:
+    if not seed_case:
+        print(
+            "The closed forms are not applicable here: they describe constant acceleration "
+            "from a circular orbit to zero energy."
+        )
+    elif not battin_valid:
         print(
             f"Battin's closed forms do not apply here: eps = {eps:.4g} >= 1/sqrt(20) = "
             f"{EPS_BATTIN_MAX:.4f} (they would give zero or negative values)."
