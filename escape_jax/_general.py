@@ -451,7 +451,7 @@ def general_inputs(a, r0, mu, exhaust_velocity, v_inf, eccentricity, true_anomal
                 if shape == ()
                 else f"{name}[{', '.join(map(str, np.unravel_index(i, shape)))}]"
             )
-            raise ValueError(f"{name} must be {what}, got {where}={flat[i]!r}")
+            raise ValueError(f"{name} must be {what}, got {where}={flat[i].item()!r}")
         code = jnp.where((code == Status.ok) & bad, Status.invalid_input, code)
     unbound = e0 >= 1.0
     if raise_now and concrete and bool(np.any(np.asarray(unbound & (code == Status.ok)))):

@@ -1,0 +1,363 @@
+"""The generalised spiral: mass flow, target excess speed, elliptic starts.
+
+The energy formulation (`escape_jax._general.Energy`) against the independent Cartesian
+integration in time (`CartesianGeneral`, Newton's equations with `a = eps/(1 - eps kappa
+t)` and an event at the target energy), limits derived by hand, the planning check at
+Isp 1600 s, derivatives against Richardson differences, statuses and the seed's path.
+"""
+
+import math
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import escape_jax as ej
+from escape_jax import _general
+
+
+Q = ("path", "radius", "time", "delta_v", "revolutions", "propellant_fraction")
+
+
+def general(p, **kw):
+    """A dimensionless solve (mu = r0 = 1) of parameter rows `(eps, kappa, lam, e0, nu0)`."""
+    p = np.asarray(p, dtype=float)
+    with np.errstate(divide="ignore"):
+        c = 1.0 / p[..., 1]  # kappa = 0: inf, constant acceleration
+    return ej.solve(
+        p[..., 0],
+        1.0,
+        1.0,
+        exhaust_velocity=c,
+        v_inf=p[..., 2],
+        eccentricity=p[..., 3],
+        true_anomaly=p[..., 4],
+        **kw,
+    )
+
+
+def sample(n, seed=0):
+    rng = np.random.default_rng(seed)
+    return np.stack(
+        [
+            10 ** rng.uniform(-3, 0, n),
+            rng.uniform(0, 3, n),
+            rng.uniform(0, 1, n),
+            rng.uniform(0, 0.8, n),
+            rng.uniform(0, 2 * np.pi, n),
+        ],
+        axis=1,
+    )
+
+
+SAMPLE = sample(24)
+SAMPLE[0, 1] = 0.0  # constant acceleration inside the sample
+SAMPLE[1, 3] = 0.0  # a circular start
+
+
+@pytest.fixture(scope="module")
+def energy():
+    return general(SAMPLE)
+
+
+@pytest.fixture(scope="module")
+def cartesian():
+    return general(SAMPLE, formulation=ej.Cartesian(), rtol=1e-14, atol=1e-14)
+
+
+def test_energy_formulation_agrees_with_cartesian(energy, cartesian):
+    # Measured: 7e-12 relative at worst (radius), 6e-12 rad on the flight-path angle.
+    assert np.all(np.asarray(energy.status) == ej.Status.ok)
+    assert np.all(np.asarray(cartesian.status) == ej.Status.ok)
+    for q in Q:
+        x, y = np.asarray(getattr(energy, q)), np.asarray(getattr(cartesian, q))
+        np.testing.assert_allclose(x, y, rtol=1e-9, atol=0 if q != "propellant_fraction" else 0)
+    np.testing.assert_allclose(energy.flight_path_angle, cartesian.flight_path_angle, atol=1e-9)
+    assert np.all(np.asarray(energy.propellant_fraction)[SAMPLE[:, 1] == 0] == 0)
+
+
+def test_rocket_equation_holds(energy, cartesian):
+    # delta_v = c ln(1/(1 - propellant_fraction)), c = 1/kappa in units of v0. The energy
+    # run integrates delta_v and the Cartesian run time: both must satisfy it.
+    kappa = SAMPLE[:, 1]
+    m = kappa > 0
+    for r in (energy, cartesian):
+        dv = np.asarray(r.delta_v)[m]
+        pf = np.asarray(r.propellant_fraction)[m]
+        np.testing.assert_allclose(dv, -np.log1p(-pf) / kappa[m], rtol=1e-9)
+
+
+def test_step_estimate_bounds_the_measured_steps(energy):
+    # The scheduler sorts by this estimate and the budget check refuses by it: it must
+    # not fall below what the integrator takes (measured: at most 0.84 of it here).
+    est = np.asarray(_general.estimated_steps_general(*SAMPLE.T))
+    assert np.all(np.asarray(energy.num_steps) <= est)
+
+
+def test_revolution_estimate_near_circular_constant_acceleration():
+    # E0^2/(2 pi eps) + 1 from a circle is 1/(8 pi eps) + 1, the seed's asymptote; the
+    # numeric revolutions stay below it (Battin: (1 - sqrt(20) eps)/(8 pi eps)).
+    eps = np.array([1e-3, 1e-2])
+    est = _general.estimated_revolutions_general(eps, 0.0, 0.0, 0.0, 0.0)
+    np.testing.assert_allclose(est, 1 / (8 * np.pi * eps) + 1, rtol=1e-15)
+    assert np.all(np.asarray(ej.solve(eps, 1.0, 1.0).revolutions) < est)
+
+
+def test_isp_1600_regression():
+    # The planning check (an independent Cartesian integration with an energy event):
+    # a = 0.005 m/s^2 from 7000 km about Earth with Isp 1600 s (kappa = 0.4809) escapes
+    # at 29.014 r0 after 59.09 revolutions with 33.9 % of the mass spent, against
+    # 35.445 r0 and 64.85 revolutions for constant acceleration.
+    a, r0, mu = 0.005, 7.0e6, 3.986004418e14
+    c = 1600 * 9.80665
+    r = ej.solve(a, r0, mu, exhaust_velocity=c)
+    assert math.sqrt(mu / r0) / c == pytest.approx(0.4809, abs=5e-5)
+    assert float(r.radius) / r0 == pytest.approx(29.014, abs=5e-4)
+    assert float(r.revolutions) == pytest.approx(59.09, abs=5e-3)
+    assert float(r.propellant_fraction) == pytest.approx(0.339, abs=5e-4)
+    seed = ej.solve(a, r0, mu)
+    assert float(seed.radius) / r0 == pytest.approx(35.445, abs=5e-4)
+    assert float(seed.revolutions) == pytest.approx(64.85, abs=5e-3)
+    assert float(seed.propellant_fraction) == 0.0
+    # The same case through the generalised Cartesian run: 1e-12 measured.
+    tight = {"rtol": 1e-14, "atol": 1e-14}
+    ref = ej.solve(a, r0, mu, exhaust_velocity=c, formulation=ej.Cartesian(), **tight)
+    for q in Q:
+        np.testing.assert_allclose(getattr(r, q), getattr(ref, q), rtol=1e-10, err_msg=q)
+
+
+def test_defaults_take_the_seed_path_bit_for_bit(monkeypatch):
+    from escape_jax import _solve
+
+    eps = np.array([1e-3, 0.05, 2.0])
+    before = ej.solve(eps, 1.0, 1.0)
+
+    def refuse(*args, **kwargs):
+        raise AssertionError("the general path ran with every new parameter at its default")
+
+    monkeypatch.setattr(_solve, "solve_general", refuse)
+    after = ej.solve(
+        eps,
+        1.0,
+        1.0,
+        exhaust_velocity=math.inf,
+        v_inf=0.0,
+        eccentricity=0.0,
+        true_anomaly=0.0,
+        max_propellant_fraction=1.0,
+    )
+    fast = ej.solve(eps, 1.0, 1.0, engine="fast")
+    for name in (*ej.FIELDS, "num_steps", "status", "propellant_fraction"):
+        np.testing.assert_array_equal(getattr(after, name), getattr(before, name))
+        np.testing.assert_array_equal(getattr(after, name), getattr(fast, name))
+    assert np.all(np.asarray(after.propellant_fraction) == 0.0)
+
+
+def test_default_elements_of_a_mixed_batch_agree_with_the_seed():
+    # Elements at the defaults go through the energy formulation with the others;
+    # measured 1.5e-13 relative against the arc-length system.
+    eps = np.array([1e-3, 0.05, 2.0])
+    mixed = ej.solve(eps, 1.0, 1.0, exhaust_velocity=np.array([np.inf, np.inf, 3.0]))
+    seed = ej.solve(eps, 1.0, 1.0)
+    for q in ej.FIELDS:
+        np.testing.assert_allclose(
+            np.asarray(getattr(mixed, q))[:2], np.asarray(getattr(seed, q))[:2], rtol=1e-10
+        )
+    assert float(mixed.propellant_fraction[2]) > 0
+
+
+@pytest.mark.parametrize("which", ["kappa", "e0"])
+def test_small_parameter_limits_are_first_order(which):
+    # kappa -> 0 tends to constant acceleration, e0 -> 0 to the circular start: the
+    # difference from the seed's path is linear in the parameter (measured: relative
+    # differences 3e-7 (kappa) and 2e-6 (e0) at 1e-6, ten times less at 1e-7).
+    eps = np.array([1e-2, 0.1, 1.0])
+    seed = ej.solve(eps, 1.0, 1.0)
+    j = {"kappa": 1, "e0": 3}[which]
+    diffs = []
+    for x in (1e-6, 1e-7):
+        p = np.zeros((3, 5))
+        p[:, 0], p[:, j] = eps, x
+        p[:, 4] = 1.0  # the start point's true anomaly (irrelevant on a circle)
+        r = general(p)
+        diffs.append(
+            np.array([np.asarray(getattr(r, q)) / np.asarray(getattr(seed, q)) - 1 for q in Q[:5]])
+        )
+    assert np.max(np.abs(diffs[0])) < 5e-6
+    np.testing.assert_allclose(diffs[0], 10 * diffs[1], rtol=1e-3, atol=1e-13)
+
+
+@pytest.mark.parametrize("lam, kappa", [(0.0, 0.0), (0.5, 0.0), (1.0, 1.0)])
+def test_impulsive_limit(lam, kappa):
+    # Very large eps is an impulsive tangential burn at r = 1 from the circular speed 1
+    # to the speed sqrt(lam^2 + 2) of energy lam^2/2: delta_v -> sqrt(lam^2 + 2) - 1, and
+    # the rocket equation gives the propellant. The finite burn's loss falls like
+    # 1/eps^2 (measured 1.6e-7 .. 1.2e-6 at eps = 100).
+    exact = math.sqrt(lam**2 + 2) - 1
+    eps = np.array([1e2, 1e3, 1e4])
+    p = np.stack([eps, np.full(3, kappa), np.full(3, lam + 1e-300), np.zeros(3), np.zeros(3)], 1)
+    r = general(p)
+    err = np.asarray(r.delta_v) - exact
+    assert np.all(err > 0) and err[-1] < 2e-10
+    np.testing.assert_allclose(err[:-1] / err[1:], 100.0, rtol=1e-3)
+    np.testing.assert_allclose(
+        r.propellant_fraction[-1], -math.expm1(-kappa * exact), rtol=1e-9, atol=1e-15
+    )
+
+
+def test_statuses():
+    p = np.array(
+        [
+            [0.05, 0.5, 0.3, 1.0, 0.0],  # parabolic start: no escape needed
+            [0.05, 0.5, 0.3, 1.5, 0.0],  # hyperbolic start
+            [0.05, 0.5, 0.3, 0.2, 0.0],  # fine
+            [0.05, -1.0, 0.3, 0.2, 0.0],  # negative exhaust velocity
+            [0.05, 0.5, -0.1, 0.2, 0.0],  # negative v_inf
+        ]
+    )
+    r = general(p)
+    assert np.asarray(r.status).tolist() == [9, 9, 0, 2, 2]
+    assert np.all(np.isnan(np.asarray(r.radius)[[0, 1, 3, 4]]))
+    assert np.all(np.isnan(np.asarray(r.propellant_fraction)[[0, 1, 3, 4]]))
+    assert "already has the target energy" in ej.Status.no_escape_needed.message
+    with pytest.raises(ValueError, match="eccentricity=1.5"):
+        ej.solve(0.05, 1.0, 1.0, eccentricity=1.5)
+    match = r"exhaust_velocity must be positive .*got exhaust_velocity=-2.0"
+    with pytest.raises(ValueError, match=match):
+        ej.solve(0.05, 1.0, 1.0, exhaust_velocity=-2.0)
+    with pytest.raises(ValueError, match=r"v_inf\[1\]=-1.0"):
+        ej.solve(0.05, 1.0, 1.0, v_inf=np.array([0.0, -1.0]), throw=True)
+
+
+def test_propellant_bound():
+    # Isp 1600 s spends 33.9 % at the seed's case: a 30 % tank runs dry first; at
+    # a = 0.5 m/s^2 the spiral costs 24.0 % (measured). Both formulations say so;
+    # neither returns a truncated result.
+    a, r0, c = 0.005, 7.0e6, 1600 * 9.80665
+    for form in (ej.ArcLength(), ej.Cartesian()):
+        r = ej.solve(
+            np.array([a, 100 * a]),
+            r0,
+            exhaust_velocity=c,
+            max_propellant_fraction=0.3,
+            formulation=form,
+        )
+        assert np.asarray(r.status).tolist() == [int(ej.Status.propellant_exhausted), 0]
+        assert np.isnan(float(r.radius[0])) and float(r.propellant_fraction[1]) < 0.3
+    with pytest.raises(ej.EscapeSolveError, match="propellant runs out"):
+        ej.solve(a, r0, exhaust_velocity=c, max_propellant_fraction=0.3)
+    with pytest.raises(ValueError, match=r"max_propellant_fraction must be in \(0, 1\]"):
+        ej.solve(a, r0, exhaust_velocity=c, max_propellant_fraction=1.5)
+
+
+def test_units_are_converted():
+    import pint
+
+    u = pint.UnitRegistry()
+    plain = ej.solve(0.005, 7.0e6, exhaust_velocity=15690.64, v_inf=500.0, eccentricity=0.1)
+    with_units = ej.solve(
+        0.005,
+        7.0e6,
+        exhaust_velocity=15.69064 * u.km / u.s,
+        v_inf=0.5 * u.km / u.s,
+        eccentricity=0.1 * u.dimensionless,
+        true_anomaly=0.0 * u.deg,
+    )
+    for q in Q:
+        np.testing.assert_allclose(getattr(with_units, q), getattr(plain, q), rtol=1e-13)
+    with pytest.raises(ValueError, match="exhaust_velocity has unit"):
+        ej.solve(0.005, 7.0e6, exhaust_velocity=1.0 * u.s)
+
+
+# --- derivatives ------------------------------------------------------------------------
+
+TIGHT = {"rtol": 1e-14, "atol": 1e-14}
+GRAD_P = np.array([[0.05, 0.5, 0.3, 0.2, 1.0], [0.01, 1.5, 0.7, 0.5, 4.0]])
+GRAD_NAMES = ("delta_v", "radius", "revolutions", "time", "propellant_fraction")
+
+
+def _outputs(p):
+    r = ej.solve(
+        p[:, 0],
+        1.0,
+        1.0,
+        exhaust_velocity=1 / p[:, 1],
+        v_inf=p[:, 2],
+        eccentricity=p[:, 3],
+        true_anomaly=p[:, 4],
+        **TIGHT,
+    )
+    return jnp.stack([getattr(r, q) for q in GRAD_NAMES])
+
+
+def test_jacobian_matches_richardson_differences():
+    # With respect to every parameter (eps, kappa, lam, e0, nu0); central differences at
+    # h, h/2, h/4 with two Richardson levels. The eps step is 1/16 of the ripple period
+    # 8 pi eps^2; the others are 1e-3, a small fraction of the change that turns the
+    # final phase by a revolution (about 8 pi eps in kappa). Measured: 8e-11 at worst.
+    p = GRAD_P
+    n = len(p)
+    jac = np.asarray(jax.jacfwd(_outputs)(jnp.asarray(p)))
+    jac = np.stack([jac[:, i, i, :] for i in range(n)], 1)  # (outputs, n, params)
+    h = np.full(p.shape, 1e-3)
+    h[:, 0] = np.minimum(8 * np.pi * p[:, 0] ** 2 / 16, p[:, 0] * 1e-3)
+    steps = (1.0, 0.5, 0.25)
+    rows = []
+    for j in range(5):
+        for k in steps:
+            for s in (-1, 1):
+                shifted = p.copy()
+                shifted[:, j] += s * k * h[:, j]
+                rows.append(shifted)
+    f = np.asarray(_outputs(jnp.asarray(np.concatenate(rows))))
+    f = f.reshape(len(GRAD_NAMES), 5, len(steps), 2, n)
+    d = [(f[:, :, i, 1] - f[:, :, i, 0]) / (2 * k * h.T[None]) for i, k in enumerate(steps)]
+    d1 = [(4 * d[i + 1] - d[i]) / 3 for i in range(2)]
+    fd = ((16 * d1[1] - d1[0]) / 15).transpose(0, 2, 1)
+    rel = np.abs(jac / fd - 1)
+    assert np.all(rel <= 1e-6), rel.max(axis=1)
+
+
+def test_grad_equals_jacfwd_and_each_distinct_row_is_solved_once(monkeypatch):
+    from escape_jax import _schedule
+
+    seen = []
+    real = _schedule.run_sorted
+
+    def spy(work, run, *args, **kwargs):
+        seen.append((type(run).__name__, isinstance(work, jax.core.Tracer), work.shape))
+        return real(work, run, *args, **kwargs)
+
+    p = jnp.asarray(np.concatenate([GRAD_P, GRAD_P[:1]]))  # a repeated row
+    monkeypatch.setattr(_schedule, "run_sorted", spy)
+    g = jax.grad(lambda p: _outputs(p)[1].sum())(p)
+    # The rule ran on the concrete rows, each distinct one once.
+    assert seen == [("WithJacobian", False, (2, 5))]
+    jf = jax.jacfwd(lambda p: _outputs(p)[1])(p)
+    np.testing.assert_allclose(g, jnp.einsum("nmj->mj", jf), rtol=1e-12)
+    np.testing.assert_array_equal(g[0], g[2])
+
+
+def test_jit_matches_eager():
+    p = jnp.asarray(GRAD_P)
+    np.testing.assert_allclose(jax.jit(_outputs)(p), _outputs(p), rtol=1e-13)
+
+
+# --- closed forms, compare ---------------------------------------------------------------
+
+
+def test_closed_forms_are_not_applicable_away_from_the_seed():
+    kw = {"exhaust_velocity": np.array([np.inf, 2.0, np.inf, np.inf])}
+    kw["v_inf"] = np.array([0.0, 0.0, 0.3, 0.0])
+    kw["eccentricity"] = np.array([0.0, 0.0, 0.0, 0.2])
+    for r in (ej.battin(0.01, 1.0, 1.0, **kw), ej.corrected(0.01, 1.0, 1.0, **kw)):
+        assert np.asarray(r.status).tolist() == [0, 6, 6, 6]
+        assert np.isfinite(float(r.radius[0])) and np.all(np.isnan(np.asarray(r.radius)[1:]))
+        assert float(r.propellant_fraction[0]) == 0.0
+    assert "not applicable" in ej.Status.outside_validity.message
+    c = ej.compare(0.01, 1.0, 1.0, **kw)
+    assert np.asarray(c.numeric.status).tolist() == [0, 0, 0, 0]
+    assert np.asarray(c.battin.status).tolist() == [0, 6, 6, 6]
+    assert float(c.numeric.propellant_fraction[1]) > 0
+    assert np.all(np.isnan(np.asarray(c.relative_error["radius"])[1:]))
