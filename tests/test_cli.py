@@ -22,11 +22,14 @@ def test_solve_json_contract_dimensionless(capsys):
     out = run_json(capsys, "solve", "--a", "0.01", "--r0", "1", "--mu", "1", "--json")
     assert out["eps"] == 0.01
     keys = {"path", "radius", "time", "delta_v", "revolutions", "flight_path_angle"}
-    assert set(out["numeric"]) == keys and set(out["battin"]) == keys
+    assert set(out["numeric"]) == keys | {"propellant_fraction"}
+    assert set(out["battin"]) == keys
     assert set(out["relative_error"]) == set(ej.QUANTITIES)
     num = ej.solve(0.01, 1.0, 1.0)
-    for k in keys:
+    for k in keys | {"propellant_fraction"}:
         assert out["numeric"][k] == float(getattr(num, k))
+    assert out["numeric"]["propellant_fraction"] == 0.0
+    assert out["inputs"]["exhaust_velocity"] is None  # infinite: constant acceleration
     assert out["battin"]["flight_path_angle"] is None
     np.testing.assert_allclose(out["relative_error"]["path"], 20**0.25 * 0.1, rtol=1e-12)
 

@@ -361,3 +361,91 @@ def test_closed_forms_are_not_applicable_away_from_the_seed():
     assert np.asarray(c.battin.status).tolist() == [0, 6, 6, 6]
     assert float(c.numeric.propellant_fraction[1]) > 0
     assert np.all(np.isnan(np.asarray(c.relative_error["radius"])[1:]))
+
+
+# --- the command line -------------------------------------------------------------------
+
+
+def _cli_json(capsys, *argv):
+    import json
+
+    from escape_jax.cli import main
+
+    assert main(["solve", *argv, "--json"]) == 0
+    return json.loads(capsys.readouterr().out)
+
+
+def test_cli_dimensionless_flags_are_the_parameters(capsys):
+    # With --mu 1 --r0 1: --a is eps, --exhaust-velocity 1/kappa, --v-inf lambda.
+    out = _cli_json(
+        capsys,
+        *("--a", "0.05", "--r0", "1", "--mu", "1", "--exhaust-velocity", "2", "--v-inf", "0.5"),
+        *("--ecc", "0.3", "--true-anomaly", "1.2"),
+    )
+    r = general([0.05, 0.5, 0.5, 0.3, 1.2])
+    for q in (*ej.FIELDS, "propellant_fraction"):
+        assert out["numeric"][q] == float(getattr(r, q)), q
+    assert out["inputs"] == {
+        "a": 0.05,
+        "r0": 1.0,
+        "mu": 1.0,
+        "exhaust_velocity": 2.0,
+        "v_inf": 0.5,
+        "eccentricity": 0.3,
+        "true_anomaly": 1.2,
+    }
+    assert out["battin_valid"] is False
+    for block in ("battin", "corrected", "relative_error", "corrected_relative_error"):
+        assert all(v is None for v in out[block].values()), block
+    assert out["units"]["propellant_fraction"] == "1"
+    assert out["units"]["exhaust_velocity"] == "m/s"
+
+
+def test_cli_thrust_mass_and_isp_give_the_regression_case(capsys):
+    # 5 mN on 1 kg is a = 0.005 m/s^2; Isp 1600 s is c = 1600 * 9.80665 m/s: the
+    # planning check's 29.014 r0, 59.09 revolutions, 33.9 % of the mass.
+    out = _cli_json(capsys, "--thrust", "5mN", "--mass", "1kg", "--r0", "7000km", "--isp", "1600")
+    assert out["inputs"]["a"] == pytest.approx(0.005, rel=1e-15)
+    assert out["inputs"]["exhaust_velocity"] == pytest.approx(1600 * 9.80665, rel=1e-15)
+    assert out["numeric"]["radius"] / 7e6 == pytest.approx(29.014, abs=5e-4)
+    assert out["numeric"]["revolutions"] == pytest.approx(59.09, abs=5e-3)
+    assert out["numeric"]["propellant_fraction"] == pytest.approx(0.339, abs=5e-4)
+    same = _cli_json(
+        capsys,
+        *("--a", "5mm/s^2", "--r0", "7000km", "--exhaust-velocity", f"{1.6 * 9.80665}km/s"),
+    )
+    assert same["numeric"]["radius"] == pytest.approx(out["numeric"]["radius"], rel=1e-12)
+
+
+def test_cli_v_inf_and_angle_units(capsys):
+    base = ("--a", "0.05", "--r0", "1", "--mu", "1", "--ecc", "0.2")
+    deg = _cli_json(capsys, *base, "--true-anomaly", "90deg", "--v-inf", "0.4")
+    rad = _cli_json(capsys, *base, "--true-anomaly", f"{math.pi / 2}", "--v-inf", "0.4")
+    assert deg["inputs"]["true_anomaly"] == pytest.approx(math.pi / 2, rel=1e-15)
+    assert deg["numeric"] == pytest.approx(rad["numeric"], rel=1e-12)
+    km = _cli_json(capsys, "--a", "0.005", "--r0", "7000km", "--v-inf", "1km/s")
+    m = _cli_json(capsys, "--a", "0.005", "--r0", "7000km", "--v-inf", "1000")
+    assert km["numeric"] == m["numeric"] and km["inputs"]["v_inf"] == 1000.0
+    # A positive target speed costs more than zero energy.
+    zero = _cli_json(capsys, "--a", "0.005", "--r0", "7000km")
+    assert km["numeric"]["delta_v"] > zero["numeric"]["delta_v"]
+
+
+def test_cli_table_and_errors(capsys):
+    from escape_jax.cli import main
+
+    assert main(["solve", "--a", "0.05", "--r0", "1", "--mu", "1", "--isp", "1"]) == 0
+    text = capsys.readouterr().out
+    assert "propellant fraction" in text and "not applicable" in text
+    for argv, message in [
+        (["--r0", "1", "--mu", "1"], "--a, or --thrust with --mass"),
+        (["--a", "1", "--thrust", "1N", "--mass", "1", "--r0", "1"], "not both"),
+        (["--thrust", "1 lbf", "--mass", "1", "--r0", "7000km"], "thrust: unknown unit 'lbf'"),
+        (["--a", "0.01", "--r0", "1", "--mu", "1", "--ecc", "-0.1"], "eccentricity must be"),
+        (["--a", "0.01", "--r0", "1", "--mu", "1", "--ecc", "1.2"], "eccentricity=1.2"),
+        (["--a", "0.01", "--r0", "1", "--mu", "1", "--isp", "0"], "isp must be positive"),
+        (["--a", "0.01", "--r0", "1", "--mu", "1", "--v-inf", "-1"], "v_inf must be"),
+    ]:
+        assert main(["solve", *argv]) == 2, argv
+        err = capsys.readouterr().err
+        assert message in err and err.count("\n") == 1, (argv, err)
