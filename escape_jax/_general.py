@@ -482,7 +482,7 @@ def general_formulation(formulation, max_propellant_fraction: float = 1.0):
     if isinstance(formulation, ArcLength):
         return Energy()
     if isinstance(formulation, Cartesian):
-        return CartesianGeneral(max_propellant_fraction=max_propellant_fraction)
+        return CartesianGeneral(max_propellant_fraction, formulation.root_finder)
     raise ValueError(
         "with exhaust_velocity, v_inf, eccentricity or true_anomaly given, formulation must "
         f"be ArcLength(), Cartesian() or a general formulation, got {formulation!r}"
@@ -508,10 +508,12 @@ def solve_general(
     throw: bool | None = None,
     bucket_size: int | None = None,
     devices: Sequence[jax.Device] | None = None,
+    prior_code: Array | None = None,
 ) -> EscapeResult:
     """The generalised solve in SI units; `escape_jax.solve` dispatches here.
 
-    Validation of `rtol`, `atol`, `max_steps` and `bucket_size` is `solve`'s.
+    Validation of `rtol`, `atol`, `max_steps` and `bucket_size` is `solve`'s;
+    `prior_code` is its `as_inputs` code of `a, r0, mu` (which knows masked elements).
     """
     from ._defaults import DEFAULT_BUCKET_SIZE
     from ._solve import EscapeSolveError
@@ -521,15 +523,20 @@ def solve_general(
         max_propellant_fraction, throw,
     )  # fmt: skip
     shape = a.shape
+    if prior_code is not None:
+        prior_code = jnp.broadcast_to(prior_code, shape)
+        input_code = jnp.where(prior_code != Status.ok, prior_code, input_code)
     raise_now = throw if throw is not None else shape == ()
     if devices is None:
         devices = jax.local_devices()
     if bucket_size is None:
         bucket_size = DEFAULT_BUCKET_SIZE.get(devices[0].platform, 1024)
     max_pf = arrays.pop("max_propellant_fraction")
+    # The Cartesian run stops at the largest propellant bound of the batch; each element
+    # is then checked against its own (the fraction only grows along a trajectory).
     form = general_formulation(
         Energy() if formulation is None else formulation,
-        float(np.min(np.asarray(max_pf))) if not isinstance(max_pf, jax.core.Tracer) else 1.0,
+        float(np.max(np.asarray(max_pf))) if not isinstance(max_pf, jax.core.Tracer) else 1.0,
     )
     if controller is None:
         controller = dfx.PIDController(rtol=rtol, atol=atol)

@@ -286,6 +286,7 @@ def solve(
             max_propellant_fraction=max_propellant_fraction, formulation=formulation,
             solver=solver, rtol=rtol, atol=atol, controller=controller,
             max_steps=max_steps, throw=throw, bucket_size=bucket_size, devices=devices,
+            prior_code=input_code,
         )  # fmt: skip
     run = _engine(engine, formulation, solver, controller, rtol, atol, max_steps)
 

@@ -221,6 +221,9 @@ def test_statuses():
     assert np.all(np.isnan(np.asarray(r.radius)[[0, 1, 3, 4]]))
     assert np.all(np.isnan(np.asarray(r.propellant_fraction)[[0, 1, 3, 4]]))
     assert "already has the target energy" in ej.Status.no_escape_needed.message
+    masked = np.ma.masked_array([0.05, 0.05], mask=[True, False])
+    r = ej.solve(masked, 1.0, 1.0, exhaust_velocity=2.0)
+    assert np.asarray(r.status).tolist() == [int(ej.Status.masked_input), 0]
     with pytest.raises(ValueError, match="eccentricity=1.5"):
         ej.solve(0.05, 1.0, 1.0, eccentricity=1.5)
     match = r"exhaust_velocity must be positive .*got exhaust_velocity=-2.0"
@@ -245,6 +248,13 @@ def test_propellant_bound():
         )
         assert np.asarray(r.status).tolist() == [int(ej.Status.propellant_exhausted), 0]
         assert np.isnan(float(r.radius[0])) and float(r.propellant_fraction[1]) < 0.3
+    # Per-element bounds: the Cartesian run goes to the largest, each element is checked
+    # against its own.
+    for form in (ej.ArcLength(), ej.Cartesian()):
+        bounds = np.array([0.3, 1.0])
+        r = ej.solve(a, r0, exhaust_velocity=c, max_propellant_fraction=bounds, formulation=form)
+        assert np.asarray(r.status).tolist() == [int(ej.Status.propellant_exhausted), 0]
+        assert float(r.propellant_fraction[1]) == pytest.approx(0.3388438, abs=1e-7)
     with pytest.raises(ej.EscapeSolveError, match="propellant runs out"):
         ej.solve(a, r0, exhaust_velocity=c, max_propellant_fraction=0.3)
     with pytest.raises(ValueError, match=r"max_propellant_fraction must be in \(0, 1\]"):
