@@ -459,3 +459,31 @@ def test_cli_table_and_errors(capsys):
         assert main(["solve", *argv]) == 2, argv
         err = capsys.readouterr().err
         assert message in err and err.count("\n") == 1, (argv, err)
+
+
+def test_rows_are_deduplicated_and_sorted_by_estimated_cost(monkeypatch):
+    from escape_jax import _schedule
+
+    seen = []
+    real = _schedule.run_sorted
+
+    def spy(work, run, bucket_size, devices, key=None):
+        seen.append((np.asarray(work), key))
+        return real(work, run, bucket_size, devices, key)
+
+    monkeypatch.setattr(_schedule, "run_sorted", spy)
+    p = np.array(
+        [
+            [0.2, 0.5, 0.0, 0.0, 0.0],
+            [0.01, 0.5, 0.0, 0.5, 3.0],
+            [0.2, 0.5, 0.0, 0.0, 0.0],
+            [0.05, 0.5, 0.3, 0.1, 0.0],
+        ]
+    )
+    r = general(p)
+    ((work, key),) = seen
+    assert work.shape == (3, 5)  # three distinct rows
+    cost = np.asarray(_general.estimated_steps_general(*work.T))
+    assert np.all(np.diff(cost) <= 0) and np.all(np.diff(key) >= 0)
+    np.testing.assert_allclose(key, 1 / cost, rtol=1e-15)
+    np.testing.assert_array_equal(r.radius[0], r.radius[2])
