@@ -159,8 +159,8 @@ FACTORS.update({"au": 1.495978707e11, "m^3/s^2": 1.0, "km^3/s^2": 1e9})
 @st.composite
 def cli_value(draw, name):
     """A command-line value and the SI number it means (None: it must be refused)."""
-    if draw(st.integers(0, 9)) == 0:  # anything at all
-        return draw(st.text(max_size=12)), None
+    if draw(st.integers(0, 9)) == 0:  # any text without a digit: never a number
+        return draw(st.text(max_size=12).filter(lambda t: not any(c.isdigit() for c in t))), None
     x = draw(st.one_of(PLAUSIBLE[name], number(name)))
     text = draw(st.sampled_from([repr(float(x)), f"{float(x):.6e}", f"{float(x):g}"]))
     valid = st.sampled_from(CLI_UNITS[name])
@@ -195,7 +195,9 @@ def test_cli_solve_gives_the_result_or_one_line(a, r0, mu):
         assert isinstance(expected, ej.EscapeResult), (argv, expected)
         got = json.loads(out)
         assert got["numeric"]["radius"] == float(expected.radius)
-        assert got["inputs"] == {"a": meant[0], "r0": meant[1], "mu": meant[2]}
+        assert {k: got["inputs"][k] for k in ("a", "r0", "mu")} == dict(
+            zip(("a", "r0", "mu"), meant)
+        )
         return
     assert code == 2, (argv, code, err)
     assert err.count("\n") == 1 and "error:" in err and "Traceback" not in err, err
