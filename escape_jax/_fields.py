@@ -92,6 +92,13 @@ _BASE = [
     _f("v_inf", "target hyperbolic excess speed", r"$v_\infty$", "m/s", "sqrt(mu/r0)"),
     _f("eccentricity", "eccentricity of the initial orbit", "$e_0$", "1", "1"),
     _f("true_anomaly", "true anomaly at the start of the spiral", r"$\nu_0$", "rad", "rad"),
+    _f(
+        "max_propellant_fraction",
+        "largest fraction of the initial mass that may be spent",
+        "",
+        "1",
+        "1",
+    ),
     _f("status", "status code of the element (0: ok)", "", "", "", "status"),
     _f("status_name", "status of the element, as text", "", "", "", "status"),
     _f("num_steps", "integrator steps taken", "", "1", "1", "integrator steps"),

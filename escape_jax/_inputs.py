@@ -17,20 +17,24 @@ from jaxtyping import Array, ArrayLike, Float, Int
 
 from . import _x64  # switches JAX to 64-bit floats (see _x64)
 from ._bodies import BODIES, RADII
+from ._fields import FIELD_TABLE
 from ._result import Status
 
 
 _NAMES = ("a", "r0", "mu")
 
 SI_UNITS = {
-    "a": "m/s^2",
-    "r0": "m",
-    "mu": "m^3/s^2",
-    "exhaust_velocity": "m/s",
-    "v_inf": "m/s",
-    "eccentricity": "1",
-    "true_anomaly": "rad",
-    "max_propellant_fraction": "1",
+    name: FIELD_TABLE[name].unit
+    for name in (
+        "a",
+        "r0",
+        "mu",
+        "exhaust_velocity",
+        "v_inf",
+        "eccentricity",
+        "true_anomaly",
+        "max_propellant_fraction",
+    )
 }
 """The SI unit in which each argument is taken (plain numbers are read in it)."""
 
