@@ -254,6 +254,21 @@ def _raise_terminated(signum, frame):
     raise _Terminated()
 
 
+def _interrupted(exc: BaseException | None) -> bool:
+    """Whether `exc` is, or was caused by, Ctrl-C or SIGTERM.
+
+    A signal's exception can surface inside C code that called back into Python (NumPy
+    hashing a dtype, say), which then reports a `SystemError` caused by it.
+    """
+    for _ in range(16):
+        if exc is None:
+            return False
+        if isinstance(exc, (KeyboardInterrupt, _Terminated)):
+            return True
+        exc = exc.__cause__ or exc.__context__
+    return False
+
+
 def _check_output(path: Path, what: str) -> None:
     """Refuse an output that cannot be written, before any work; make missing folders."""
     if path.is_dir():
@@ -367,7 +382,9 @@ def run_sweep(
     try:
         lock = _lock(lock_file)
         return _run_locked(sweep, out, parts, netcdf, settings, options, resume, progress)
-    except (KeyboardInterrupt, _Terminated):
+    except BaseException as exc:
+        if not _interrupted(exc):
+            raise
         saved = sum(_checksum_file(parts, i).exists() for i in range(chunks))
         raise KeyboardInterrupt(
             f"sweep interrupted: {saved} of {chunks} chunks are saved in {parts}; "

@@ -461,3 +461,19 @@ def test_cli_exits_3_when_pairs_fail_and_says_why(tmp_path, capsys):
         == 0
     )
     assert json.loads(capsys.readouterr().out)["failures"] == {}
+
+
+def test_a_signal_surfacing_inside_c_code_still_counts_as_an_interrupt(tmp_path, monkeypatch):
+    # SIGTERM's exception can come out of C code as a SystemError caused by it (seen
+    # when the signal landed in NumPy's dtype hashing): still an interrupt, exit 130.
+    import escape_jax._sweep as sw
+
+    def hit(*args, **kwargs):
+        try:
+            sw._raise_terminated(None, None)
+        except sw._Terminated as exc:
+            raise SystemError("returned a result with an exception set") from exc
+
+    monkeypatch.setattr(sw, "solve", hit)
+    with pytest.raises(KeyboardInterrupt, match="0 of 3 chunks are saved"):
+        run_sweep(small_grid(), tmp_path / "t.csv", progress=False)
