@@ -70,6 +70,7 @@ _MODULES = {
     "estimated_revolutions": "_solve",
     "estimated_steps": "_solve",
     "solve": "_solve",
+    "tolerance_for_accuracy": "_solve",
     "run_sweep": "_sweep",
     "Sweep": "_sweep",
     "trajectory": "_trajectory",
@@ -130,6 +131,7 @@ if TYPE_CHECKING:  # what the lazy names are, for type checkers and documentatio
         estimated_revolutions as estimated_revolutions,
         estimated_steps as estimated_steps,
         solve as solve,
+        tolerance_for_accuracy as tolerance_for_accuracy,
     )
     from ._sweep import (
         run_sweep as run_sweep,

@@ -87,17 +87,44 @@ class _DiffraxRun(AbstractEngine):
         )(eps)
 
 
+def tolerance_for_accuracy(eps: ArrayLike, accuracy: float) -> Array:
+    """The tolerance (rtol = atol) at which a trajectory of `eps` meets `accuracy`.
+
+    The global error of the fast engine grows with the revolutions flown. Calibrated
+    against solves at rtol = atol = 1e-15 over eps from 1e-5 to 1e3 (the worst relative
+    error of path, radius, time, delta-v and revolutions, and the absolute error of the
+    flight-path angle), the error is below `tol * (0.5 (1 + N) + eps / 1000)` with
+    `N = 1/(8 pi eps)` the revolutions (measured: about `0.075 N` at eps = 1e-5, `0.2 N`
+    near eps = 1e-3; the `eps / 1000` term covers the large-thrust end, where the tiny
+    angle and revolution count lose relative digits). The worst error over that range
+    came out at 0.43-0.52 of the accuracy asked for, from 1e-10 to 1e-6. The tolerance
+    is clipped to [1e-15, 1e-6], so below eps of about 1e-8 the accuracy is what
+    float64 and 1e-15 allow.
+    """
+    eps = jnp.asarray(eps)
+    revolutions = 1.0 / (8.0 * jnp.pi * eps)
+    return jnp.clip(accuracy / (0.5 * (1.0 + revolutions) + eps / 1000.0), 1e-15, 1e-6)
+
+
 class _FastRun(AbstractEngine):
-    """The lean batched stepper of `_fast.py` (arc-length system, PID on rtol/atol)."""
+    """The lean batched stepper of `_fast.py` (arc-length system, PID on rtol/atol).
+
+    With `accuracy` set, each trajectory gets its own tolerance from
+    `tolerance_for_accuracy` instead of `rtol`/`atol`.
+    """
 
     rtol: float = eqx.field(static=True)
     atol: float = eqx.field(static=True)
     max_steps: int = eqx.field(static=True)
     method: str = eqx.field(static=True, default="dopri8")
+    accuracy: float | None = eqx.field(static=True, default=None)
     width: ClassVar[int] = len(COLUMNS)
 
     def __call__(self, eps: Float[Array, " bucket"]) -> Float[Array, "bucket 7"]:
-        return fast_solve(eps, self.rtol, self.atol, self.max_steps, self.method)
+        if self.accuracy is None:
+            return fast_solve(eps, self.rtol, self.atol, self.max_steps, self.method)
+        tol = jax.lax.stop_gradient(tolerance_for_accuracy(eps, self.accuracy))
+        return fast_solve(eps, tol, tol, self.max_steps, self.method)
 
 
 class _WithTangent(AbstractEngine):
@@ -183,6 +210,25 @@ def _engine(engine, formulation, solver, controller, rtol, atol, max_steps) -> A
     return _DiffraxRun(formulation, solver, controller, max_steps)
 
 
+def _with_accuracy(run, accuracy, rtol, atol) -> AbstractEngine:
+    if isinstance(accuracy, (str, bytes)) or not 1e-14 <= _as_float(accuracy) < 1e-2:
+        raise ValueError(
+            f"accuracy must be a relative accuracy between 1e-14 and 1e-2, got "
+            f"accuracy={accuracy!r}"
+        )
+    if (rtol, atol) != (DEFAULT_RTOL, DEFAULT_ATOL):
+        raise ValueError(
+            f"give accuracy or rtol/atol, not both (got accuracy={accuracy!r}, "
+            f"rtol={rtol!r}, atol={atol!r})"
+        )
+    if not isinstance(run, _FastRun):
+        raise ValueError(
+            "accuracy= is calibrated for the fast engine (arc-length system, Dopri8, no "
+            "controller of one's own); use rtol/atol with other settings"
+        )
+    return _FastRun(run.rtol, run.atol, run.max_steps, run.method, float(accuracy))
+
+
 def _as_float(x) -> float:
     try:
         return float(x)
@@ -222,6 +268,7 @@ def solve(
     solver: dfx.AbstractSolver = dfx.Dopri8(),
     rtol: float = DEFAULT_RTOL,
     atol: float = DEFAULT_ATOL,
+    accuracy: float | None = None,
     controller: dfx.AbstractStepSizeController | None = None,
     max_steps: int = DEFAULT_MAX_STEPS,
     throw: bool | None = None,
@@ -253,6 +300,10 @@ def solve(
       Verner's 9(8) pair, about 5x more accurate at a given tolerance but slower at
       matched accuracy here).
     - `rtol`, `atol`: tolerances of the default PID controller (dimensionless state).
+    - `accuracy`: ask for a relative accuracy of every output instead of a tolerance
+      (e.g. `1e-9`): each trajectory gets the tolerance that its revolutions need
+      (`tolerance_for_accuracy`; tighter at small eps, looser at large eps). For the
+      fast engine; not with `rtol`/`atol`.
     - `controller`: a diffrax step-size controller; overrides `rtol`/`atol`.
     - `max_steps`: the step budget per trajectory. A request whose estimated step count
       (about 16 per revolution, and revolutions grow like `1/(8 pi eps)`) exceeds it is
@@ -322,6 +373,11 @@ def solve(
     if not at_defaults(
         exhaust_velocity, v_inf, eccentricity, true_anomaly, max_propellant_fraction
     ):
+        if accuracy is not None:
+            raise ValueError(
+                "accuracy= is calibrated for the seed's case; use rtol/atol with "
+                "exhaust_velocity, v_inf, eccentricity or true_anomaly"
+            )
         if engine == "fast":
             raise ValueError(
                 "engine='fast' integrates the seed's case only; use engine='auto' or "
@@ -336,6 +392,8 @@ def solve(
             prior_code=input_code,
         )  # fmt: skip
     run = _engine(engine, formulation, solver, controller, rtol, atol, max_steps)
+    if accuracy is not None:
+        run = _with_accuracy(run, accuracy, rtol, atol)
 
     eps = eps_of(a, r0, mu)
     flat_eps = eps.reshape(-1)

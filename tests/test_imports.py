@@ -170,7 +170,7 @@ def test_the_public_names_are_those_of_before():
     assert set(ej.__all__) == {
         *("battin", "EPS_BATTIN_MAX", "BODIES", "body_mu", "body_radius", "MU_EARTH"),
         *("RADII", "Applicability", "applicability", "applicability_table", "Crossing"),
-        *("compare", "Comparison", "AbstractEngine", "Vern9"),
+        *("compare", "Comparison", "AbstractEngine", "Vern9", "tolerance_for_accuracy"),
         *("corrected", "Corrections", "default_corrections", "fit_corrections", "FitResult"),
         *("as_si", "SI_UNITS", "AbstractFormulation", "ArcLength", "Cartesian"),
         *("EscapeResult", "FIELDS", "QUANTITIES", "relative_error", "Status"),

@@ -221,3 +221,25 @@ def test_compiled_kernel_is_reused_across_buckets_and_calls(caplog):
         second = [r.getMessage() for r in caplog.records if "XLA compilation" in r.getMessage()]
     assert sum("jit(solve_bucket)" in m for m in first) == 1, first
     assert second == []
+
+
+def test_accuracy_is_met_from_small_to_large_thrust():
+    # accuracy= maps each eps to its own tolerance; checked against rtol = atol = 1e-15
+    # solves, on every output (the angle absolutely).
+    eps = np.geomspace(1e-4, 1e3, 15)
+    ref = ej.solve(eps, 1.0, 1.0, rtol=1e-15, atol=1e-15)
+    for accuracy in (1e-7, 1e-9):
+        r = ej.solve(eps, 1.0, 1.0, accuracy=accuracy)
+        for q in ej.QUANTITIES:
+            np.testing.assert_allclose(getattr(r, q), getattr(ref, q), rtol=accuracy, atol=0)
+        np.testing.assert_allclose(r.flight_path_angle, ref.flight_path_angle, atol=accuracy)
+    # Looser where the revolutions are few: fewer steps than the default tolerance.
+    assert int(ej.solve(1.0, 1.0, 1.0, accuracy=1e-9).num_steps) < int(
+        ej.solve(1.0, 1.0, 1.0).num_steps
+    )
+    with pytest.raises(ValueError, match="accuracy must be a relative accuracy"):
+        ej.solve(0.01, 1.0, 1.0, accuracy=0.5)
+    with pytest.raises(ValueError, match="give accuracy or rtol/atol, not both"):
+        ej.solve(0.01, 1.0, 1.0, accuracy=1e-9, rtol=1e-10)
+    with pytest.raises(ValueError, match="calibrated for the fast engine"):
+        ej.solve(0.01, 1.0, 1.0, accuracy=1e-9, engine="diffrax")
