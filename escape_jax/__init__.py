@@ -56,7 +56,7 @@ _MODULES = {
     "fit_corrections": "_fit",
     "FitResult": "_fit",
     "as_si": "_inputs",
-    "SI_UNITS": "_inputs",
+    "SI_UNITS": "_fields",
     "AbstractFormulation": "_model",
     "ArcLength": "_model",
     "Cartesian": "_model",
@@ -102,6 +102,9 @@ if TYPE_CHECKING:  # what the lazy names are, for type checkers and documentatio
     from ._defaults import (
         DEFAULT_MAX_STEPS as DEFAULT_MAX_STEPS,
     )
+    from ._fields import (
+        SI_UNITS as SI_UNITS,
+    )
     from ._fit import (
         corrected as corrected,
         Corrections as Corrections,
@@ -111,7 +114,6 @@ if TYPE_CHECKING:  # what the lazy names are, for type checkers and documentatio
     )
     from ._inputs import (
         as_si as as_si,
-        SI_UNITS as SI_UNITS,
     )
     from ._model import (
         AbstractFormulation as AbstractFormulation,

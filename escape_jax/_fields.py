@@ -57,7 +57,7 @@ def _f(name, long_name, symbol, unit, scale, label=None) -> Field:
 
 _BASE = [
     _f("a", "thrust acceleration", "$a$", "m/s^2", "mu/r0^2"),
-    _f("r0", "radius of the initial circular orbit", "$r_0$", "m", "r0", "initial orbit radius"),
+    _f("r0", "radius at the start of the spiral", "$r_0$", "m", "r0", "initial orbit radius"),
     _f("mu", "gravitational parameter of the body", r"$\mu$", "m^3/s^2", "mu", "mu"),
     _f(
         "eps",
@@ -70,7 +70,14 @@ _BASE = [
     _f("path", "arc length flown to escape", "$S$", "m", "r0", "path to escape"),
     _f("radius", "distance from the centre at escape", "$r$", "m", "r0", "radius at escape"),
     _f("time", "time of flight to escape", "$t$", "s", "sqrt(r0^3/mu)", "time to escape"),
-    _f("delta_v", "characteristic velocity a t", r"$\Delta v$", "m/s", "sqrt(mu/r0)", "delta-v"),
+    _f(
+        "delta_v",
+        "characteristic velocity to escape, the integral of the thrust acceleration over time",
+        r"$\Delta v$",
+        "m/s",
+        "sqrt(mu/r0)",
+        "delta-v",
+    ),
     _f("revolutions", "polar angle swept over 2 pi", "$N$", "1", "1", "revolutions to escape"),
     _f(
         "flight_path_angle",
@@ -113,6 +120,21 @@ _BASE = [
 FIELD_TABLE: dict[str, Field] = {f.name: f for f in _BASE}
 """Every input and output by name; see `field` for the derived comparison columns."""
 
+SI_UNITS = {
+    name: FIELD_TABLE[name].unit
+    for name in (
+        "a",
+        "r0",
+        "mu",
+        "exhaust_velocity",
+        "v_inf",
+        "eccentricity",
+        "true_anomaly",
+        "max_propellant_fraction",
+    )
+}
+"""The SI unit in which each argument is taken (plain numbers are read in it)."""
+
 QUANTITIES = ("path", "radius", "time", "delta_v", "revolutions")
 """The five quantities the seed compares with Battin's closed forms."""
 
@@ -151,7 +173,8 @@ _MESSAGES = {
         "discarded (raise `max_steps`)"
     ),
     Status.invalid_input: (
-        "a, r0 and mu must be positive, finite, normal float64 numbers, and so must eps = a r0^2/mu"
+        "a, r0 and mu must be positive, finite, normal float64 numbers, and so must eps = "
+        "a r0^2/mu; the engine, orbit and target parameters must lie in their ranges"
     ),
     Status.solver_failed: "the ODE solver failed (step size collapsed or non-finite state)",
     Status.no_escape: "the Cartesian run reached its time bound without reaching escape",
@@ -168,8 +191,8 @@ _MESSAGES = {
         "r0 is inside the body whose gravitational parameter mu is (below its mean radius)"
     ),
     Status.no_escape_needed: (
-        "the initial orbit already has the target energy (eccentricity >= 1, or energy "
-        "at or above v_inf^2/2): there is no spiral to fly"
+        "the initial orbit is not bound (eccentricity >= 1) and already has the target "
+        "energy: there is no spiral to fly"
     ),
     Status.propellant_exhausted: (
         "the propellant runs out (or exceeds max_propellant_fraction) before the target "

@@ -165,14 +165,24 @@ def default_corrections() -> Corrections:
 
 
 @functools.cache
+def _parse_corrections(text: str, where: str) -> Corrections:
+    try:
+        return Corrections.from_json(json.loads(text)["coefficients"])
+    except (KeyError, TypeError, ValueError, IndexError) as exc:
+        raise ValueError(
+            f"{where} is not an escape_jax corrections file (as `escape-jax fit --out` "
+            f"writes): {type(exc).__name__}: {exc}"
+        ) from None
+
+
 def _shipped_corrections() -> Corrections:
     text = resources.files("escape_jax").joinpath("corrections.json").read_text()
-    return Corrections.from_json(json.loads(text)["coefficients"])
+    return _parse_corrections(text, "the shipped corrections.json")
 
 
 @functools.lru_cache(maxsize=8)
 def _read_corrections(path: str, mtime_ns: int, size: int) -> Corrections:
-    return Corrections.from_json(json.loads(Path(path).read_text())["coefficients"])
+    return _parse_corrections(Path(path).read_text(), path)
 
 
 def corrected(

@@ -534,10 +534,13 @@ def solve_general(
     max_pf = arrays.pop("max_propellant_fraction")
     # The Cartesian run stops at the largest propellant bound of the batch; each element
     # is then checked against its own (the fraction only grows along a trajectory).
-    form = general_formulation(
-        Energy() if formulation is None else formulation,
-        float(np.max(np.asarray(max_pf))) if not isinstance(max_pf, jax.core.Tracer) else 1.0,
-    )
+    # Only valid elements count: one NaN bound must not spoil its neighbours' runs.
+    bound = 1.0
+    if not isinstance(max_pf, jax.core.Tracer) and not isinstance(input_code, jax.core.Tracer):
+        valid = np.broadcast_to(np.asarray(input_code) == Status.ok, shape)
+        bounds = np.broadcast_to(np.asarray(max_pf, float), shape)[valid]
+        bound = float(np.max(bounds)) if bounds.size else 1.0
+    form = general_formulation(Energy() if formulation is None else formulation, bound)
     if controller is None:
         controller = dfx.PIDController(rtol=rtol, atol=atol)
     run = GeneralRun(form, solver, controller, max_steps)

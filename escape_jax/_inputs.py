@@ -17,26 +17,12 @@ from jaxtyping import Array, ArrayLike, Float, Int
 
 from . import _x64  # switches JAX to 64-bit floats (see _x64)
 from ._bodies import BODIES, RADII
-from ._fields import FIELD_TABLE
+from ._fields import SI_UNITS
 from ._result import Status
 
 
 _NAMES = ("a", "r0", "mu")
 
-SI_UNITS = {
-    name: FIELD_TABLE[name].unit
-    for name in (
-        "a",
-        "r0",
-        "mu",
-        "exhaust_velocity",
-        "v_inf",
-        "eccentricity",
-        "true_anomaly",
-        "max_propellant_fraction",
-    )
-}
-"""The SI unit in which each argument is taken (plain numbers are read in it)."""
 
 # The same units as astropy and pint spell them.
 _ASTROPY = {"m/s^2": "m / s2", "m": "m", "m^3/s^2": "m3 / s2", "m/s": "m / s", "s": "s", "1": ""}

@@ -221,7 +221,7 @@ def _with_accuracy(run, accuracy, rtol, atol) -> AbstractEngine:
             f"give accuracy or rtol/atol, not both (got accuracy={accuracy!r}, "
             f"rtol={rtol!r}, atol={atol!r})"
         )
-    if not isinstance(run, _FastRun):
+    if not isinstance(run, _FastRun) or run.method != "dopri8":
         raise ValueError(
             "accuracy= is calibrated for the fast engine (arc-length system, Dopri8, no "
             "controller of one's own); use rtol/atol with other settings"
@@ -373,6 +373,16 @@ def solve(
     if not at_defaults(
         exhaust_velocity, v_inf, eccentricity, true_anomaly, max_propellant_fraction
     ):
+        if isinstance(engine, AbstractEngine) or engine not in ("auto", "diffrax", "fast"):
+            raise ValueError(
+                "with exhaust_velocity, v_inf, eccentricity or true_anomaly the engine is "
+                f"the energy formulation's own: use engine='auto', got engine={engine!r}"
+            )
+        if progress:
+            raise ValueError(
+                "progress= shows the seed's case only; solve without it when giving "
+                "exhaust_velocity, v_inf, eccentricity or true_anomaly"
+            )
         if accuracy is not None:
             raise ValueError(
                 "accuracy= is calibrated for the seed's case; use rtol/atol with "

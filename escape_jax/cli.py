@@ -178,6 +178,7 @@ def _cmd_solve(args) -> int:
     from ._battin import EPS_BATTIN_MAX
     from ._compare import compare
     from ._fields import document, FIELDS, OUTPUTS, QUANTITIES
+    from ._fit import default_corrections
     from ._model import ArcLength, Cartesian
 
     given = _thrust_args(args)
@@ -249,9 +250,10 @@ def _cmd_solve(args) -> int:
             f"{_pct(err):>12}{_fmt(k, getattr(cor, k)):>30}{_pct(err_c):>12}"
         )
     print()
+    lo, hi = default_corrections().eps_range
     print(
         "relative error = (numeric - approximation) / numeric; corrected = the fitted "
-        "closed forms (escape_jax.corrected, valid for eps in [1e-6, 0.1])"
+        f"closed forms (escape_jax.corrected, valid for eps in [{lo:g}, {hi:g}])"
     )
     if not seed_case:
         print(
@@ -817,6 +819,18 @@ def build_parser() -> argparse.ArgumentParser:
 _NEGATIVE = re.compile(r"^-(\d|\.\d|inf|nan)", re.IGNORECASE)
 
 
+_GRID_OPTIONS = ("--a-log", "--a-lin", "--r0-log", "--r0-lin")
+
+
+def _is_plain_number(token: str) -> bool:
+    """A plain number, such as `-1` or `-2.5e3`, which argparse reads as a value."""
+    try:
+        float(token)
+    except ValueError:
+        return False
+    return True
+
+
 def _attach_negative_values(argv: list[str]) -> list[str]:
     """`--r0 -7000km` -> `--r0=-7000km`, so that argparse reads a value, not an option.
 
@@ -827,7 +841,9 @@ def _attach_negative_values(argv: list[str]) -> list[str]:
     out: list[str] = []
     for token in argv:
         previous = out[-1] if out else ""
-        if _NEGATIVE.match(token) and previous.startswith("--") and "=" not in previous:
+        takes_one = previous.startswith("--") and "=" not in previous
+        takes_one = takes_one and previous not in _GRID_OPTIONS  # those take three values
+        if _NEGATIVE.match(token) and not _is_plain_number(token) and takes_one:
             out[-1] = f"{previous}={token}"
         else:
             out.append(token)

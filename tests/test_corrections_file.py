@@ -74,6 +74,17 @@ def test_a_named_file_that_is_missing_is_an_error(corrections_env, capsys):
     assert err.count("\n") == 1 and str(corrections_env) in err
 
 
+@pytest.mark.parametrize("content", ["{}", '{"coefficients": {}}', "not json"])
+def test_a_malformed_file_is_a_one_line_error(corrections_env, capsys, content):
+    corrections_env.parent.mkdir(parents=True)
+    corrections_env.write_text(content)
+    with pytest.raises(ValueError, match="is not an escape_jax corrections file"):
+        ej.default_corrections()
+    assert main(["solve", "--a", "0.01", "--r0", "1", "--mu", "1"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "not an escape_jax corrections file" in err
+
+
 @pytest.mark.skipif(sys.platform != "linux", reason="XDG_DATA_HOME is the Linux convention")
 def test_the_user_data_file_is_used_when_it_exists(tmp_path, monkeypatch):
     monkeypatch.delenv("ESCAPE_JAX_CORRECTIONS", raising=False)

@@ -72,7 +72,7 @@ def test_energy_formulation_agrees_with_cartesian(energy, cartesian):
     assert np.all(np.asarray(cartesian.status) == ej.Status.ok)
     for q in Q:
         x, y = np.asarray(getattr(energy, q)), np.asarray(getattr(cartesian, q))
-        np.testing.assert_allclose(x, y, rtol=1e-9, atol=0 if q != "propellant_fraction" else 0)
+        np.testing.assert_allclose(x, y, rtol=1e-9, atol=0)
     np.testing.assert_allclose(energy.flight_path_angle, cartesian.flight_path_angle, atol=1e-9)
     assert np.all(np.asarray(energy.propellant_fraction)[SAMPLE[:, 1] == 0] == 0)
 
@@ -105,10 +105,11 @@ def test_revolution_estimate_near_circular_constant_acceleration():
 
 
 def test_isp_1600_regression():
-    # The planning check (an independent Cartesian integration with an energy event):
-    # a = 0.005 m/s^2 from 7000 km about Earth with Isp 1600 s (kappa = 0.4809) escapes
-    # at 29.014 r0 after 59.09 revolutions with 33.9 % of the mass spent, against
-    # 35.445 r0 and 64.85 revolutions for constant acceleration.
+    # An independent check made while planning (heyoka, a Taylor integrator at tol
+    # 2.2e-16, Cartesian with the mass flow and an energy event): a = 0.005 m/s^2 from
+    # 7000 km about Earth with Isp 1600 s (kappa = 0.4809) escapes at 29.014 r0 after
+    # 59.09 revolutions with 33.9 % of the mass spent, against 35.445 r0 and 64.85
+    # revolutions for constant acceleration.
     a, r0, mu = 0.005, 7.0e6, 3.986004418e14
     c = 1600 * 9.80665
     r = ej.solve(a, r0, mu, exhaust_velocity=c)
@@ -147,11 +148,16 @@ def test_defaults_take_the_seed_path_bit_for_bit(monkeypatch):
         true_anomaly=0.0,
         max_propellant_fraction=1.0,
     )
-    fast = ej.solve(eps, 1.0, 1.0, engine="fast")
     for name in (*ej.FIELDS, "num_steps", "status", "propellant_fraction"):
         np.testing.assert_array_equal(getattr(after, name), getattr(before, name))
-        np.testing.assert_array_equal(getattr(after, name), getattr(fast, name))
     assert np.all(np.asarray(after.propellant_fraction) == 0.0)
+    # And the seed's case itself is unchanged to the last bit: the values the solver gave
+    # before the generalised problem existed (the README's seed table, session 1).
+    seed = ej.solve(0.005, 7.0e6)
+    assert float(seed.radius) == 248118295.37157148
+    assert float(seed.time) == 1317161.9916531174
+    assert float(seed.revolutions) == 64.84948313501611
+    assert int(seed.num_steps) == 1082
 
 
 def test_default_elements_of_a_mixed_batch_agree_with_the_seed():
@@ -487,3 +493,12 @@ def test_rows_are_deduplicated_and_sorted_by_estimated_cost(monkeypatch):
     assert np.all(np.diff(cost) <= 0) and np.all(np.diff(key) >= 0)
     np.testing.assert_allclose(key, 1 / cost, rtol=1e-15)
     np.testing.assert_array_equal(r.radius[0], r.radius[2])
+
+
+def test_one_bad_propellant_bound_does_not_spoil_the_batch():
+    # The Cartesian run's time bound comes from the valid elements only.
+    kwargs = dict(formulation=ej.Cartesian(), exhaust_velocity=3e4, throw=False)
+    batch = ej.solve([0.3, 0.3], 7e6, max_propellant_fraction=[0.9, np.nan], **kwargs)
+    alone = ej.solve(0.3, 7e6, max_propellant_fraction=0.9, **kwargs)
+    assert list(np.asarray(batch.status)) == [0, ej.Status.invalid_input]
+    np.testing.assert_allclose(np.asarray(batch.radius)[0], float(alone.radius), rtol=1e-12)

@@ -129,11 +129,13 @@ def test_cli_sweep_killed_then_resumed(tmp_path):
         "--mu",
         "1",
         "--chunk-size",
-        "8",
+        "2",
         "--out",
         str(out),
         "--no-progress",
     ]
+    # 100 chunks: the signal lands mid-sweep, not after the last one (a warm compilation
+    # cache makes small sweeps finish in a moment).
     proc = subprocess.Popen(cmd, stderr=subprocess.PIPE, text=True)
     parts = tmp_path / "k.csv.parts"
     deadline = time.time() + 120
@@ -144,7 +146,7 @@ def test_cli_sweep_killed_then_resumed(tmp_path):
     assert proc.returncode == 130, err
     assert "--resume" in err and not out.exists()
     saved = len(list(parts.glob("chunk_*.npz")))
-    assert 2 <= saved < 25
+    assert 2 <= saved < 100
     done = subprocess.run(cmd + ["--resume", "--json"], capture_output=True, text=True)
     assert done.returncode == 0, done.stderr
     summary = json.loads(done.stdout)
