@@ -131,6 +131,7 @@ class Status(enum.IntEnum):
     inside_body = 8
     no_escape_needed = 9
     propellant_exhausted = 10
+    unreachable_target = 11
 
     @property
     def message(self) -> str:
@@ -167,6 +168,12 @@ _MESSAGES = {
     Status.propellant_exhausted: (
         "the propellant runs out (or exceeds max_propellant_fraction) before the target "
         "energy is reached; the truncated result was discarded"
+    ),
+    Status.unreachable_target: (
+        "escape_jax.design: no input in the searched range gives the target (e.g. a "
+        "delta_v at or below the impulsive limit (sqrt(2) - 1) v0 or above v0 for constant "
+        "acceleration from a circular orbit, or a time longer than eps >= 1e-7 allows); "
+        "the value is NaN"
     ),
 }
 

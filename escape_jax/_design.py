@@ -1,0 +1,413 @@
+"""Inverse design: the input that gives a target escape time, delta-v, revolutions, ...
+
+`design("time", 30 * 86400, r0=7e6)` finds the thrust acceleration `a` whose spiral
+escapes in 30 days. The search runs in `x = log(unknown)`, batched over every element:
+
+1. **Bracket.** Smooth small-eps forms of the quantity (`1 - dv/v0 ~ c1 eps^(1/4)`,
+   `t ~ dv/(eps) sqrt(r0^3/mu)`, `N ~ 1/(8 pi eps)`, `r ~ 0.8786 r0/sqrt(eps)`, and
+   `1 - exp(-dv/c)` for the propellant) are inverted on a log grid for a first guess,
+   widened to a factor 10 in eps either side (or in `c` for `solve_for="exhaust_velocity"`)
+   and clipped to eps in [1e-7, 1e3] (`c/v0` in [1e-3, 1e4]). A batched solve at both ends
+   checks that they bracket the target; where they do not, the bracket marches towards the
+   target, doubling its width, until it does or reaches the end of the range (then
+   `Status.unreachable_target`).
+2. **Refine.** A safeguarded Newton iteration on `log(quantity) - log(target)` with the
+   derivative from `jax.jvp` through `solve` (forward mode, one tangent solve per
+   iteration for the whole batch). A Newton step that leaves the bracket is replaced by
+   bisection, so it converges even where the ripple bends the curve. It stops when a
+   Newton step or the bracket is below `rtol` in `log(unknown)`.
+3. **Smallest root.** The outputs carry a small ripple in eps, so a target close to the
+   trend can be met more than once. At a root where the residual's slope has the sign of
+   the residual at the lower end of the bracket, the residual must cross back below it:
+   the bracket is cut just below the root and the search runs again (up to
+   `max_restarts` times). The returned value is the smallest root found this way, and
+   `multiple` is True for every element where a restart happened or where the slopes seen
+   during the search changed sign (a root pair that touches the target between two
+   sampled points can still go unseen: the flag is evidence, not a proof of uniqueness).
+"""
+
+import math
+from dataclasses import dataclass
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from . import _x64  # noqa: F401 (switches JAX to 64-bit floats; see _x64)
+from ._bodies import MU_EARTH
+from ._inputs import as_si
+from ._result import EscapeResult, Status
+from ._solve import solve
+
+
+DESIGN_QUANTITIES = ("time", "delta_v", "revolutions", "radius", "path", "propellant_fraction")
+"""The outputs `design` can aim at."""
+
+SOLVE_FOR = ("a", "r0", "exhaust_velocity")
+"""The inputs `design` can find."""
+
+TARGET_UNITS = {
+    "time": "s",
+    "delta_v": "m/s",
+    "revolutions": "1",
+    "radius": "m",
+    "path": "m",
+    "propellant_fraction": "1",
+}
+
+EPS_LIMITS = (1e-7, 1e3)
+"""The eps range searched when finding `a` or `r0`."""
+
+C_LIMITS = (1e-3, 1e4)
+"""The range of `exhaust_velocity / v0` searched when finding the exhaust velocity."""
+
+_C1 = 0.8081  # 1 - dv/v0 ~ c1 eps^(1/4) (asymptotic constant of the exact solution)
+_CR = 0.8786  # radius sqrt(eps)/r0 -> 0.8786
+_DV_IMPULSIVE = math.sqrt(2.0) - 1.0
+
+
+@dataclass
+class DesignResult:
+    """What `design` returns; every array has the broadcast shape of the inputs.
+
+    - `value`: the found input (`a` in m/s^2, `r0` in m or `exhaust_velocity` in m/s);
+      NaN where no value was found.
+    - `solve_for`, `quantity`: what was found, and for which output.
+    - `target`: the target in SI units.
+    - `solution`: the `EscapeResult` at the found value.
+    - `status`: `Status.ok` where found, `Status.unreachable_target` where no value in
+      the searched range gives the target, or the solve's status for invalid inputs.
+    - `iterations`: solves (batched evaluations) each element took.
+    - `multiple`: True where more than one solution was seen (the smallest is returned).
+    """
+
+    value: jax.Array
+    solve_for: str
+    quantity: str
+    target: jax.Array
+    solution: EscapeResult
+    status: jax.Array
+    iterations: jax.Array
+    multiple: jax.Array
+
+    @property
+    def ok(self) -> jax.Array:
+        return self.status == Status.ok
+
+    def __getattr__(self, name):  # result.a, result.r0, result.exhaust_velocity
+        if name == self.__dict__.get("solve_for"):
+            return self.value
+        raise AttributeError(name)
+
+
+def _approximate(quantity, inputs):
+    """Smooth small-eps forms of `quantity` in SI (for the first bracket only)."""
+    a, r0, mu, c, v_inf = (inputs[k] for k in ("a", "r0", "mu", "exhaust_velocity", "v_inf"))
+    eps = a * r0**2 / mu
+    v0 = np.sqrt(mu / r0)
+    dv = v0 * np.maximum(1.0 - _C1 * eps**0.25, _DV_IMPULSIVE) + v_inf
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        spent = np.where(np.isinf(c), 0.0, -np.expm1(-dv / c))
+        time = np.where(np.isinf(c), dv / a, c * spent / a)
+        return {
+            "time": time,
+            "delta_v": dv,
+            "revolutions": 1.0 / (8 * np.pi * eps) + 0.1,
+            "radius": r0 * np.maximum(_CR / np.sqrt(eps), 1.0),
+            "path": 0.5 * r0 / eps,
+            "propellant_fraction": spent,
+        }[quantity]
+
+
+def _unknown_of(solve_for, grid, inputs):
+    """The unknown at `grid` (eps for a and r0, c/v0 for the exhaust velocity)."""
+    if solve_for == "a":
+        return grid * inputs["mu"] / inputs["r0"] ** 2
+    if solve_for == "r0":
+        return np.sqrt(grid * inputs["mu"] / inputs["a"])
+    return grid * np.sqrt(inputs["mu"] / inputs["r0"])
+
+
+class _Problem:
+    """The flattened inputs and the batched residual `log(quantity) - log(target)`."""
+
+    def __init__(self, quantity, solve_for, target, inputs, solve_kwargs):
+        self.quantity, self.solve_for = quantity, solve_for
+        self.log_target = np.log(target)
+        self.inputs = inputs
+        self.solve_kwargs = solve_kwargs
+
+    def evaluate(self, x, idx, slope=False):
+        """Residual (and its derivative in x) and solve status at `x` for elements `idx`."""
+        kw = {k: jnp.asarray(v[idx]) for k, v in self.inputs.items()}
+
+        def run(u):
+            args = dict(kw, **{self.solve_for: u})
+            r = solve(
+                args.pop("a"), args.pop("r0"), args.pop("mu"), throw=False,
+                **args, **self.solve_kwargs,
+            )  # fmt: skip
+            return jnp.log(getattr(r, self.quantity)), r.status
+
+        u = jnp.exp(jnp.asarray(x, dtype=jnp.float64))
+        if slope:
+            (value, status), (dvalue, _) = jax.jvp(run, (u,), (u,))  # d/dx = u d/du
+            dvalue = np.asarray(dvalue)
+        else:
+            value, status = run(u)
+            dvalue = None
+        with np.errstate(invalid="ignore"):
+            g = np.asarray(value) - self.log_target[idx]
+        return g, dvalue, np.asarray(status)
+
+
+def _refine(problem, idx, lo, hi, glo, rtol, max_iterations):
+    """Safeguarded Newton in x on the brackets `[lo, hi]` (residual sign `glo` at lo)."""
+    x = 0.5 * (lo + hi)
+    last_slope = np.zeros_like(x)
+    iterations = np.zeros(x.shape, int)
+    mixed = np.zeros(x.shape, bool)
+    active = np.ones(x.shape, bool)
+    orient = -np.sign(glo)  # the sign of the slope of a single crossing
+    for _ in range(max_iterations):
+        if not active.any():
+            break
+        k = np.nonzero(active)[0]
+        g, s, _ = problem.evaluate(x[k], idx[k], slope=True)
+        iterations[k] += 1
+        last_slope[k] = s
+        mixed[k] |= np.isfinite(s) & (s != 0) & (np.sign(s) != orient[k])
+        bad = ~np.isfinite(g)
+        same = (np.sign(g) == np.sign(glo[k])) & ~bad
+        lo[k] = np.where(same, x[k], lo[k])
+        hi[k] = np.where(same | bad, hi[k], x[k])
+        with np.errstate(divide="ignore", invalid="ignore"):
+            step = x[k] - g / np.where(s == 0, np.nan, s)
+        ok = np.isfinite(step) & (step > lo[k]) & (step < hi[k])
+        converged = (hi[k] - lo[k] <= rtol) | (g == 0) | (ok & (np.abs(step - x[k]) <= rtol))
+        x[k] = np.where(g == 0, x[k], np.where(ok, step, 0.5 * (lo[k] + hi[k])))
+        active[k] = ~converged
+    return x, last_slope, iterations, mixed, ~active
+
+
+def _bracket(problem, quantity, solve_for, inputs, target, max_widenings):
+    """Initial brackets in x = log(unknown), checked by solves; see the module doc."""
+    n = target.size
+    grid_scale = np.geomspace(*(EPS_LIMITS if solve_for != "exhaust_velocity" else C_LIMITS), 401)
+    rows = {k: v[:, None] for k, v in inputs.items()}
+    u_grid = _unknown_of(solve_for, grid_scale[None, :], rows)
+    trial = dict(rows, **{solve_for: u_grid})
+    with np.errstate(divide="ignore", invalid="ignore"):
+        h = np.log(_approximate(quantity, trial)) - np.log(target)[:, None]
+    h = np.where(np.isfinite(h), h, np.inf)
+    change = np.sign(h[:, 1:]) != np.sign(h[:, :-1])
+    first = np.where(change.any(1), np.argmax(change, 1), np.argmin(np.abs(h), 1))
+    xlim = np.log(u_grid[:, [0, -1]])
+    guess = np.log(u_grid[np.arange(n), first])
+    half = 0.5 * np.log(10.0) * (xlim[:, 1] - xlim[:, 0]) / np.log(grid_scale[-1] / grid_scale[0])
+    half *= 2.0  # a factor 10 in eps (or c) either side
+    lo = np.clip(guess - half, xlim[:, 0], xlim[:, 1])
+    hi = np.clip(guess + half, xlim[:, 0], xlim[:, 1])
+    everyone = np.arange(n)
+    g, _, st = problem.evaluate(np.concatenate([lo, hi]), np.concatenate([everyone, everyone]))
+    glo, ghi, slo, shi = g[:n], g[n:], st[:n], st[n:]
+    iterations = np.full(n, 2)
+    done = np.zeros(n, bool)  # bracketed, or given up
+    found = np.zeros(n, bool)
+    status = np.full(n, int(Status.unreachable_target))
+    width = hi - lo
+    for _ in range(max_widenings + 1):
+        fin_lo, fin_hi = np.isfinite(glo), np.isfinite(ghi)
+        ok = fin_lo & fin_hi & (np.sign(glo) != np.sign(ghi))
+        found |= ok & ~done
+        done |= ok
+        both_bad = ~fin_lo & ~fin_hi
+        # Both ends fail to solve: the solve's own status (e.g. invalid input).
+        failed = both_bad & ~done & ((slo != Status.ok) | (shi != Status.ok))
+        status = np.where(failed, shi, status)
+        done |= both_bad
+        up = np.zeros(n, bool)
+        down = np.zeros(n, bool)
+        fin = fin_lo & fin_hi & ~done
+        rising = ghi > glo
+        up |= fin & ((glo > 0) ^ rising)  # the target lies above hi
+        down |= fin & ~((glo > 0) ^ rising)
+        at_top = hi >= xlim[:, 1]
+        at_bottom = lo <= xlim[:, 0]
+        done |= (up & at_top) | (down & at_bottom) | (fin & (ghi == glo))
+        up &= ~done
+        down &= ~done
+        shrink_lo = ~fin_lo & fin_hi & ~done
+        shrink_hi = fin_lo & ~fin_hi & ~done
+        if not (up | down | shrink_lo | shrink_hi).any():
+            break
+        width = np.where(up | down, 2 * width, width)
+        new_lo = np.where(up, hi, np.where(down, np.maximum(lo - width, xlim[:, 0]), lo))
+        new_hi = np.where(up, np.minimum(hi + width, xlim[:, 1]), np.where(down, lo, hi))
+        new_lo = np.where(shrink_lo, 0.5 * (lo + hi), new_lo)
+        new_hi = np.where(shrink_hi, 0.5 * (lo + hi), new_hi)
+        # Reuse the known end: moving up, the old hi becomes lo, and so on.
+        glo, ghi = np.where(up, ghi, glo), np.where(down, glo, ghi)
+        slo, shi = np.where(up, shi, slo), np.where(down, slo, shi)
+        need_lo = np.nonzero(down | shrink_lo)[0]
+        need_hi = np.nonzero(up | shrink_hi)[0]
+        lo, hi = new_lo, new_hi
+        k = np.concatenate([need_lo, need_hi])
+        g, _, st = problem.evaluate(np.concatenate([lo[need_lo], hi[need_hi]]), k)
+        glo[need_lo], slo[need_lo] = g[: need_lo.size], st[: need_lo.size]
+        ghi[need_hi], shi[need_hi] = g[need_lo.size :], st[need_lo.size :]
+        iterations[k] += 1
+    status = np.where(found, int(Status.ok), status)
+    return lo, hi, glo, found, status, iterations
+
+
+def design(
+    quantity: str,
+    target,
+    *,
+    solve_for: str = "a",
+    r0=None,
+    a=None,
+    mu=MU_EARTH,
+    exhaust_velocity=math.inf,
+    v_inf=0.0,
+    eccentricity=0.0,
+    true_anomaly=0.0,
+    rtol: float = 1e-12,
+    max_iterations: int = 100,
+    max_widenings: int = 8,
+    max_restarts: int = 4,
+    **solve_kwargs,
+) -> DesignResult:
+    """The input (`a`, `r0` or `exhaust_velocity`) at which `quantity` equals `target`.
+
+    **Arguments:**
+
+    - `quantity`: `time` (s), `delta_v` (m/s), `revolutions`, `radius` (m), `path` (m)
+      or `propellant_fraction` (a fraction of the initial mass).
+    - `target`: the value to reach, SI (astropy and pint quantities are converted).
+      Scalar or array.
+    - `solve_for`: the unknown: `"a"` (default; give `r0`), `"r0"` (give `a`) or
+      `"exhaust_velocity"` (give `a` and `r0`).
+    - `r0`, `a`, `mu`, `exhaust_velocity`, `v_inf`, `eccentricity`, `true_anomaly`: the
+      other inputs, as in `escape_jax.solve`; everything broadcasts with `target`.
+    - `rtol`: relative tolerance of the root in the unknown (default 1e-12).
+    - `max_iterations`, `max_widenings`, `max_restarts`: limits of the Newton iteration,
+      of the bracket's march, and of the search for a smaller root.
+    - `solve_kwargs`: passed to `escape_jax.solve` (tolerances, budget, engine).
+
+    **Returns:** a `DesignResult`. Targets that no input in the searched range reaches
+    (eps in [1e-7, 1e3]; `c/v0` in [1e-3, 1e4]) get `Status.unreachable_target` and
+    NaN, e.g. a delta-v at or below the impulsive limit `(sqrt(2) - 1) v0`, or above
+    `v0`, for constant acceleration from a circular orbit. Where the ripple makes the
+    target reachable more than once, the smallest value found is returned and
+    `multiple` is True (see the module documentation for the rule).
+    """
+    if quantity not in DESIGN_QUANTITIES:
+        raise ValueError(
+            f"quantity must be one of {', '.join(DESIGN_QUANTITIES)}, got quantity={quantity!r}"
+        )
+    if solve_for not in SOLVE_FOR:
+        raise ValueError(f"solve_for must be one of {', '.join(SOLVE_FOR)}, got {solve_for!r}")
+    needed = {"a": ("r0",), "r0": ("a",), "exhaust_velocity": ("a", "r0")}[solve_for]
+    given = {"a": a, "r0": r0}
+    for name in needed:
+        if given[name] is None:
+            raise ValueError(f"design(solve_for={solve_for!r}) needs {name}")
+    if solve_for in given and given[solve_for] is not None:
+        raise ValueError(f"{solve_for} is the unknown (solve_for={solve_for!r}); do not pass it")
+    if solve_for == "exhaust_velocity" and not np.all(np.isinf(as_si("exhaust_velocity", exhaust_velocity))):
+        raise ValueError("exhaust_velocity is the unknown (solve_for='exhaust_velocity')")
+    if not (isinstance(rtol, (int, float)) and 0 < rtol < 1):
+        raise ValueError(f"rtol must be a number between 0 and 1, got rtol={rtol!r}")
+    target = np.asarray(as_si("target", target, TARGET_UNITS[quantity]), dtype=np.float64)
+    values = {
+        "a": 1.0 if a is None else a,
+        "r0": 1.0 if r0 is None else r0,
+        "mu": mu,
+        "exhaust_velocity": 1.0 if solve_for == "exhaust_velocity" else exhaust_velocity,
+        "v_inf": v_inf,
+        "eccentricity": eccentricity,
+        "true_anomaly": true_anomaly,
+    }
+    arrays = [np.asarray(as_si(k, v), dtype=np.float64) for k, v in values.items()]
+    shape = np.broadcast_shapes(target.shape, *(x.shape for x in arrays))
+    target = np.broadcast_to(target, shape).reshape(-1)
+    inputs = {k: np.broadcast_to(x, shape).reshape(-1).copy() for k, x in zip(values, arrays)}
+    n = target.size
+    problem = _Problem(quantity, solve_for, target, inputs, solve_kwargs)
+
+    good_target = np.isfinite(target) & (target > 0)
+    x = np.full(n, np.nan)
+    iterations = np.zeros(n, int)
+    multiple = np.zeros(n, bool)
+    status = np.full(n, int(Status.invalid_input))
+    idx = np.nonzero(good_target)[0]
+    if idx.size:
+        sub = {k: v[idx] for k, v in inputs.items()}
+        sub_problem = _Problem(quantity, solve_for, target[idx], sub, solve_kwargs)
+        lo, hi, glo, found, st, its = _bracket(
+            sub_problem, quantity, solve_for, sub, target[idx], max_widenings
+        )
+        status[idx] = st
+        iterations[idx] = its
+        k = np.nonzero(found)[0]
+        lo0, glo0 = lo[k].copy(), glo[k].copy()
+        active = k
+        lo_a, hi_a, glo_a = lo[k], hi[k], glo[k]
+        for restart in range(max_restarts + 1):
+            if active.size == 0:
+                break
+            xr, slope, its, mixed, conv = _refine(
+                sub_problem, active, lo_a, hi_a, glo_a, rtol, max_iterations
+            )
+            pos = np.searchsorted(k, active)
+            x[idx[active]] = xr
+            iterations[idx[active]] += its
+            multiple[idx[active]] |= mixed | (restart > 0)
+            status[idx[active]] = np.where(conv, Status.ok, Status.unreachable_target)
+            if restart == max_restarts:
+                break
+            # A root crossed with the slope of the lower end's sign has another below it.
+            below = conv & (np.sign(slope) == np.sign(glo0[pos])) & (np.sign(slope) != 0)
+            if not below.any():
+                break
+            cand = active[below]
+            cut = xr[below] - np.maximum(1e3 * rtol, 1e-9)
+            g_cut, _, _ = sub_problem.evaluate(cut, cand)
+            iterations[idx[cand]] += 1
+            again = np.isfinite(g_cut) & (np.sign(g_cut) != np.sign(glo0[pos[below]]))
+            multiple[idx[cand[again]]] = True
+            active = cand[again]
+            p = pos[below][again]
+            lo_a, hi_a, glo_a = lo0[p].copy(), cut[again], glo0[p].copy()
+
+    ok = status == Status.ok
+    value = np.where(ok, np.exp(x), np.nan)
+    # The solution at the found values (a harmless stand-in where none was found).
+    known = dict(inputs, **{solve_for: np.where(ok, value, 1.0 if solve_for != "a" else 1e-3)})
+    known = {k: jnp.asarray(v.reshape(shape)) for k, v in known.items()}
+    r = solve(
+        known.pop("a"), known.pop("r0"), known.pop("mu"), throw=False, **known, **solve_kwargs
+    )
+    okj = jnp.asarray(ok.reshape(shape))
+    solution = jax.tree_util.tree_map(
+        lambda f: jnp.where(okj, f, jnp.nan) if jnp.issubdtype(f.dtype, jnp.floating) else f, r
+    )
+    solution = _with_status(solution, jnp.where(okj, r.status, jnp.asarray(status.reshape(shape))))
+    return DesignResult(
+        value=jnp.asarray(value.reshape(shape)),
+        solve_for=solve_for,
+        quantity=quantity,
+        target=jnp.asarray(target.reshape(shape)),
+        solution=solution,
+        status=jnp.asarray(np.where(ok, np.asarray(r.status).reshape(-1), status).reshape(shape)),
+        iterations=jnp.asarray(iterations.reshape(shape)),
+        multiple=jnp.asarray(multiple.reshape(shape)),
+    )
+
+
+def _with_status(result: EscapeResult, status) -> EscapeResult:
+    import equinox as eqx
+
+    return eqx.tree_at(lambda r: r.status, result, status.astype(jnp.int32))
