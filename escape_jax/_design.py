@@ -277,6 +277,7 @@ def design(
     max_iterations: int = 100,
     max_widenings: int = 8,
     max_restarts: int = 4,
+    solve_rtol: float | None = None,
     **solve_kwargs,
 ) -> DesignResult:
     """The input (`a`, `r0` or `exhaust_velocity`) at which `quantity` equals `target`.
@@ -294,7 +295,9 @@ def design(
     - `rtol`: relative tolerance of the root in the unknown (default 1e-12).
     - `max_iterations`, `max_widenings`, `max_restarts`: limits of the Newton iteration,
       of the bracket's march, and of the search for a smaller root.
-    - `solve_kwargs`: passed to `escape_jax.solve` (tolerances, budget, engine).
+    - `solve_rtol`: the integrator's `rtol` (`escape_jax.solve`'s `rtol`; this
+      function's own `rtol` is the root's).
+    - `solve_kwargs`: passed to `escape_jax.solve` (`atol`, budget, engine, ...).
 
     **Returns:** a `DesignResult`. Targets that no input in the searched range reaches
     (eps in [1e-7, 1e3]; `c/v0` in [1e-3, 1e4]) get `Status.unreachable_target` and
@@ -316,10 +319,13 @@ def design(
             raise ValueError(f"design(solve_for={solve_for!r}) needs {name}")
     if solve_for in given and given[solve_for] is not None:
         raise ValueError(f"{solve_for} is the unknown (solve_for={solve_for!r}); do not pass it")
-    if solve_for == "exhaust_velocity" and not np.all(np.isinf(as_si("exhaust_velocity", exhaust_velocity))):
+    c_given = np.asarray(as_si("exhaust_velocity", exhaust_velocity))
+    if solve_for == "exhaust_velocity" and not np.all(np.isinf(c_given)):
         raise ValueError("exhaust_velocity is the unknown (solve_for='exhaust_velocity')")
     if not (isinstance(rtol, (int, float)) and 0 < rtol < 1):
         raise ValueError(f"rtol must be a number between 0 and 1, got rtol={rtol!r}")
+    if solve_rtol is not None:
+        solve_kwargs = dict(solve_kwargs, rtol=solve_rtol)
     target = np.asarray(as_si("target", target, TARGET_UNITS[quantity]), dtype=np.float64)
     values = {
         "a": 1.0 if a is None else a,
@@ -335,7 +341,6 @@ def design(
     target = np.broadcast_to(target, shape).reshape(-1)
     inputs = {k: np.broadcast_to(x, shape).reshape(-1).copy() for k, x in zip(values, arrays)}
     n = target.size
-    problem = _Problem(quantity, solve_for, target, inputs, solve_kwargs)
 
     good_target = np.isfinite(target) & (target > 0)
     x = np.full(n, np.nan)

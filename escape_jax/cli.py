@@ -126,6 +126,11 @@ def _add_solve_parser(sub) -> None:
     p.add_argument("--rtol", type=float, default=defaults.DEFAULT_RTOL)
     p.add_argument("--atol", type=float, default=defaults.DEFAULT_ATOL)
     _add_max_steps(p)
+    p.add_argument(
+        "--sensitivities",
+        action="store_true",
+        help="also the elasticities d ln(output)/d ln(input) (forward-mode derivatives)",
+    )
     p.add_argument("--json", action="store_true", help="print one JSON object, SI units")
     p.set_defaults(func=_cmd_solve)
 
@@ -202,6 +207,14 @@ def _cmd_solve(args) -> int:
         given["exhaust_velocity"] == math.inf and given["v_inf"] == 0 and given["eccentricity"] == 0
     )
     battin_valid = eps < EPS_BATTIN_MAX and seed_case
+    elasticities = None
+    if getattr(args, "sensitivities", False):
+        from ._sensitivity import sensitivities
+
+        elasticities = sensitivities(
+            a, r0, mu, rtol=args.rtol, atol=args.atol, max_steps=args.max_steps,
+            formulation=formulation, **given,
+        ).table()  # fmt: skip
     if args.json:
         inputs = {"a": a, "r0": r0, "mu": mu}
         # An infinite exhaust velocity (constant acceleration) is null in JSON.
@@ -217,6 +230,10 @@ def _cmd_solve(args) -> int:
             "battin_valid": battin_valid,
             "num_steps": int(num.num_steps),
         }
+        if elasticities is not None:
+            out["elasticities"] = {
+                o: {i: _number(v) for i, v in row.items()} for o, row in elasticities.items()
+            }
         names = ("a", "r0", "mu", *given, "eps", *OUTPUTS, "num_steps")
         _print_json(document(out, names=names, settings=_solve_settings(args)))
         return 0
@@ -253,6 +270,8 @@ def _cmd_solve(args) -> int:
         "relative error = (numeric - approximation) / numeric; corrected = the fitted "
         "closed forms (escape_jax.corrected, valid for eps in [1e-6, 0.1])"
     )
+    if elasticities is not None:
+        _print_elasticities(elasticities)
     if not seed_case:
         print(
             "The closed forms are not applicable here: they describe constant acceleration "
@@ -264,6 +283,18 @@ def _cmd_solve(args) -> int:
             f"{EPS_BATTIN_MAX:.4f} (they would give zero or negative values)."
         )
     return 0
+
+
+def _print_elasticities(table: dict) -> None:
+    inputs = list(next(iter(table.values())))
+    print()
+    print("elasticities d ln(output) / d ln(input):")
+    print(f"{'output':<22}" + "".join(f"{i:>18}" for i in inputs))
+    for o, row in table.items():
+        cells = "".join(
+            f"{row[i]:>18.6f}" if math.isfinite(row[i]) else f"{'n/a':>18}" for i in inputs
+        )
+        print(f"{_label(o):<22}{cells}")
 
 
 def _print_json(payload: dict) -> None:
@@ -767,6 +798,172 @@ def _cmd_fit(args) -> int:
     return 0
 
 
+_TARGET_UNITS = {
+    "time": {"s": 1.0, "min": 60.0, "h": 3600.0, "d": _DAY},
+    "delta_v": SPEED_UNITS,
+    "radius": LENGTH_UNITS,
+    "path": LENGTH_UNITS,
+    "revolutions": {},
+    "propellant_fraction": {"%": 0.01},
+}
+
+
+def _add_design_parser(sub) -> None:
+    p = sub.add_parser("design", help="the input that reaches a target time, delta-v, ...")
+    p.add_argument(
+        "--quantity",
+        required=True,
+        choices=tuple(_TARGET_UNITS),
+        help="the output to aim at",
+    )
+    p.add_argument(
+        "--target",
+        required=True,
+        help="the target: 30d, 12h, 90min, 1e6s; 6.5km/s; 100000km, 1au; 40%% or 0.4; "
+        "revolutions plain",
+    )
+    p.add_argument(
+        "--solve-for",
+        dest="solve_for",
+        choices=("a", "r0", "exhaust-velocity"),
+        default="a",
+        help="the input to find (default a; r0 needs --a, exhaust-velocity --a and --r0)",
+    )
+    p.add_argument("--a", help="thrust acceleration, m/s^2 (or mm/s^2), when not solved for")
+    p.add_argument("--thrust", help="thrust, N or mN (with --mass: a = thrust/mass)")
+    p.add_argument("--mass", help="initial mass, kg (with --thrust)")
+    p.add_argument("--r0", help="initial orbit radius: m, km or au (7000km)")
+    _add_body_options(p)
+    g = p.add_mutually_exclusive_group()
+    g.add_argument("--exhaust-velocity", dest="exhaust_velocity", help="m/s or km/s")
+    g.add_argument("--isp", help="specific impulse, s")
+    p.add_argument("--v-inf", dest="v_inf", help="target hyperbolic excess speed, m/s or km/s")
+    p.add_argument("--ecc", help="eccentricity of the initial orbit (default 0)")
+    p.add_argument("--true-anomaly", dest="true_anomaly", help="rad (or deg)")
+    p.add_argument(
+        "--root-rtol",
+        type=float,
+        default=1e-12,
+        dest="root_rtol",
+        help="relative tolerance of the found input (default 1e-12)",
+    )
+    p.add_argument("--rtol", type=float, default=defaults.DEFAULT_RTOL)
+    p.add_argument("--atol", type=float, default=defaults.DEFAULT_ATOL)
+    _add_max_steps(p)
+    p.add_argument("--json", action="store_true", help="print one JSON object, SI units")
+    p.set_defaults(func=_cmd_design)
+
+
+def _design_target(quantity: str, text: str) -> float:
+    units = _TARGET_UNITS[quantity]
+    if quantity == "propellant_fraction":
+        value = parse_quantity(text, units, "target")
+        if not value < 1:
+            raise ValueError(f"a propellant fraction must be below 1 (or 100%), got {text!r}")
+        return value
+    return parse_quantity(text, units, "target")
+
+
+def _cmd_design(args) -> int:
+    from ._fields import document, OUTPUTS, Status
+
+    solve_for = args.solve_for.replace("-", "_")
+    target = _design_target(args.quantity, args.target)
+    mu, body = _mu_from_args(args)
+    if args.a is not None and (args.thrust is not None or args.mass is not None):
+        raise ValueError("give either --a or --thrust with --mass, not both")
+    a = None
+    if args.a is not None:
+        a = parse_quantity(args.a, ACCELERATION_UNITS, "a")
+    elif args.thrust is not None and args.mass is not None:
+        a = parse_quantity(args.thrust, FORCE_UNITS, "thrust") / parse_quantity(
+            args.mass, MASS_UNITS, "mass"
+        )
+    r0 = None if args.r0 is None else parse_quantity(args.r0, LENGTH_UNITS, "r0")
+    if solve_for == "a" and a is not None:
+        raise ValueError("--solve-for a finds the acceleration: leave out --a/--thrust/--mass")
+    if solve_for == "r0" and r0 is not None:
+        raise ValueError("--solve-for r0 finds the radius: leave out --r0")
+    if solve_for != "a" and a is None:
+        raise ValueError("the thrust acceleration is needed: --a, or --thrust with --mass")
+    if solve_for != "r0" and r0 is None:
+        raise ValueError("the initial orbit radius is needed: --r0")
+    c = math.inf
+    if args.exhaust_velocity is not None:
+        c = parse_quantity(args.exhaust_velocity, SPEED_UNITS, "exhaust_velocity")
+    elif args.isp is not None:
+        c = parse_quantity(args.isp, TIME_UNITS, "isp") * _G0
+    if solve_for == "exhaust_velocity" and math.isfinite(c):
+        raise ValueError(
+            "--solve-for exhaust-velocity finds it: leave out --exhaust-velocity/--isp"
+        )
+    extra = {
+        "v_inf": 0.0
+        if args.v_inf is None
+        else parse_quantity(args.v_inf, SPEED_UNITS, "v_inf", sign="non-negative"),
+        "eccentricity": 0.0
+        if args.ecc is None
+        else parse_quantity(args.ecc, {}, "eccentricity", sign="non-negative"),
+        "true_anomaly": 0.0
+        if args.true_anomaly is None
+        else parse_quantity(args.true_anomaly, ANGLE_UNITS, "true_anomaly", sign="finite"),
+    }
+    res = _run_design(args, solve_for, target, a, r0, mu, c, extra)
+    status = Status(int(res.status))
+    value = _number(res.value)
+    num = res.solution
+    found = {"a": a, "r0": r0, "exhaust_velocity": None if math.isinf(c) else c}
+    found[solve_for] = value
+    if args.json:
+        out = {
+            "quantity": args.quantity,
+            "target": target,
+            "solve_for": solve_for,
+            solve_for: value,
+            "status": int(status),
+            "status_name": status.name,
+            "multiple": bool(res.multiple),
+            "iterations": int(res.iterations),
+            "eps": _number(num.eps),
+            "numeric": {k: _number(getattr(num, k)) for k in OUTPUTS},
+            "inputs": {**found, "mu": mu, **extra},
+        }
+        names = ("a", "r0", "mu", "exhaust_velocity", *extra, "eps", *OUTPUTS)
+        settings = {**_solve_settings_design(args), "root_rtol": args.root_rtol}
+        _print_json(document(out, names=names, settings=settings))
+        return 0 if status == Status.ok else 1
+    if status != Status.ok:
+        print(f"escape-jax design: no {solve_for} found: {status.message}", file=sys.stderr)
+        return 1
+    unit = {"a": "m/s^2", "r0": "m", "exhaust_velocity": "m/s"}[solve_for]
+    shown = {"a": f"{value:.10g} m/s^2", "r0": f"{value / 1e3:,.6f} km", "exhaust_velocity": (
+        f"{value:,.6f} m/s (Isp {value / _G0:,.3f} s)")}[solve_for]  # fmt: skip
+    print(f"{args.quantity} = {args.target} ({body}, mu = {mu:.10g} m^3/s^2) needs")
+    print(f"  {solve_for} = {shown}    [{unit}; found in {int(res.iterations)} solves]")
+    if bool(res.multiple):
+        print("  (the ripple gives several solutions; this is the smallest found)")
+    print(f"eps = a r0^2/mu = {float(num.eps):.6e}")
+    print()
+    print(f"{'quantity':<22}{'numeric':>30}")
+    for k in OUTPUTS:
+        print(f"{_label(k):<22}{_fmt(k, getattr(num, k)):>30}")
+    return 0
+
+
+def _solve_settings_design(args) -> dict:
+    return {"rtol": args.rtol, "atol": args.atol, "max_steps": args.max_steps}
+
+
+def _run_design(args, solve_for, target, a, r0, mu, c, extra):
+    from ._design import design
+
+    return design(
+        args.quantity, target, solve_for=solve_for, a=a, r0=r0, mu=mu, exhaust_velocity=c,
+        rtol=args.root_rtol, solve_rtol=args.rtol, atol=args.atol, max_steps=args.max_steps,
+        **extra,
+    )  # fmt: skip
+
+
 def _add_bodies_parser(sub) -> None:
     p = sub.add_parser("bodies", help="gravitational parameters known by name")
     p.add_argument("--json", action="store_true")
@@ -810,6 +1007,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_study_parser(sub)
     _add_figures_parser(sub)
     _add_fit_parser(sub)
+    _add_design_parser(sub)
     _add_bodies_parser(sub)
     return parser
 
