@@ -50,6 +50,8 @@ _MODULES = {
     "compare": "_compare",
     "Comparison": "_compare",
     "DEFAULT_MAX_STEPS": "_defaults",
+    "design": "_design",
+    "DesignResult": "_design",
     "corrected": "_fit",
     "Corrections": "_fit",
     "default_corrections": "_fit",
@@ -65,6 +67,8 @@ _MODULES = {
     "QUANTITIES": "_result",
     "relative_error": "_result",
     "Status": "_result",
+    "sensitivities": "_sensitivity",
+    "Sensitivities": "_sensitivity",
     "AbstractEngine": "_solve",
     "EscapeSolveError": "_solve",
     "estimated_revolutions": "_solve",
@@ -101,6 +105,10 @@ if TYPE_CHECKING:  # what the lazy names are, for type checkers and documentatio
     from ._defaults import (
         DEFAULT_MAX_STEPS as DEFAULT_MAX_STEPS,
     )
+    from ._design import (
+        design as design,
+        DesignResult as DesignResult,
+    )
     from ._fit import (
         corrected as corrected,
         Corrections as Corrections,
@@ -123,6 +131,10 @@ if TYPE_CHECKING:  # what the lazy names are, for type checkers and documentatio
         QUANTITIES as QUANTITIES,
         relative_error as relative_error,
         Status as Status,
+    )
+    from ._sensitivity import (
+        Sensitivities as Sensitivities,
+        sensitivities as sensitivities,
     )
     from ._solve import (
         AbstractEngine as AbstractEngine,

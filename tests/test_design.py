@@ -1,0 +1,88 @@
+"""Inverse design: `design` finds the input that reaches a target output.
+
+Targets are made by solving at known inputs, so the found input can be checked against
+the one that made it, and the re-solved output against the target (1e-9 relative: the
+root is refined to 1e-12 relative in the unknown, and the outputs' elasticities to a, r0
+are of order 1, see test_sensitivity.py).
+"""
+
+import json
+import math
+
+import numpy as np
+
+import escape_jax as ej
+from escape_jax import cli
+
+
+R0 = 7.0e6
+MU = ej.MU_EARTH
+V0 = math.sqrt(MU / R0)
+# Log-uniform eps in [1e-5, 0.1], not on the bracket's grid.
+EPS = np.sort(np.exp(np.random.default_rng(3).uniform(np.log(1e-5), np.log(0.1), 5)))
+A = EPS * MU / R0**2
+
+
+def test_design_reproduces_time_delta_v_and_revolutions_targets():
+    ref = ej.solve(A, R0, MU)
+    for quantity in ("time", "delta_v", "revolutions"):
+        target = np.asarray(getattr(ref, quantity))
+        d = ej.design(quantity, target, r0=R0, mu=MU)
+        assert d.solve_for == "a" and d.value is d.a
+        assert np.all(np.asarray(d.status) == ej.Status.ok), quantity
+        back = np.asarray(getattr(ej.solve(np.asarray(d.a), R0, MU), quantity))
+        np.testing.assert_allclose(back, target, rtol=1e-9, err_msg=quantity)
+        np.testing.assert_allclose(getattr(d.solution, quantity), target, rtol=1e-9)
+        # These three are monotone in eps over this range (their eps-derivative keeps its
+        # sign): one solution, the generating a.
+        np.testing.assert_allclose(d.a, A, rtol=1e-9, err_msg=quantity)
+        assert not np.any(np.asarray(d.multiple)), quantity
+        assert np.all(np.asarray(d.iterations) <= 20)
+
+
+def test_design_for_r0_and_for_the_exhaust_velocity():
+    r0 = np.array([7.0e6, 2.0e7, 4.2e7])
+    ref = ej.solve(1e-3, r0, MU)
+    d = ej.design("time", ref.time, solve_for="r0", a=1e-3, mu=MU)
+    np.testing.assert_allclose(d.r0, r0, rtol=1e-9)
+    np.testing.assert_allclose(d.solution.time, ref.time, rtol=1e-9)
+    # Finite exhaust velocity: the generalised solve (energy formulation).
+    c = 2.0e4
+    pf = ej.solve(1e-3, R0, MU, exhaust_velocity=c).propellant_fraction
+    d = ej.design("propellant_fraction", pf, solve_for="exhaust_velocity", a=1e-3, r0=R0)
+    assert int(d.status) == ej.Status.ok
+    np.testing.assert_allclose(float(d.exhaust_velocity), c, rtol=1e-9)
+
+
+def test_unreachable_delta_v_gets_its_status_and_nan():
+    # For constant acceleration from a circular orbit, delta_v/v0 falls from 1 (eps -> 0)
+    # to the impulsive limit sqrt(2) - 1 = 0.41421 (eps -> infinity): 0.41 and 1.01 are
+    # out of reach, 0.9 is not.
+    d = ej.design("delta_v", np.array([0.41, 0.9, 1.01]) * V0, r0=R0, mu=MU)
+    status = np.asarray(d.status)
+    assert status.tolist() == [ej.Status.unreachable_target, ej.Status.ok] * 1 + [
+        ej.Status.unreachable_target
+    ]
+    assert np.isnan(np.asarray(d.a)[[0, 2]]).all() and np.isfinite(float(d.a[1]))
+    assert np.isnan(np.asarray(d.solution.delta_v)[[0, 2]]).all()
+    np.testing.assert_allclose(float(d.solution.delta_v[1]), 0.9 * V0, rtol=1e-9)
+    assert "impulsive limit" in ej.Status.unreachable_target.message
+
+
+def test_cli_design_json(capsys):
+    assert cli.main(["design", "--quantity", "time", "--target", "30d", "--r0", "7000km"]) == 0
+    text = capsys.readouterr().out
+    assert "a = " in text and "30.000 d" in text
+    argv = ["design", "--quantity", "time", "--target", "30d", "--r0", "7000km", "--json"]
+    assert cli.main(argv) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["schema_version"] == 1 and out["solve_for"] == "a"
+    assert out["status_name"] == "ok" and out["units"]["a"] == "m/s^2"
+    assert math.isclose(out["numeric"]["time"], 30 * 86400, rel_tol=1e-9)
+    back = ej.solve(out["a"], 7.0e6, MU).time
+    assert math.isclose(float(back), 30 * 86400, rel_tol=1e-9)
+    # Below the impulsive limit: status, null, exit code 1.
+    argv = ["design", "--quantity", "delta_v", "--target", "2km/s", "--r0", "7000km", "--json"]
+    assert cli.main(argv) == 1
+    out = json.loads(capsys.readouterr().out)
+    assert out["status_name"] == "unreachable_target" and out["a"] is None
