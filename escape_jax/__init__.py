@@ -57,6 +57,8 @@ _MODULES = {
     "default_corrections": "_fit",
     "fit_corrections": "_fit",
     "FitResult": "_fit",
+    "fit_model": "_fit_model",
+    "ModelFit": "_fit_model",
     "as_si": "_inputs",
     "SI_UNITS": "_inputs",
     "AbstractFormulation": "_model",
@@ -115,6 +117,10 @@ if TYPE_CHECKING:  # what the lazy names are, for type checkers and documentatio
         default_corrections as default_corrections,
         fit_corrections as fit_corrections,
         FitResult as FitResult,
+    )
+    from ._fit_model import (
+        fit_model as fit_model,
+        ModelFit as ModelFit,
     )
     from ._inputs import (
         as_si as as_si,

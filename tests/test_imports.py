@@ -176,7 +176,7 @@ def test_the_public_names_are_those_of_before():
         *("EscapeResult", "FIELDS", "QUANTITIES", "relative_error", "Status"),
         *("DEFAULT_MAX_STEPS", "EscapeSolveError", "estimated_revolutions"),
         *("estimated_steps", "solve", "run_sweep", "Sweep", "trajectory", "__version__"),
-        *("design", "DesignResult", "sensitivities", "Sensitivities"),
+        *("design", "DesignResult", "sensitivities", "Sensitivities", "fit_model", "ModelFit"),
     }
 
 

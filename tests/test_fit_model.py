@@ -1,0 +1,73 @@
+"""`fit_model`: a user's JAX model fitted to the exact solution with optax.
+
+The reference constant is c1 = lim (1 - delta_v/v0)/eps^(1/4) = 0.8081 +/- 0.0006 (the
+asymptotic series of the exact solution, `escape_jax._fit.asymptotic_constants`).
+"""
+
+import jax.numpy as jnp
+import numpy as np
+
+import escape_jax as ej
+from escape_jax._fit_model import exact, is_linear
+
+
+C1 = 0.8081
+SMALL = (1e-6, 1e-5)
+
+
+def battin_dv(eps, p):
+    return 1 - p[0] * eps**0.25 + p[1] * eps**0.5
+
+
+def test_fitted_c1_is_the_asymptotic_constant():
+    f = ej.fit_model(
+        lambda e, p: 1 - p["c1"] * e**0.25, {"c1": 0.5}, "delta_v", SMALL,
+        samples=12, holdout=6, steps=10,
+    )  # fmt: skip
+    assert f.linear  # affine in c1: detected, least-squares start
+    assert abs(float(f.params["c1"]) - C1) < 0.02
+    # With the next term the leading constant stays at (or moves closer to) 0.8081.
+    g = ej.fit_model(battin_dv, jnp.zeros(2), "delta_v", SMALL, samples=12, holdout=6, steps=10)
+    assert abs(float(g.params[0]) - C1) < 0.005
+    assert abs(float(g.params[0]) - C1) <= abs(float(f.params["c1"]) - C1) + 1e-4
+    assert g.holdout_error < 1e-6 and set(g.table) >= {"eps", "holdout", "relative_error_delta_v"}
+
+
+def test_linear_model_starts_from_least_squares_and_the_optimiser_keeps_it():
+    rng = (1e-5, 1e-2)
+    f = ej.fit_model(battin_dv, jnp.zeros(2), "delta_v", rng, samples=12, holdout=6, steps=10)
+    assert f.linear
+    # The least-squares solution on relative residuals, by hand.
+    eps = f.table["eps"][~f.table["holdout"]]
+    y = exact(eps)["delta_v"]
+    design = np.stack([-(eps**0.25), eps**0.5], 1) / y[:, None]
+    coef, *_ = np.linalg.lstsq(design, (y - 1) / y, rcond=None)
+    np.testing.assert_allclose(f.start_params, coef, rtol=1e-8)
+    assert f.history[-1] <= f.history[0] * (1 + 1e-12)
+    assert np.all(np.diff(np.minimum.accumulate(f.history)) <= 0)
+    # Battin's form with fitted constants: held-out error below 1e-2 (measured 3.6e-4).
+    assert f.holdout_error < 1e-2
+
+
+def test_nonlinear_model_and_several_quantities():
+    eps = jnp.geomspace(1e-5, 1e-2, 5)
+    assert not is_linear(lambda e, p: 1 - jnp.exp(p[0]) * e**0.25, jnp.zeros(1), eps,
+                         ("delta_v",), True)  # fmt: skip
+
+    def model(e, p):
+        dv = 1 - jnp.exp(p["log_c1"]) * e**0.25 + p["c2"] * e**0.5
+        return {"delta_v": dv, "time": dv / e}
+
+    params = {"log_c1": jnp.asarray(0.0), "c2": jnp.asarray(0.0)}
+    f = ej.fit_model(model, params, ("delta_v", "time"), (1e-5, 1e-2), samples=12,
+                     holdout=6, steps=60)  # fmt: skip
+    assert not f.linear
+    assert f.history[-1] < 1e-3 * f.history[0]
+    assert set(f.holdout_error) == {"delta_v", "time"}
+    assert f.holdout_error["delta_v"] < 1e-2 and f.holdout_error["time"] < 1e-2
+    assert abs(float(jnp.exp(f.params["log_c1"])) - C1) < 0.02
+    fig = f.figure()
+    assert fig.axes[0].get_xscale() == "log"
+    import matplotlib.pyplot as plt
+
+    plt.close(fig)
