@@ -190,6 +190,42 @@ def _refine(problem, idx, lo, hi, glo, rtol, max_iterations):
     return x, last_slope, iterations, mixed, ~active
 
 
+def _search(problem, k, lo, hi, glo, rtol, max_iterations, max_restarts):
+    """`_refine` on the brackets of elements `k`, then again below each root that must
+    have another below it (see the module doc): the smallest root found, per element."""
+    x = np.full(k.size, np.nan)
+    converged = np.zeros(k.size, bool)
+    iterations = np.zeros(k.size, int)
+    multiple = np.zeros(k.size, bool)
+    lo0, glo0 = lo.copy(), glo.copy()
+    pos = np.arange(k.size)  # the rows still searched
+    for restart in range(max_restarts + 1):
+        xr, slope, its, mixed, conv = _refine(problem, k[pos], lo, hi, glo, rtol, max_iterations)
+        # A later pass replaces a root only where it converged (to a smaller one).
+        take = conv | (restart == 0)
+        x[pos[take]] = xr[take]
+        converged[pos[take]] = conv[take]
+        iterations[pos] += its
+        multiple[pos] |= mixed | (restart > 0)
+        if restart == max_restarts:
+            break
+        # A root crossed with the slope of the lower end's sign has another below it.
+        below = conv & (np.sign(slope) == np.sign(glo0[pos])) & (slope != 0)
+        if not below.any():
+            break
+        cand = pos[below]
+        cut = xr[below] - max(1e3 * rtol, 1e-9)
+        g_cut, _, _ = problem.evaluate(cut, k[cand])
+        iterations[cand] += 1
+        again = np.isfinite(g_cut) & (np.sign(g_cut) != np.sign(glo0[cand]))
+        multiple[cand[again]] = True
+        pos = cand[again]
+        if pos.size == 0:
+            break
+        lo, hi, glo = lo0[pos].copy(), cut[again], glo0[pos].copy()
+    return x, converged, iterations, multiple
+
+
 def _bracket(problem, quantity, solve_for, inputs, target, max_widenings):
     """Initial brackets in x = log(unknown), checked by solves; see the module doc."""
     n = target.size
@@ -357,35 +393,13 @@ def design(
         status[idx] = st
         iterations[idx] = its
         k = np.nonzero(found)[0]
-        lo0, glo0 = lo[k].copy(), glo[k].copy()
-        active = k
-        lo_a, hi_a, glo_a = lo[k], hi[k], glo[k]
-        for restart in range(max_restarts + 1):
-            if active.size == 0:
-                break
-            xr, slope, its, mixed, conv = _refine(
-                sub_problem, active, lo_a, hi_a, glo_a, rtol, max_iterations
-            )
-            pos = np.searchsorted(k, active)
-            x[idx[active]] = xr
-            iterations[idx[active]] += its
-            multiple[idx[active]] |= mixed | (restart > 0)
-            status[idx[active]] = np.where(conv, Status.ok, Status.unreachable_target)
-            if restart == max_restarts:
-                break
-            # A root crossed with the slope of the lower end's sign has another below it.
-            below = conv & (np.sign(slope) == np.sign(glo0[pos])) & (np.sign(slope) != 0)
-            if not below.any():
-                break
-            cand = active[below]
-            cut = xr[below] - np.maximum(1e3 * rtol, 1e-9)
-            g_cut, _, _ = sub_problem.evaluate(cut, cand)
-            iterations[idx[cand]] += 1
-            again = np.isfinite(g_cut) & (np.sign(g_cut) != np.sign(glo0[pos[below]]))
-            multiple[idx[cand[again]]] = True
-            active = cand[again]
-            p = pos[below][again]
-            lo_a, hi_a, glo_a = lo0[p].copy(), cut[again], glo0[p].copy()
+        xk, conv, its, mult = _search(
+            sub_problem, k, lo[k], hi[k], glo[k], rtol, max_iterations, max_restarts
+        )
+        x[idx[k]] = xk
+        iterations[idx[k]] += its
+        multiple[idx[k]] = mult
+        status[idx[k]] = np.where(conv, Status.ok, Status.unreachable_target)
 
     ok = status == Status.ok
     value = np.where(ok, np.exp(x), np.nan)

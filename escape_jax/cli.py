@@ -931,10 +931,10 @@ def _cmd_design(args) -> int:
         names = ("a", "r0", "mu", "exhaust_velocity", *extra, "eps", *OUTPUTS)
         settings = {**_solve_settings_design(args), "root_rtol": args.root_rtol}
         _print_json(document(out, names=names, settings=settings))
-        return 0 if status == Status.ok else 1
+        return 0 if status == Status.ok else 3
     if status != Status.ok:
         print(f"escape-jax design: no {solve_for} found: {status.message}", file=sys.stderr)
-        return 1
+        return 3
     unit = {"a": "m/s^2", "r0": "m", "exhaust_velocity": "m/s"}[solve_for]
     shown = {"a": f"{value:.10g} m/s^2", "r0": f"{value / 1e3:,.6f} km", "exhaust_velocity": (
         f"{value:,.6f} m/s (Isp {value / _G0:,.3f} s)")}[solve_for]  # fmt: skip

@@ -81,8 +81,34 @@ def test_cli_design_json(capsys):
     assert math.isclose(out["numeric"]["time"], 30 * 86400, rel_tol=1e-9)
     back = ej.solve(out["a"], 7.0e6, MU).time
     assert math.isclose(float(back), 30 * 86400, rel_tol=1e-9)
-    # Below the impulsive limit: status, null, exit code 1.
+    # Below the impulsive limit: status, null, exit code 3 (finished, no result).
     argv = ["design", "--quantity", "delta_v", "--target", "2km/s", "--r0", "7000km", "--json"]
-    assert cli.main(argv) == 1
+    assert cli.main(argv) == 3
     out = json.loads(capsys.readouterr().out)
     assert out["status_name"] == "unreachable_target" and out["a"] is None
+
+
+class _Cubic:
+    """A residual with three roots in its bracket, g(x) = (x - s)^3 - (x - s), roots at
+    s - 1, s, s + 1 (a stand-in for a target met several times in the ripple)."""
+
+    def __init__(self, shift):
+        self.shift = np.asarray(shift, float)
+
+    def evaluate(self, x, idx, slope=False):
+        u = x - self.shift[idx]
+        return u**3 - u, (3 * u**2 - 1) if slope else None, np.zeros(x.shape, int)
+
+
+def test_several_roots_give_the_smallest_and_the_flag():
+    from escape_jax._design import _search
+
+    problem = _Cubic([0.0, 0.25, 10.0])
+    k = np.arange(3)
+    # Brackets: the first two hold three roots each; the third only the root at 9.
+    lo, hi = np.array([-3.0, -2.9, 8.5]), np.array([3.0, 3.3, 9.5])
+    glo = problem.evaluate(lo, k)[0]
+    x, conv, iterations, multiple = _search(problem, k, lo, hi, glo, 1e-12, 100, 4)
+    assert conv.all()
+    np.testing.assert_allclose(x, [-1.0, -0.75, 9.0], atol=1e-11)
+    assert multiple.tolist() == [True, True, False]
