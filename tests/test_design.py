@@ -60,9 +60,8 @@ def test_unreachable_delta_v_gets_its_status_and_nan():
     # out of reach, 0.9 is not.
     d = ej.design("delta_v", np.array([0.41, 0.9, 1.01]) * V0, r0=R0, mu=MU)
     status = np.asarray(d.status)
-    assert status.tolist() == [ej.Status.unreachable_target, ej.Status.ok] * 1 + [
-        ej.Status.unreachable_target
-    ]
+    unreachable = ej.Status.unreachable_target
+    assert status.tolist() == [unreachable, ej.Status.ok, unreachable]
     assert np.isnan(np.asarray(d.a)[[0, 2]]).all() and np.isfinite(float(d.a[1]))
     assert np.isnan(np.asarray(d.solution.delta_v)[[0, 2]]).all()
     np.testing.assert_allclose(float(d.solution.delta_v[1]), 0.9 * V0, rtol=1e-9)
