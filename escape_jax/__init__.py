@@ -50,11 +50,15 @@ _MODULES = {
     "compare": "_compare",
     "Comparison": "_compare",
     "DEFAULT_MAX_STEPS": "_defaults",
+    "design": "_design",
+    "DesignResult": "_design",
     "corrected": "_fit",
     "Corrections": "_fit",
     "default_corrections": "_fit",
     "fit_corrections": "_fit",
     "FitResult": "_fit",
+    "fit_model": "_fit_model",
+    "ModelFit": "_fit_model",
     "as_si": "_inputs",
     "SI_UNITS": "_fields",
     "AbstractFormulation": "_model",
@@ -65,6 +69,8 @@ _MODULES = {
     "QUANTITIES": "_result",
     "relative_error": "_result",
     "Status": "_result",
+    "sensitivities": "_sensitivity",
+    "Sensitivities": "_sensitivity",
     "AbstractEngine": "_solve",
     "EscapeSolveError": "_solve",
     "estimated_revolutions": "_solve",
@@ -102,6 +108,10 @@ if TYPE_CHECKING:  # what the lazy names are, for type checkers and documentatio
     from ._defaults import (
         DEFAULT_MAX_STEPS as DEFAULT_MAX_STEPS,
     )
+    from ._design import (
+        design as design,
+        DesignResult as DesignResult,
+    )
     from ._fields import (
         SI_UNITS as SI_UNITS,
     )
@@ -111,6 +121,10 @@ if TYPE_CHECKING:  # what the lazy names are, for type checkers and documentatio
         default_corrections as default_corrections,
         fit_corrections as fit_corrections,
         FitResult as FitResult,
+    )
+    from ._fit_model import (
+        fit_model as fit_model,
+        ModelFit as ModelFit,
     )
     from ._inputs import (
         as_si as as_si,
@@ -126,6 +140,10 @@ if TYPE_CHECKING:  # what the lazy names are, for type checkers and documentatio
         QUANTITIES as QUANTITIES,
         relative_error as relative_error,
         Status as Status,
+    )
+    from ._sensitivity import (
+        Sensitivities as Sensitivities,
+        sensitivities as sensitivities,
     )
     from ._solve import (
         AbstractEngine as AbstractEngine,
