@@ -14,7 +14,7 @@ from jaxtyping import Array, ArrayLike
 
 from ._battin import battin
 from ._bodies import MU_EARTH
-from ._fields import FIELDS, QUANTITIES
+from ._fields import OUTPUTS, QUANTITIES
 from ._fit import corrected
 from ._inputs import as_si
 from ._result import EscapeResult, relative_error
@@ -41,13 +41,13 @@ class Comparison(eqx.Module):
     def columns(self) -> dict[str, np.ndarray]:
         """Every value as a flat NumPy column, named as in the field table.
 
-        `a, r0, mu, eps, status`, the physical fields, `num_steps`, then per quantity
+        `a, r0, mu, eps, status`, the physical fields (`propellant_fraction` last), `num_steps`, then per quantity
         `battin_<q>`, `relative_error_<q>` and, with the corrected forms,
         `corrected_<q>` and `corrected_relative_error_<q>`.
         """
         flat = {"a": self.a, "r0": self.r0, "mu": self.mu, "eps": self.numeric.eps}
         flat["status"] = self.numeric.status
-        flat.update({k: getattr(self.numeric, k) for k in FIELDS})
+        flat.update({k: getattr(self.numeric, k) for k in OUTPUTS})
         flat["num_steps"] = self.numeric.num_steps
         flat.update({f"battin_{q}": getattr(self.battin, q) for q in QUANTITIES})
         flat.update({f"relative_error_{q}": self.relative_error[q] for q in QUANTITIES})

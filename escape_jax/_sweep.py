@@ -17,6 +17,7 @@ import hashlib
 import inspect
 import io
 import json
+import math
 import os
 import re
 import secrets
@@ -39,7 +40,7 @@ from ._defaults import DEFAULT_ATOL, DEFAULT_CHUNK_SIZE, DEFAULT_MAX_STEPS, DEFA
 from ._inputs import as_si
 from ._io import dataset, write_csv
 from ._progress import logger, progress_bar
-from ._result import EscapeResult, FIELDS
+from ._result import EscapeResult, OUTPUTS
 from ._solve import estimated_steps, solve
 
 
@@ -56,7 +57,9 @@ class SweepWarning(UserWarning):
     """Something about a sweep the user should know, that does not stop it."""
 
 
-_CHUNK_KEYS = ("idx", "eps", *FIELDS, "status", "num_steps")
+_CHUNK_KEYS = ("idx", "eps", *OUTPUTS, "status", "num_steps")
+# The problem's scalar settings beyond (a, r0, mu): the same for every pair of a sweep.
+PROBLEM = ("exhaust_velocity", "v_inf", "eccentricity", "true_anomaly")
 # Options of `solve` that a sweep sets itself, and where they come from.
 _SET_BY_SWEEP = {
     "a": "the sweep's pairs",
@@ -64,6 +67,7 @@ _SET_BY_SWEEP = {
     "mu": "Sweep(mu=...)",
     "rtol": "Sweep(rtol=...)",
     "atol": "Sweep(atol=...)",
+    **{k: f"Sweep({k}=...)" for k in PROBLEM},
     "throw": "run_sweep (always throw=False: failed pairs get a status)",
 }
 _SOLVE_OPTIONS = frozenset(inspect.signature(solve).parameters)
@@ -81,6 +85,9 @@ class Sweep:
     - `rtol`, `atol`: tolerances passed to `solve`.
     - `chunk_size`: pairs per checkpoint, a positive integer.
     - `meta`: extra attributes for the NetCDF file.
+    - `exhaust_velocity` (m/s; infinite: constant acceleration), `v_inf` (m/s),
+      `eccentricity`, `true_anomaly` (rad): the problem's further settings, as for
+      `solve`, the same for every pair (default: the seed's case).
     """
 
     a: np.ndarray
@@ -91,10 +98,19 @@ class Sweep:
     atol: float = DEFAULT_ATOL
     chunk_size: int = DEFAULT_CHUNK_SIZE
     meta: dict = field(default_factory=dict)
+    exhaust_velocity: float = math.inf
+    v_inf: float = 0.0
+    eccentricity: float = 0.0
+    true_anomaly: float = 0.0
 
     def __post_init__(self):
         self.a, self.r0 = _pairs("a", self.a), _pairs("r0", self.r0)
         self.mu = float(as_si("mu", self.mu))
+        for k in PROBLEM:
+            value = as_si(k, getattr(self, k))
+            if np.ndim(value) != 0:
+                raise ValueError(f"{k} must be a scalar (the same for every pair), got {value!r}")
+            setattr(self, k, float(value))
         size = self.chunk_size
         if isinstance(size, bool) or not isinstance(size, (int, np.integer)) or size < 1:
             raise ValueError(f"chunk_size must be a positive integer, got chunk_size={size!r}")
@@ -118,9 +134,10 @@ class Sweep:
         - `solve_kwargs`: the further options of `solve` (as given to `run_sweep`); a
           value that is not a JSON number, string or None is recorded by its `repr`.
 
-        **Returns:** the package version, the pairs (count and sha256), `mu`, `rtol`,
-        `atol`, `chunk_size`, `max_steps` (the default if not given) and every option
-        in `solve_kwargs`.
+        **Returns:** the package version, the pairs (count and sha256), `mu`,
+        `exhaust_velocity` (`"inf"` for constant acceleration), `v_inf`,
+        `eccentricity`, `true_anomaly`, `rtol`, `atol`, `chunk_size`, `max_steps` (the
+        default if not given) and every option in `solve_kwargs`.
         """
         from . import __version__
 
@@ -132,6 +149,7 @@ class Sweep:
             "pairs": int(np.size(self.a)),
             "pairs_sha256": pairs.hexdigest(),
             "mu": float(self.mu),
+            **{k: _json_value(getattr(self, k)) for k in PROBLEM},
             "rtol": float(self.rtol),
             "atol": float(self.atol),
             "chunk_size": int(self.chunk_size),
@@ -162,6 +180,8 @@ def _fingerprint(settings: dict) -> str:
 def _json_value(v):
     if isinstance(v, np.generic):
         v = v.item()
+    if isinstance(v, float) and not math.isfinite(v):
+        return repr(v)  # "inf": JSON has no infinity
     return v if v is None or isinstance(v, (bool, int, float, str)) else repr(v)
 
 
@@ -172,7 +192,8 @@ def _solve_options(sweep: Sweep, solve_kwargs: dict | None) -> dict:
             raise ValueError(f"solve_kwargs: {k} is set by {_SET_BY_SWEEP[k]}, not here")
         if k not in _SOLVE_OPTIONS:
             raise ValueError(f"solve_kwargs: solve has no option {k!r}")
-    return {"rtol": sweep.rtol, "atol": sweep.atol, **(solve_kwargs or {})}
+    problem = {k: getattr(sweep, k) for k in PROBLEM}
+    return {"rtol": sweep.rtol, "atol": sweep.atol, **problem, **(solve_kwargs or {})}
 
 
 def _atomic_write(path: Path, write: Callable[[Path], None]) -> None:
@@ -531,17 +552,16 @@ def _missing_on_any_process(missing: np.ndarray) -> np.ndarray:
 def _assemble(sweep: Sweep, chunks: dict[int, dict[str, np.ndarray]]) -> dict[str, np.ndarray]:
     """The table from every chunk's arrays (each with the pairs' indices `idx`)."""
     n = sweep.a.size
-    numeric = {k: np.full(n, np.nan) for k in ("eps", *FIELDS)}
+    numeric = {k: np.full(n, np.nan) for k in ("eps", *OUTPUTS)}
     numeric["status"] = np.full(n, -1, np.int32)
     numeric["num_steps"] = np.zeros(n, np.int32)
     for data in chunks.values():
         for k in numeric:
             numeric[k][data["idx"]] = data[k]
     assert np.all(numeric["status"] >= 0), "a chunk is missing"
-    # Sweeps solve the seed's case: constant acceleration spends no propellant.
-    numeric["propellant_fraction"] = np.where(numeric["status"] == 0, 0.0, np.nan)
     result = EscapeResult(**{k: jnp.asarray(v) for k, v in numeric.items()})
-    return compare(sweep.a, sweep.r0, sweep.mu, numeric=result).columns()
+    problem = {k: getattr(sweep, k) for k in PROBLEM}
+    return compare(sweep.a, sweep.r0, sweep.mu, numeric=result, **problem).columns()
 
 
 def _write_netcdf(path: Path, sweep: Sweep, table: dict[str, np.ndarray], settings: dict) -> None:

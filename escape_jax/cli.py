@@ -374,6 +374,45 @@ def _failures(status: "np.ndarray") -> dict[str, int]:
     return {Status(code).name: count for count, code in ranked}
 
 
+def _add_problem_options(p: argparse.ArgumentParser) -> None:
+    """The flags of the problem's scalar settings, spelt as on `solve`."""
+    g = p.add_mutually_exclusive_group()
+    g.add_argument(
+        "--exhaust-velocity",
+        dest="exhaust_velocity",
+        help="exhaust velocity, m/s or km/s (default: infinite, constant acceleration)",
+    )
+    g.add_argument("--isp", help="specific impulse, s (exhaust velocity = isp * 9.80665 m/s)")
+    p.add_argument(
+        "--v-inf", dest="v_inf", help="target hyperbolic excess speed, m/s or km/s (default 0)"
+    )
+    p.add_argument("--ecc", help="eccentricity of the initial orbit (default 0)")
+    p.add_argument(
+        "--true-anomaly",
+        dest="true_anomaly",
+        help="true anomaly at the start, rad (or deg: 90deg); r0 is the radius there",
+    )
+
+
+def _problem_args(args) -> dict:
+    """`--exhaust-velocity`/`--isp`, `--v-inf`, `--ecc`, `--true-anomaly` in SI (as `solve`)."""
+    c = math.inf
+    if args.exhaust_velocity is not None:
+        c = parse_quantity(args.exhaust_velocity, SPEED_UNITS, "exhaust_velocity")
+    elif args.isp is not None:
+        c = parse_quantity(args.isp, TIME_UNITS, "isp") * _G0
+    out = {"exhaust_velocity": c, "v_inf": 0.0, "eccentricity": 0.0, "true_anomaly": 0.0}
+    if args.v_inf is not None:
+        out["v_inf"] = parse_quantity(args.v_inf, SPEED_UNITS, "v_inf", sign="non-negative")
+    if args.ecc is not None:
+        out["eccentricity"] = parse_quantity(args.ecc, {}, "eccentricity", sign="non-negative")
+    if args.true_anomaly is not None:
+        out["true_anomaly"] = parse_quantity(
+            args.true_anomaly, ANGLE_UNITS, "true_anomaly", sign="finite"
+        )
+    return out
+
+
 def _add_sweep_parser(sub) -> None:
     p = sub.add_parser("sweep", help="many (a, r0) pairs: CSV and NetCDF, resumable")
     g = p.add_argument_group("pairs: a grid for a and r0, or a CSV")
@@ -387,6 +426,7 @@ def _add_sweep_parser(sub) -> None:
         "other named columns are ignored",
     )
     _add_body_options(p)
+    _add_problem_options(p)
     p.add_argument(
         "--out",
         default="escape-sweep.csv",
@@ -428,11 +468,13 @@ def _cmd_sweep(args) -> int:
 
         jax.distributed.initialize(args.coordinator, args.num_processes, args.process_id)
     mu, body = _mu_from_args(args)
+    problem = _problem_args(args)
     options = {
         "rtol": args.rtol,
         "atol": args.atol,
         "chunk_size": args.chunk_size,
         "meta": {"body": body},
+        **problem,
     }
     if Path(args.out).is_dir():
         raise ValueError(f"--out {args.out}: is a folder; give a file name")
@@ -489,6 +531,8 @@ def _cmd_sweep(args) -> int:
     if args.json:
         settings = {"rtol": args.rtol, "atol": args.atol, "max_steps": args.max_steps}
         settings.update({"mu": mu, "body": body, "chunk_size": args.chunk_size})
+        # An infinite exhaust velocity (constant acceleration) is null in JSON.
+        settings.update({k: _number(v) for k, v in problem.items()})
         _print_json(document(summary, settings=settings))
     else:
         print(
