@@ -41,8 +41,9 @@ class Comparison(eqx.Module):
     def columns(self) -> dict[str, np.ndarray]:
         """Every value as a flat NumPy column, named as in the field table.
 
-        `a, r0, mu, eps, status`, the physical fields (`propellant_fraction` last), `num_steps`, then per quantity
-        `battin_<q>`, `relative_error_<q>` and, with the corrected forms,
+        `a, r0, mu, eps, status`, the physical fields (`propellant_fraction` last),
+        `num_steps`, then per quantity `battin_<q>`, `relative_error_<q>` and, with the
+        corrected forms,
         `corrected_<q>` and `corrected_relative_error_<q>`.
         """
         flat = {"a": self.a, "r0": self.r0, "mu": self.mu, "eps": self.numeric.eps}

@@ -1,0 +1,115 @@
+"""Sweeps over the generalised problem: exhaust velocity, v_inf, an elliptic start."""
+
+import csv
+import json
+import math
+
+import numpy as np
+import pytest
+import xarray as xr
+
+import escape_jax as ej
+from escape_jax._fields import header_name
+from escape_jax._sweep import run_sweep, Sweep
+from escape_jax.cli import main
+
+
+A = np.geomspace(1e-3, 1e-2, 3)  # m/s^2
+R0 = np.array([7.0e6, 9.0e6])  # m, about Earth
+ISP = 1600.0  # s
+C = ISP * 9.80665  # m/s: the CLI's --isp, with standard gravity
+GRID = ["sweep", "--a-log", "1e-3", "1e-2", "3", "--r0-lin", "7000km", "9000km", "2"]
+
+
+def read_csv(path):
+    with open(path, newline="") as f:
+        return [{header_name(k)[0]: v for k, v in row.items()} for row in csv.DictReader(f)]
+
+
+def column(rows, name):
+    return np.array([float(r[name]) if r[name] else np.nan for r in rows])
+
+
+def test_cli_isp_sweep_equals_solve_bit_for_bit(tmp_path, capsys):
+    out, nc = tmp_path / "isp.csv", tmp_path / "isp.nc"
+    argv = [*GRID, "--isp", "1600s", "--chunk-size", "4", "--out", str(out), "--nc", str(nc)]
+    assert main([*argv, "--no-progress"]) == 0
+    capsys.readouterr()
+    rows = read_csv(out)
+    direct = ej.solve(A[:, None], R0[None, :], exhaust_velocity=C)
+    assert np.all(np.asarray(direct.status) == 0)
+    # The CSV writes every float to its last digit: the cells read back bit for bit.
+    for name in (*ej.FIELDS, "propellant_fraction", "eps"):
+        np.testing.assert_array_equal(
+            column(rows, name), np.asarray(getattr(direct, name)).ravel(), err_msg=name
+        )
+    fraction = column(rows, "propellant_fraction")
+    # The rocket equation: delta_v = c ln(1/(1 - propellant)), c = 1600 s * g0.
+    np.testing.assert_allclose(column(rows, "delta_v"), C * np.log(1 / (1 - fraction)), rtol=1e-9)
+    assert np.all((fraction > 0.1) & (fraction < 0.5))
+    # Battin's forms are for constant acceleration: not applicable here (empty cells).
+    assert all(r["battin_delta_v"] == "" and r["corrected_time"] == "" for r in rows)
+    with xr.open_dataset(nc, engine="h5netcdf") as ds:
+        np.testing.assert_array_equal(ds["propellant_fraction"].values, direct.propellant_fraction)
+        assert "exhaust_velocity=15690.64" in ds.attrs["history"]
+
+    # A partial sweep with --isp 1600s is refused with another --isp, naming it.
+    import escape_jax._sweep as sw
+
+    real, calls = sw.solve, []
+
+    def stop_after_one(*args, **kwargs):
+        if calls:
+            raise KeyboardInterrupt
+        calls.append(kwargs)
+        return real(*args, **kwargs)
+
+    sw.solve = stop_after_one
+    try:
+        part = tmp_path / "part.csv"
+        assert main([*argv[:-4], "--out", str(part), "--no-netcdf", "--no-progress"]) == 130
+    finally:
+        sw.solve = real
+    assert calls[0]["exhaust_velocity"] == C  # passed to every chunk's solve
+    assert "1 of 2 chunks are saved" in capsys.readouterr().err
+    saved = json.loads((tmp_path / "part.csv.parts" / "sweep.json").read_text())
+    assert saved["settings"]["exhaust_velocity"] == C
+    cli = [*GRID, "--chunk-size", "4", "--out", str(part), "--no-netcdf", "--resume"]
+    assert main([*cli, "--isp", "3000s", "--no-progress"]) == 2
+    err = capsys.readouterr().err
+    assert f"exhaust_velocity={C}, now exhaust_velocity={3000 * 9.80665}" in err
+    assert main([*cli, "--no-progress"]) == 2  # and without --isp (constant acceleration)
+    assert "now exhaust_velocity=inf" in capsys.readouterr().err
+    assert main([*cli, "--isp", "1600s", "--no-progress", "--no-netcdf"]) == 0
+    assert part.read_bytes() == out.read_bytes()
+
+
+def test_default_sweep_has_zero_propellant_and_records_the_seed_case(tmp_path):
+    sweep = Sweep.from_grid(A, R0, ej.MU_EARTH, chunk_size=4)
+    settings = sweep.settings()
+    assert (settings["exhaust_velocity"], settings["v_inf"]) == ("inf", 0.0)
+    assert (settings["eccentricity"], settings["true_anomaly"]) == (0.0, 0.0)
+    table = run_sweep(sweep, tmp_path / "d.csv", progress=False)
+    assert list(table)[list(table).index("flight_path_angle") + 1] == "propellant_fraction"
+    np.testing.assert_array_equal(table["propellant_fraction"], np.zeros(A.size * R0.size))
+    assert np.all(np.isfinite(table["battin_delta_v"]))  # the closed forms apply
+
+
+def test_sweep_v_inf_and_elliptic_start_equal_solve(tmp_path):
+    e0 = (42164e3 - 6678e3) / (42164e3 + 6678e3)  # a GTO, from perigee
+    settings = {"v_inf": 1000.0, "eccentricity": e0, "true_anomaly": 0.0}
+    sweep = Sweep(A, np.full(A.size, 6678e3), ej.MU_EARTH, chunk_size=2, **settings)
+    table = run_sweep(sweep, tmp_path / "g.csv", progress=False)
+    direct = ej.solve(A, 6678e3, **settings)
+    np.testing.assert_array_equal(table["delta_v"], direct.delta_v)
+    np.testing.assert_array_equal(table["time"], direct.time)
+    assert np.all(np.isnan(table["battin_delta_v"]))
+    other = Sweep(A, np.full(A.size, 6678e3), ej.MU_EARTH, chunk_size=2, **settings)
+    assert other.fingerprint() == sweep.fingerprint()
+    other.v_inf = 2000.0
+    assert other.fingerprint() != sweep.fingerprint()
+    with pytest.raises(ValueError, match="v_inf is set by Sweep"):
+        run_sweep(sweep, tmp_path / "h.csv", progress=False, solve_kwargs={"v_inf": 1.0})
+    with pytest.raises(ValueError, match="eccentricity must be a scalar"):
+        Sweep(A, A, 1.0, eccentricity=np.array([0.1, 0.2]))
+    assert math.isinf(Sweep(A, A, 1.0).exhaust_velocity)
