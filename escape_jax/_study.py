@@ -6,10 +6,17 @@ Battin's closed forms. This reproduces that, adds the applicability boundaries f
 and 10%, and writes every figure and table to one folder.
 
 `run_study` runs named stages, each a function that returns its data (`seed_case`,
-`sweep_over_a`, `boundaries`, `grid_sweep`), then writes their tables and `figures`.
+`sweep_over_a`, `boundaries`, `grid_sweep`, `real_spacecraft`), then writes their tables
+and `figures`.
+
+`real_spacecraft` answers what users ask first, beyond the seed's constant acceleration:
+what a real engine (finite specific impulse: the acceleration grows as propellant is
+spent) costs in time, delta-v and propellant; what a target C3 (`v_inf > 0`) adds; and
+how escape from a GTO (from its perigee) compares with a circular start there.
 """
 
 import json
+import math
 import time
 from pathlib import Path
 
@@ -20,7 +27,7 @@ from ._bodies import BODIES, MU_EARTH
 from ._boundary import Applicability, applicability_table, CHOICES
 from ._compare import compare, Comparison
 from ._defaults import DEFAULT_EPS_MIN, DEFAULT_STUDY_A_POINTS, DEFAULT_STUDY_GRID_POINTS
-from ._fields import document, FIELDS, QUANTITIES
+from ._fields import document, FIELDS, OUTPUTS, QUANTITIES
 from ._fit import corrected
 from ._io import write_csv
 from ._progress import logger, progress_bar
@@ -31,6 +38,15 @@ from ._trajectory import trajectory
 SEED_A, SEED_R0 = 0.005, 7.0e6
 TOLERANCES = (0.01, 0.05, 0.10)
 GRID_A, GRID_R0 = (1e-4, 1e-1), (6.6e6, 4.2e7)  # the heat map's ranges, m/s^2 and m
+# The real spacecraft stage: specific impulses (s; inf: constant acceleration), target
+# hyperbolic excess speeds (m/s), and a GTO (perigee, apogee radii, m) started at perigee.
+G0 = 9.80665  # standard gravity, m/s^2: exhaust velocity = Isp * G0
+REAL_A = (1e-4, 1e-1)
+REAL_ISP = (1000.0, 1600.0, 3000.0, math.inf)
+REAL_V_INF = (0.0, 1000.0, 2000.0, 3000.0)
+GTO_PERIGEE, GTO_APOGEE = 6678e3, 42164e3
+GTO_ECCENTRICITY = (GTO_APOGEE - GTO_PERIGEE) / (GTO_APOGEE + GTO_PERIGEE)
+DEFAULT_REAL_POINTS = 40
 
 
 def seed_case() -> Comparison:
@@ -58,6 +74,65 @@ def grid_sweep(points: int) -> Comparison:
     return compare(a, r0, MU_EARTH, with_corrected=False)
 
 
+def real_spacecraft(points: int) -> dict:
+    """Thrust sweeps (`points` values of a, 1e-4 to 1e-1 m/s^2) of the generalised problem.
+
+    **Returns:** a dict with `a` (the thrust values), `isp` (Isp -> `EscapeResult` at
+    r0 = 7000 km; Isp = inf is constant acceleration), `v_inf` (v_inf -> result at
+    7000 km, constant acceleration), `starts` (`"GTO"` and `"circular"` -> result from
+    r0 = 6678 km, the GTO at its perigee, over `a_starts`: `5 * points` values), and
+    `seed` (the same cases at the seed's
+    a = 0.005 m/s^2, for the summary).
+    """
+    a = np.geomspace(*REAL_A, points)
+    # From the GTO, delta-v wiggles with the phase on the orbit where the energy reaches
+    # zero (thrust adds energy fastest at perigee): 5x the points resolve the wiggles.
+    a_starts = np.geomspace(*REAL_A, 5 * points)
+
+    def cases(a, a_starts):
+        isp = {
+            i: solve(a, SEED_R0, MU_EARTH, exhaust_velocity=i * G0, throw=False) for i in REAL_ISP
+        }
+        v_inf = {v: solve(a, SEED_R0, MU_EARTH, v_inf=v, throw=False) for v in REAL_V_INF}
+        gto = {"eccentricity": GTO_ECCENTRICITY, "true_anomaly": 0.0}
+        starts = {
+            "GTO": solve(a_starts, GTO_PERIGEE, MU_EARTH, throw=False, **gto),
+            "circular": solve(a_starts, GTO_PERIGEE, MU_EARTH, throw=False),
+        }
+        return {"isp": isp, "v_inf": v_inf, "starts": starts}
+
+    seed = np.array([SEED_A])
+    return {"a": a, "a_starts": a_starts, **cases(a, a_starts), "seed": cases(seed, seed)}
+
+
+def real_spacecraft_tables(real: dict) -> dict[str, dict[str, np.ndarray]]:
+    """The real spacecraft stage as three long tables (a row per case and thrust)."""
+
+    def rows(results: dict, r0: float, settings, a=real["a"]) -> dict[str, np.ndarray]:
+        parts = []
+        for key, r in results.items():
+            columns = {**settings(key), "a": a, "r0": r0, "mu": MU_EARTH}
+            columns.update({"eps": r.eps, "status": r.status})
+            columns.update({k: getattr(r, k) for k in OUTPUTS})
+            columns["num_steps"] = r.num_steps
+            n = np.size(a)
+            parts.append({k: np.broadcast_to(np.asarray(v), (n,)) for k, v in columns.items()})
+        return {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
+
+    return {
+        "real_spacecraft_isp.csv": rows(
+            real["isp"], SEED_R0, lambda i: {"isp": i, "exhaust_velocity": i * G0}
+        ),
+        "real_spacecraft_v_inf.csv": rows(real["v_inf"], SEED_R0, lambda v: {"v_inf": v}),
+        "real_spacecraft_gto.csv": rows(
+            real["starts"],
+            GTO_PERIGEE,
+            lambda start: {"eccentricity": GTO_ECCENTRICITY if start == "GTO" else 0.0},
+            real["a_starts"],
+        ),
+    }
+
+
 def boundary_rows(found: dict[tuple[str, float], Applicability]) -> dict[str, list]:
     """The boundaries as table columns, with the thrust at r0 = 7000 km."""
     k = MU_EARTH / SEED_R0**2
@@ -70,7 +145,9 @@ def boundary_rows(found: dict[tuple[str, float], Applicability]) -> dict[str, li
     return {name: list(column) for name, column in zip(names, zip(*rows))}
 
 
-def figures(out: Path, fmt: str, seed, sweep_a, found, grid, eps_min: float) -> list[str]:
+def figures(
+    out: Path, fmt: str, seed, sweep_a, found, grid, eps_min: float, real: dict | None = None
+) -> list[str]:
     """Every figure of the study, written to `out`; returns the file names."""
     import matplotlib.pyplot as plt
 
@@ -124,7 +201,29 @@ def figures(out: Path, fmt: str, seed, sweep_a, found, grid, eps_min: float) -> 
         ),
         "10_heatmap_delta_v",
     )
+    if real is not None:
+        a = real["a"]
+        isp = {_isp_label(i): r for i, r in real["isp"].items()}
+        save(plots.plot_isp_study(a, SEED_R0, MU_EARTH, isp), "11_real_isp")
+        v_inf = {_v_inf_label(v): r for v, r in real["v_inf"].items()}
+        save(plots.plot_v_inf_study(a, SEED_R0, MU_EARTH, v_inf), "12_real_v_inf")
+        starts = {
+            f"GTO {GTO_PERIGEE / 1e3:.0f} x {GTO_APOGEE / 1e3:.0f} km, from perigee": real[
+                "starts"
+            ]["GTO"],
+            f"circular, r$_0$ = {GTO_PERIGEE / 1e3:.0f} km": real["starts"]["circular"],
+        }
+        save(plots.plot_start_comparison(real["a_starts"], starts), "13_real_gto")
     return files
+
+
+def _isp_label(isp: float) -> str:
+    return "constant acceleration" if math.isinf(isp) else f"$I_{{sp}}$ = {isp:.0f} s"
+
+
+def _v_inf_label(v_inf: float) -> str:
+    c3 = (v_inf / 1e3) ** 2
+    return f"$v_\\infty$ = {v_inf / 1e3:g} km/s (C$_3$ = {c3:g} km$^2$/s$^2$)"
 
 
 def run_study(
@@ -134,14 +233,16 @@ def run_study(
     grid_points: int = DEFAULT_STUDY_GRID_POINTS,
     boundary_eps_min: float = DEFAULT_EPS_MIN,
     points_per_decade: int = 8,
+    real_points: int = DEFAULT_REAL_POINTS,
     fmt: str = "png",
     tables: bool = True,
     progress: bool = True,
 ) -> dict:
     """Run the study and write it to `out`. Returns a summary (also saved as JSON).
 
-    The stages, in order: `seed_case`, `sweep_over_a`, `boundaries`, `grid_sweep` and
-    `figures`; then the tables (CSV, headers with units) and `summary.json`.
+    The stages, in order: `seed_case`, `sweep_over_a`, `boundaries`, `grid_sweep`,
+    `real_spacecraft` (`real_points` thrust values) and `figures`; then the tables
+    (CSV, headers with units) and `summary.json`.
     `tables=False` writes the figures only (`escape-jax figures`).
     """
     out = Path(out)
@@ -152,6 +253,7 @@ def run_study(
         "sweep over a": lambda: sweep_over_a(a_points),
         "boundaries": lambda: boundaries(boundary_eps_min, points_per_decade),
         "grid sweep": lambda: grid_sweep(grid_points),
+        "real spacecraft": lambda: real_spacecraft(real_points),
     }
     data = {}
     with progress_bar(progress, total=len(stages) + 1, desc="study", unit=" stage") as bar:
@@ -161,8 +263,8 @@ def run_study(
             logger.info("study: %s in %.1f s", label, time.perf_counter() - started)
             bar.set_postfix_str(label)
             bar.update(1)
-        seed, sweep_a, found, grid = data.values()
-        files = figures(out, fmt, seed, sweep_a, found, grid, boundary_eps_min)
+        seed, sweep_a, found, grid, real = data.values()
+        files = figures(out, fmt, seed, sweep_a, found, grid, boundary_eps_min, real)
         bar.set_postfix_str("figures")
         bar.update(1)
     if tables:
@@ -171,6 +273,7 @@ def run_study(
             ("sweep_a.csv", sweep_a.columns()),
             ("boundaries.csv", boundary_rows(found)),
             ("sweep_grid.csv", grid.columns()),
+            *real_spacecraft_tables(real).items(),
         ):
             write_csv(out / name, columns)
             files.append(name)
@@ -180,17 +283,19 @@ def run_study(
             "out": str(out),
             "seconds": time.perf_counter() - t_start,
             "seed_case": _seed_summary(seed),
+            "real_spacecraft": _real_summary(real),
             "boundaries": {
                 f"{q} {tol:g}": found[(q, tol)].intervals for q in CHOICES for tol in TOLERANCES
             },
             "files": files + ["summary.json"],
         },
-        names=("a", "r0", "mu", "eps", *FIELDS),
+        names=("a", "r0", "mu", "eps", *OUTPUTS, "isp", "v_inf", "eccentricity"),
         settings={
             "a_points": a_points,
             "grid_points": grid_points,
             "boundary_eps_min": boundary_eps_min,
             "points_per_decade": points_per_decade,
+            "real_points": real_points,
             "rtol": DEFAULT_RTOL,
             "atol": DEFAULT_ATOL,
             "max_steps": DEFAULT_MAX_STEPS,
@@ -210,4 +315,29 @@ def _seed_summary(seed: Comparison) -> dict:
         "battin": {k: float(getattr(seed.battin, k)) for k in QUANTITIES},
         "corrected": {k: float(getattr(seed.corrected, k)) for k in QUANTITIES},
         "relative_error": {k: float(seed.relative_error[k]) for k in QUANTITIES},
+    }
+
+
+def _real_summary(real: dict) -> dict:
+    """The real spacecraft stage at the seed's a = 0.005 m/s^2, SI units."""
+    seed = real["seed"]
+
+    def values(r, names):
+        return {k: float(np.asarray(getattr(r, k))[0]) for k in names}
+
+    picked = ("time", "delta_v", "propellant_fraction", "revolutions")
+    return {
+        "a": SEED_A,
+        "r0": SEED_R0,
+        "isp": {
+            ("inf" if math.isinf(i) else f"{i:g}"): values(r, picked)
+            for i, r in seed["isp"].items()
+        },
+        "v_inf": {f"{v:g}": values(r, ("time", "delta_v")) for v, r in seed["v_inf"].items()},
+        "gto": {
+            "perigee": GTO_PERIGEE,
+            "apogee": GTO_APOGEE,
+            "eccentricity": GTO_ECCENTRICITY,
+            **{k: values(r, ("time", "delta_v")) for k, r in seed["starts"].items()},
+        },
     }

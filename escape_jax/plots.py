@@ -184,3 +184,88 @@ def plot_boundary(
     ax.legend(fontsize=8)
     ax.set_title(f"Where Battin's forms hold ({body}): shaded = within tolerance")
     return fig
+
+
+def _eps_axis(ax, r0: float, mu: float):
+    """A second x axis on top: the thrust a = eps mu / r0^2 of an eps axis."""
+    k = mu / r0**2
+    top = ax.secondary_xaxis("top", functions=(lambda e: e * k, lambda a: a / k))
+    top.set_xlabel(f"{A_LABEL} at {field('r0').symbol} = {r0 / 1e3:.0f} km")
+    return top
+
+
+def plot_isp_study(a, r0: float, mu: float, results: dict, *, axes=None):
+    """Escape time, delta-v and propellant fraction against eps, a curve per engine.
+
+    `results` maps a label (`"Isp = 1600 s"`, `"constant acceleration"`) to an
+    `EscapeResult` over the thrust values `a` (the initial acceleration) at `r0`;
+    a second x axis on top gives `a`. `axes`: three Axes side by side, if given.
+    """
+    if axes is None:
+        fig, axes = plt.subplots(1, 3, figsize=(15, 4.8), sharex=True, layout="constrained")
+    fig = axes[0].figure
+    eps = np.asarray(a) * r0**2 / mu
+    panels = (
+        ("time", "days", 1 / 86400, "log"),
+        ("delta_v", "km/s", 1e-3, "linear"),
+        ("propellant_fraction", "", 1.0, "linear"),
+    )
+    for ax, (q, unit, scale, yscale) in zip(axes, panels):
+        for i, (label, r) in enumerate(results.items()):
+            constant = np.all(np.asarray(r.propellant_fraction)[np.asarray(r.ok)] == 0)
+            style = {"color": "k", "ls": "--", "lw": 1.2} if constant else {"color": f"C{i}"}
+            ax.plot(eps, np.asarray(getattr(r, q)) * scale, label=label, **style)
+        ax.set_xscale("log")
+        ax.set_yscale(yscale)
+        ax.set_xlabel(field("eps").axis_label())
+        ax.set_ylabel(field(q).axis_label(unit))
+        ax.grid(alpha=0.3, which="both")
+        _eps_axis(ax, r0, mu)
+    axes[2].set_ylim(bottom=-0.02)  # constant acceleration's zero stays in view
+    axes[0].legend(fontsize=9)
+    fig.suptitle(
+        f"Escape from a circular orbit r$_0$ = {r0 / 1e3:.0f} km (Earth) with a real engine: "
+        "the acceleration grows as propellant is spent"
+    )
+    return fig
+
+
+def plot_v_inf_study(a, r0: float, mu: float, results: dict, *, ax=None):
+    """Delta-v against eps for each target hyperbolic excess speed (a label per result)."""
+    fig, ax = _figure(ax, figsize=(7.5, 5.2), layout="constrained")
+    eps = np.asarray(a) * r0**2 / mu
+    for i, (label, r) in enumerate(results.items()):
+        ax.plot(eps, np.asarray(r.delta_v) / 1e3, color=f"C{i}", label=label)
+    ax.set_xscale("log")
+    ax.set_xlabel(field("eps").axis_label())
+    ax.set_ylabel(field("delta_v").axis_label("km/s"))
+    ax.grid(alpha=0.3, which="both")
+    _eps_axis(ax, r0, mu)
+    ax.legend(fontsize=9)
+    ax.set_title(
+        f"What a target C$_3$ adds: constant acceleration from r$_0$ = {r0 / 1e3:.0f} km (Earth)"
+    )
+    return fig
+
+
+def plot_start_comparison(a, results: dict, *, axes=None):
+    """Delta-v and time to escape against a, a curve per start (label -> result)."""
+    if axes is None:
+        fig, axes = plt.subplots(1, 2, figsize=(12, 4.8), sharex=True, layout="constrained")
+    fig = axes[0].figure
+    panels = (("delta_v", "km/s", 1e-3, "linear"), ("time", "days", 1 / 86400, "log"))
+    for ax, (q, unit, scale, yscale) in zip(axes, panels):
+        for i, (label, r) in enumerate(results.items()):
+            ax.plot(a, np.asarray(getattr(r, q)) * scale, color=f"C{i}", label=label)
+        ax.set_xscale("log")
+        ax.set_yscale(yscale)
+        ax.set_xlabel(A_LABEL)
+        ax.set_ylabel(field(q).axis_label(unit))
+        ax.grid(alpha=0.3, which="both")
+    axes[0].legend(fontsize=9)
+    fig.suptitle(
+        "Escape from a GTO (from perigee) and from a circular orbit at its perigee\n"
+        "the GTO's wiggles are real: the phase on the orbit where the energy reaches zero "
+        "shifts by a revolution from one wiggle to the next"
+    )
+    return fig
