@@ -27,6 +27,7 @@ DEFAULT_EPS_MIN = 1e-7
 # The study (escape_jax._study.run_study, `escape-jax study`).
 DEFAULT_STUDY_A_POINTS = 120
 DEFAULT_STUDY_GRID_POINTS = 40
+DEFAULT_STUDY_REAL_POINTS = 40  # thrust values of the real spacecraft stage
 
 # escape_jax.fit_corrections (`escape-jax fit`).
 DEFAULT_FIT_RANGE = (1e-6, 0.1)

@@ -26,7 +26,12 @@ from ._battin import battin, EPS_BATTIN_MAX
 from ._bodies import BODIES, MU_EARTH
 from ._boundary import Applicability, applicability_table, CHOICES
 from ._compare import compare, Comparison
-from ._defaults import DEFAULT_EPS_MIN, DEFAULT_STUDY_A_POINTS, DEFAULT_STUDY_GRID_POINTS
+from ._defaults import (
+    DEFAULT_EPS_MIN,
+    DEFAULT_STUDY_A_POINTS,
+    DEFAULT_STUDY_GRID_POINTS,
+    DEFAULT_STUDY_REAL_POINTS,
+)
 from ._fields import document, FIELDS, OUTPUTS, QUANTITIES
 from ._fit import corrected
 from ._io import write_csv
@@ -46,7 +51,6 @@ REAL_ISP = (1000.0, 1600.0, 3000.0, math.inf)
 REAL_V_INF = (0.0, 1000.0, 2000.0, 3000.0)
 GTO_PERIGEE, GTO_APOGEE = 6678e3, 42164e3
 GTO_ECCENTRICITY = (GTO_APOGEE - GTO_PERIGEE) / (GTO_APOGEE + GTO_PERIGEE)
-DEFAULT_REAL_POINTS = 40
 
 
 def seed_case() -> Comparison:
@@ -233,7 +237,7 @@ def run_study(
     grid_points: int = DEFAULT_STUDY_GRID_POINTS,
     boundary_eps_min: float = DEFAULT_EPS_MIN,
     points_per_decade: int = 8,
-    real_points: int = DEFAULT_REAL_POINTS,
+    real_points: int = DEFAULT_STUDY_REAL_POINTS,
     fmt: str = "png",
     tables: bool = True,
     progress: bool = True,

@@ -663,6 +663,13 @@ def _add_study_parser(sub) -> None:
         dest="eps_min",
         help="lower end of the boundary search",
     )
+    p.add_argument(
+        "--real-points",
+        type=int,
+        default=defaults.DEFAULT_STUDY_REAL_POINTS,
+        dest="real_points",
+        help="thrust values of the real spacecraft stage (Isp, v_inf, GTO; default 40)",
+    )
     p.add_argument("--no-progress", action="store_true")
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=_cmd_study)
@@ -678,6 +685,7 @@ def _cmd_study(args) -> int:
         a_points=args.a_points,
         grid_points=args.grid_points,
         boundary_eps_min=args.eps_min,
+        real_points=args.real_points,
     )
     if args.json:
         _print_json(summary)
@@ -702,6 +710,24 @@ def _cmd_study(args) -> int:
     for key, intervals in summary["boundaries"].items():
         text = ", ".join(f"[{lo:.4g}, {hi:.4g}]" for lo, hi in intervals) or "nowhere"
         print(f"  {key:<18}{text}")
+    real = summary["real_spacecraft"]
+    isp, v_inf, gto = real["isp"]["1600"], real["v_inf"], real["gto"]
+    print()
+    print(f"A real spacecraft at a = {real['a']} m/s^2 (initial thrust over mass):")
+    print(
+        f"  Isp 1600 s from r0 = {real['r0'] / 1e3:,.0f} km: {isp['time'] / _DAY:.2f} d, "
+        f"delta-v {isp['delta_v']:,.1f} m/s, propellant {isp['propellant_fraction']:.1%} of "
+        f"the initial mass (constant acceleration: {real['isp']['inf']['delta_v']:,.1f} m/s)"
+    )
+    print(
+        f"  to v_inf = 1 km/s (C3 = 1 km^2/s^2): delta-v {v_inf['1000']['delta_v']:,.1f} m/s "
+        f"(to escape: {v_inf['0']['delta_v']:,.1f} m/s)"
+    )
+    print(
+        f"  from a GTO {gto['perigee'] / 1e3:,.0f} x {gto['apogee'] / 1e3:,.0f} km at perigee: "
+        f"delta-v {gto['GTO']['delta_v']:,.1f} m/s (circular at {gto['perigee'] / 1e3:,.0f} km: "
+        f"{gto['circular']['delta_v']:,.1f} m/s)"
+    )
     print()
     print(
         f"Wrote {len(summary['files'])} files to {summary['out']}/ in "
