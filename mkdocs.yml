@@ -51,6 +51,7 @@ nav:
       - A batch study: notebooks/02_batch_study.ipynb
       - Applicability boundary: notebooks/03_applicability_boundary.ipynb
       - Fitting corrections: notebooks/04_fitting_corrections.ipynb
+      - A real spacecraft: notebooks/05_real_spacecraft.ipynb
 
 markdown_extensions:
   - admonition
