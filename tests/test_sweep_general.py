@@ -113,3 +113,19 @@ def test_sweep_v_inf_and_elliptic_start_equal_solve(tmp_path):
     with pytest.raises(ValueError, match="eccentricity must be a scalar"):
         Sweep(A, A, 1.0, eccentricity=np.array([0.1, 0.2]))
     assert math.isinf(Sweep(A, A, 1.0).exhaust_velocity)
+
+
+def test_cli_defaults_are_the_library_defaults():
+    import inspect
+
+    from escape_jax._study import run_study
+    from escape_jax.cli import _problem_args, build_parser
+
+    fields = ej.Sweep.__dataclass_fields__
+    given = _problem_args(build_parser().parse_args(["sweep"]))
+    assert given == {k: fields[k].default for k in given}
+    assert given["exhaust_velocity"] == math.inf
+    deg = _problem_args(build_parser().parse_args(["sweep", "--true-anomaly", "90deg"]))
+    assert deg["true_anomaly"] == math.pi / 2
+    args = build_parser().parse_args(["study"])
+    assert args.real_points == inspect.signature(run_study).parameters["real_points"].default
