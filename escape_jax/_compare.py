@@ -43,8 +43,7 @@ class Comparison(eqx.Module):
 
         `a, r0, mu, eps, status`, the physical fields (`propellant_fraction` last),
         `num_steps`, then per quantity `battin_<q>`, `relative_error_<q>` and, with the
-        corrected forms,
-        `corrected_<q>` and `corrected_relative_error_<q>`.
+        corrected forms, `corrected_<q>` and `corrected_relative_error_<q>`.
         """
         flat = {"a": self.a, "r0": self.r0, "mu": self.mu, "eps": self.numeric.eps}
         flat["status"] = self.numeric.status
