@@ -52,6 +52,7 @@ nav:
       - Applicability boundary: notebooks/03_applicability_boundary.ipynb
       - Fitting corrections: notebooks/04_fitting_corrections.ipynb
       - A real spacecraft: notebooks/05_real_spacecraft.ipynb
+      - Design and margins: notebooks/06_design_and_margins.ipynb
 
 markdown_extensions:
   - admonition

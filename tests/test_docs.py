@@ -60,7 +60,7 @@ def test_every_page_is_built(site):
     for page in PAGES:
         html = site / ("index.html" if page == "index" else f"{page}/index.html")
         assert html.is_file(), page
-    assert len(NOTEBOOKS) == 5
+    assert len(NOTEBOOKS) == 6
     for name in NOTEBOOKS:
         html = (site / "notebooks" / name / "index.html").read_text()
         # Rendered from the committed outputs (not executed): printed text and figures.
