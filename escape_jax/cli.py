@@ -106,22 +106,7 @@ def _add_solve_parser(sub) -> None:
     p.add_argument("--mass", help="initial mass, kg (with --thrust)")
     p.add_argument("--r0", required=True, help="initial orbit radius: m, km or au (7000km)")
     _add_body_options(p)
-    g = p.add_mutually_exclusive_group()
-    g.add_argument(
-        "--exhaust-velocity",
-        dest="exhaust_velocity",
-        help="exhaust velocity, m/s or km/s (default: infinite, constant acceleration)",
-    )
-    g.add_argument("--isp", help="specific impulse, s (exhaust velocity = isp * 9.80665 m/s)")
-    p.add_argument(
-        "--v-inf", dest="v_inf", help="target hyperbolic excess speed, m/s or km/s (default 0)"
-    )
-    p.add_argument("--ecc", help="eccentricity of the initial orbit (default 0)")
-    p.add_argument(
-        "--true-anomaly",
-        dest="true_anomaly",
-        help="true anomaly at the start, rad (or deg: 90deg); r0 is the radius there",
-    )
+    _add_problem_options(p)
     p.add_argument("--formulation", choices=("arc-length", "cartesian"), default="arc-length")
     p.add_argument("--rtol", type=float, default=defaults.DEFAULT_RTOL)
     p.add_argument("--atol", type=float, default=defaults.DEFAULT_ATOL)
@@ -147,36 +132,24 @@ def _solve_settings(args) -> dict:
 _G0 = 9.80665  # standard gravity, m/s^2 (Isp in seconds -> exhaust velocity)
 
 
-def _thrust_args(args) -> dict:
-    """The acceleration and the thrust/orbit parameters of `escape-jax solve`, in SI."""
+def _acceleration(args) -> float | None:
+    """`--a`, or `--thrust`/`--mass`, in m/s^2; None when neither is given."""
     if args.a is not None and (args.thrust is not None or args.mass is not None):
         raise ValueError("give either --a or --thrust with --mass, not both")
     if args.a is not None:
-        a = parse_quantity(args.a, ACCELERATION_UNITS, "a")
-    elif args.thrust is not None and args.mass is not None:
-        a = parse_quantity(args.thrust, FORCE_UNITS, "thrust") / parse_quantity(
-            args.mass, MASS_UNITS, "mass"
-        )
-    else:
+        return parse_quantity(args.a, ACCELERATION_UNITS, "a")
+    if args.thrust is not None and args.mass is not None:
+        thrust = parse_quantity(args.thrust, FORCE_UNITS, "thrust")
+        return thrust / parse_quantity(args.mass, MASS_UNITS, "mass")
+    return None
+
+
+def _thrust_args(args) -> dict:
+    """The acceleration and the thrust/orbit parameters of `escape-jax solve`, in SI."""
+    a = _acceleration(args)
+    if a is None:
         raise ValueError("the thrust acceleration is needed: --a, or --thrust with --mass")
-    c = math.inf
-    if args.exhaust_velocity is not None:
-        c = parse_quantity(args.exhaust_velocity, SPEED_UNITS, "exhaust_velocity")
-    elif args.isp is not None:
-        c = parse_quantity(args.isp, TIME_UNITS, "isp") * _G0
-    return {
-        "a": a,
-        "exhaust_velocity": c,
-        "v_inf": 0.0
-        if args.v_inf is None
-        else parse_quantity(args.v_inf, SPEED_UNITS, "v_inf", sign="non-negative"),
-        "eccentricity": 0.0
-        if args.ecc is None
-        else parse_quantity(args.ecc, {}, "eccentricity", sign="non-negative"),
-        "true_anomaly": 0.0
-        if args.true_anomaly is None
-        else parse_quantity(args.true_anomaly, ANGLE_UNITS, "true_anomaly", sign="finite"),
-    }
+    return {"a": a, **_problem_args(args)}
 
 
 def _cmd_solve(args) -> int:
@@ -906,12 +879,7 @@ def _add_design_parser(sub) -> None:
     p.add_argument("--mass", help="initial mass, kg (with --thrust)")
     p.add_argument("--r0", help="initial orbit radius: m, km or au (7000km)")
     _add_body_options(p)
-    g = p.add_mutually_exclusive_group()
-    g.add_argument("--exhaust-velocity", dest="exhaust_velocity", help="m/s or km/s")
-    g.add_argument("--isp", help="specific impulse, s")
-    p.add_argument("--v-inf", dest="v_inf", help="target hyperbolic excess speed, m/s or km/s")
-    p.add_argument("--ecc", help="eccentricity of the initial orbit (default 0)")
-    p.add_argument("--true-anomaly", dest="true_anomaly", help="rad (or deg)")
+    _add_problem_options(p)
     p.add_argument(
         "--root-rtol",
         type=float,
@@ -942,15 +910,7 @@ def _cmd_design(args) -> int:
     solve_for = args.solve_for.replace("-", "_")
     target = _design_target(args.quantity, args.target)
     mu, body = _mu_from_args(args)
-    if args.a is not None and (args.thrust is not None or args.mass is not None):
-        raise ValueError("give either --a or --thrust with --mass, not both")
-    a = None
-    if args.a is not None:
-        a = parse_quantity(args.a, ACCELERATION_UNITS, "a")
-    elif args.thrust is not None and args.mass is not None:
-        a = parse_quantity(args.thrust, FORCE_UNITS, "thrust") / parse_quantity(
-            args.mass, MASS_UNITS, "mass"
-        )
+    a = _acceleration(args)
     r0 = None if args.r0 is None else parse_quantity(args.r0, LENGTH_UNITS, "r0")
     if solve_for == "a" and a is not None:
         raise ValueError("--solve-for a finds the acceleration: leave out --a/--thrust/--mass")
@@ -960,26 +920,12 @@ def _cmd_design(args) -> int:
         raise ValueError("the thrust acceleration is needed: --a, or --thrust with --mass")
     if solve_for != "r0" and r0 is None:
         raise ValueError("the initial orbit radius is needed: --r0")
-    c = math.inf
-    if args.exhaust_velocity is not None:
-        c = parse_quantity(args.exhaust_velocity, SPEED_UNITS, "exhaust_velocity")
-    elif args.isp is not None:
-        c = parse_quantity(args.isp, TIME_UNITS, "isp") * _G0
+    extra = _problem_args(args)
+    c = extra.pop("exhaust_velocity")
     if solve_for == "exhaust_velocity" and math.isfinite(c):
         raise ValueError(
             "--solve-for exhaust-velocity finds it: leave out --exhaust-velocity/--isp"
         )
-    extra = {
-        "v_inf": 0.0
-        if args.v_inf is None
-        else parse_quantity(args.v_inf, SPEED_UNITS, "v_inf", sign="non-negative"),
-        "eccentricity": 0.0
-        if args.ecc is None
-        else parse_quantity(args.ecc, {}, "eccentricity", sign="non-negative"),
-        "true_anomaly": 0.0
-        if args.true_anomaly is None
-        else parse_quantity(args.true_anomaly, ANGLE_UNITS, "true_anomaly", sign="finite"),
-    }
     res = _run_design(args, solve_for, target, a, r0, mu, c, extra)
     status = Status(int(res.status))
     value = _number(res.value)

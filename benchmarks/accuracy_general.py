@@ -1,0 +1,215 @@
+"""Accuracy envelope of the generalised `escape_jax.solve` at its default tolerances.
+
+Dimensionless (mu = r0 = 1, so a = eps, exhaust_velocity = 1/kappa, v_inf = lambda),
+over the box eps in [1e-5, 1] (log-uniform), kappa = v0/c in [0, 3], lambda = v_inf/v0
+in [0, 1], e0 in [0, 0.8], nu0 in [0, 2 pi): `--n` random points (fixed `--seed`) plus
+the box's corners (kappa in {0, 3}, lambda in {0, 1}, e0 in {0, 0.8}, nu0 in {0, pi}:
+periapsis and apoapsis) at eps = 1e-5, 1e-3 and 1.
+
+The default solve (the Energy formulation, Dopri8, rtol = atol = 1e-13) is compared
+with two references:
+
+- the same Energy formulation at rtol = atol = 1e-15 (its agreement with itself at
+  1e-14 is reported too, to show that the reference has converged),
+- the independent generalised Cartesian run (time domain, mass flow, an event at the
+  target energy) at rtol = atol = 1e-14, for the points with eps >= `--cartesian-eps-min`.
+
+Per output: relative error of path, radius, time, delta_v, revolutions and
+propellant_fraction (absolute where the reference is 0, i.e. kappa = 0), absolute error
+of the flight-path angle in rad; the worst over the sample and its parameters. Elements
+that a run does not return (status not ok) are counted and left out of the comparison.
+Writes benchmarks/results/accuracy_general.json.
+
+    python benchmarks/accuracy_general.py [--n 60] [--seed 0] [--cartesian-eps-min 0]
+"""
+
+import argparse
+import itertools
+import json
+import platform
+import time
+
+import jax
+import numpy as np
+
+import escape_jax as ej
+
+RELATIVE = ("path", "radius", "time", "delta_v", "revolutions", "propellant_fraction")
+OUTPUTS = (*RELATIVE, "flight_path_angle")
+TARGET = 1e-9  # relative, and rad for the flight-path angle
+PARAMS = ("eps", "kappa", "lam", "e0", "nu0")
+
+
+def sample(n: int, seed: int) -> np.ndarray:
+    """Rows (eps, kappa, lam, e0, nu0): `n` random points, then the corners."""
+    rng = np.random.default_rng(seed)
+    random = np.column_stack(
+        [
+            10.0 ** rng.uniform(-5.0, 0.0, n),
+            rng.uniform(0.0, 3.0, n),
+            rng.uniform(0.0, 1.0, n),
+            rng.uniform(0.0, 0.8, n),
+            rng.uniform(0.0, 2.0 * np.pi, n),
+        ]
+    )
+    corners = np.array(
+        list(itertools.product((1e-5, 1e-3, 1.0), (0.0, 3.0), (0.0, 1.0), (0.0, 0.8), (0.0, np.pi)))
+    )
+    return np.concatenate([random, corners])
+
+
+def run(p: np.ndarray, tol: float, formulation, **kw) -> tuple[dict, np.ndarray, float]:
+    """Outputs (dict of arrays, NaN where not ok), status, and wall time of one solve."""
+    kappa = p[:, 1]
+    c = np.where(kappa > 0, 1.0 / np.where(kappa > 0, kappa, 1.0), np.inf)
+    t0 = time.perf_counter()
+    r = ej.solve(
+        p[:, 0], 1.0, 1.0, exhaust_velocity=c, v_inf=p[:, 2], eccentricity=p[:, 3],
+        true_anomaly=p[:, 4], rtol=tol, atol=tol, formulation=formulation, throw=False,
+        bucket_size=4, **kw,
+    )  # fmt: skip
+    jax.block_until_ready(r)
+    wall = time.perf_counter() - t0
+    out = {q: np.asarray(getattr(r, q), float) for q in OUTPUTS}
+    out["num_steps"] = np.asarray(r.num_steps)
+    return out, np.asarray(r.status), wall
+
+
+def errors(test: dict, ref: dict) -> dict[str, np.ndarray]:
+    out = {}
+    for q in RELATIVE:
+        diff = np.abs(test[q] - ref[q])
+        out[q] = np.where(ref[q] != 0, diff / np.abs(np.where(ref[q] != 0, ref[q], 1.0)), diff)
+    out["flight_path_angle"] = np.abs(test["flight_path_angle"] - ref["flight_path_angle"])
+    return out
+
+
+def worst(err: dict[str, np.ndarray], p: np.ndarray) -> dict:
+    res = {}
+    for q, e in err.items():
+        if np.all(np.isnan(e)):
+            res[q] = {"error": None}
+            continue
+        i = int(np.nanargmax(e))
+        res[q] = {
+            "error": float(e[i]),
+            "index": i,
+            **{k: float(v) for k, v in zip(PARAMS, p[i])},
+            "met": bool(e[i] <= TARGET),
+        }
+    return res
+
+
+def main():
+    parser = argparse.ArgumentParser()
+    parser.add_argument("--n", type=int, default=60)
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--cartesian-eps-min", type=float, default=0.0)
+    args = parser.parse_args()
+    p = sample(args.n, args.seed)
+    big = 2**26
+    default, st_default, t_default = run(p, 1e-13, ej.ArcLength())
+    tight, st_tight, t_tight = run(p, 1e-15, ej.ArcLength(), max_steps=big)
+    mid, st_mid, t_mid = run(p, 1e-14, ej.ArcLength(), max_steps=big)
+    cmask = p[:, 0] >= args.cartesian_eps_min
+    cart, st_cart_sub, t_cart = run(p[cmask], 1e-14, ej.Cartesian(), max_steps=big)
+    st_cart = np.full(len(p), -1)
+    st_cart[cmask] = st_cart_sub
+    cart = {q: np.full(len(p), np.nan) for q in cart} | {
+        q: _scatter(v, cmask) for q, v in cart.items()
+    }
+
+    refs = {
+        "energy_1e-15": errors(default, tight),
+        "cartesian_1e-14": errors(default, cart),
+    }
+    converged = errors(mid, tight)  # the reference against itself at 1e-14
+    statuses = {
+        "default_1e-13": st_default,
+        "energy_1e-15": st_tight,
+        "energy_1e-14": st_mid,
+        "cartesian_1e-14": st_cart,
+    }
+    failures = {
+        name: [
+            {"index": int(i), "status": ej.Status(int(s[i])).name}
+            | {k: float(v) for k, v in zip(PARAMS, p[i])}
+            for i in np.flatnonzero((s != 0) & (s != -1))
+        ]
+        for name, s in statuses.items()
+    }
+
+    print(f"{len(p)} points ({args.n} random, seed {args.seed}, + {len(p) - args.n} corners)")
+    print(
+        f"wall time (incl. compilation): default {t_default:.1f} s, 1e-15 {t_tight:.1f} s, "
+        f"1e-14 {t_mid:.1f} s, Cartesian {t_cart:.1f} s ({int(cmask.sum())} points)"
+    )
+    print(
+        f"steps of the default solve: median {int(np.median(default['num_steps'])):,}, "
+        f"max {int(default['num_steps'].max()):,}"
+    )
+    for name, f in failures.items():
+        if f:
+            print(f"{name}: {len(f)} element(s) not returned:", json.dumps(f))
+
+    w = {name: worst(err, p) for name, err in refs.items()}
+    w["energy_1e-14_vs_1e-15"] = worst(converged, p)
+    head = f"{'output':>20} " + " ".join(f"{n:>22}" for n in w)
+    print(head)
+    for q in OUTPUTS:
+        cells = []
+        for res in w.values():
+            e = res[q]["error"]
+            cells.append(f"{'n/a':>22}" if e is None else f"{e:22.2e}")
+        print(f"{q:>20} " + " ".join(cells))
+    print("where (eps, kappa, lam, e0, nu0) of the worst errors:")
+    for name, res in w.items():
+        for q in OUTPUTS:
+            r = res[q]
+            if r["error"] is not None:
+                at = ", ".join(f"{r[k]:.3g}" for k in PARAMS)
+                print(f"  {name:>22} {q:>20}: {r['error']:.2e} at ({at})")
+    met = {
+        name: all(r["error"] is None or r["met"] for r in res.values())
+        for name, res in w.items()
+        if name in refs
+    }
+    print(f"target {TARGET:g} (relative; rad for the flight-path angle) met:", met)
+
+    out = {
+        "machine": platform.platform(),
+        "processor": platform.processor(),
+        "devices": [str(d) for d in jax.devices()],
+        "seed": args.seed,
+        "n_random": args.n,
+        "cartesian_eps_min": args.cartesian_eps_min,
+        "params": PARAMS,
+        "points": p.tolist(),
+        "num_steps": default["num_steps"].tolist(),
+        "wall_s": {
+            "default_1e-13": t_default,
+            "energy_1e-15": t_tight,
+            "energy_1e-14": t_mid,
+            "cartesian_1e-14": t_cart,
+        },
+        "failures": failures,
+        "errors": {
+            n: {q: [None if np.isnan(x) else float(x) for x in v] for q, v in e.items()}
+            for n, e in {**refs, "energy_1e-14_vs_1e-15": converged}.items()
+        },
+        "worst": w,
+        "target": TARGET,
+        "target_met": met,
+    }
+    with open("benchmarks/results/accuracy_general.json", "w") as f:
+        json.dump(out, f, indent=1)
+
+
+def _scatter(values: np.ndarray, mask: np.ndarray) -> np.ndarray:
+    full = np.full(mask.shape, np.nan)
+    full[mask] = values
+    return full
+
+
+if __name__ == "__main__":
+    main()
