@@ -34,6 +34,7 @@ import numpy as np
 
 import escape_jax as ej
 
+
 RELATIVE = ("path", "radius", "time", "delta_v", "revolutions", "propellant_fraction")
 OUTPUTS = (*RELATIVE, "flight_path_angle")
 TARGET = 1e-9  # relative, and rad for the flight-path angle
@@ -175,6 +176,20 @@ def main():
         if name in refs
     }
     print(f"target {TARGET:g} (relative; rad for the flight-path angle) met:", met)
+    over = {
+        name: [
+            {"index": int(i), **{k: float(v) for k, v in zip(PARAMS, p[i])}}
+            | {q: float(err[q][i]) for q in OUTPUTS if err[q][i] > TARGET}
+            for i in np.flatnonzero(np.any([err[q] > TARGET for q in OUTPUTS], axis=0))
+        ]
+        for name, err in refs.items()
+    }
+    for name, rows in over.items():
+        print(f"{name}: {len(rows)} of {len(p)} point(s) over the target")
+        for row in rows:
+            at = ", ".join(f"{row[k]:.3g}" for k in PARAMS)
+            bad = ", ".join(f"{q} {v:.2e}" for q, v in row.items() if q in OUTPUTS)
+            print(f"    ({at}): {bad}")
 
     out = {
         "machine": platform.platform(),
@@ -200,6 +215,7 @@ def main():
         "worst": w,
         "target": TARGET,
         "target_met": met,
+        "over_target": over,
     }
     with open("benchmarks/results/accuracy_general.json", "w") as f:
         json.dump(out, f, indent=1)

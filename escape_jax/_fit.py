@@ -49,6 +49,7 @@ from ._defaults import (
     DEFAULT_FIT_STEPS,
 )
 from ._inputs import as_inputs, eps_of
+from ._io import atomic_write, check_output
 from ._progress import logger, progress_bar
 from ._result import closed_form_result, EscapeResult, QUANTITIES
 from ._solve import solve
@@ -130,13 +131,8 @@ def save_user_corrections(payload: dict) -> Path:
     """
     Corrections.from_json(payload["coefficients"])  # refuse what could not be read back
     path = user_corrections_path()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    try:
-        tmp.write_text(json.dumps(payload, indent=1) + "\n")
-        os.replace(tmp, path)
-    finally:
-        tmp.unlink(missing_ok=True)
+    check_output(path, "corrections")
+    atomic_write(path, lambda tmp: tmp.write_text(json.dumps(payload, indent=1) + "\n"))
     return path
 
 

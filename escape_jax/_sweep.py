@@ -25,7 +25,6 @@ import shutil
 import signal
 import threading
 import warnings
-from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -38,7 +37,7 @@ from . import _x64  # noqa: F401 (switches JAX to 64-bit floats; see _x64)
 from ._compare import compare
 from ._defaults import DEFAULT_ATOL, DEFAULT_CHUNK_SIZE, DEFAULT_MAX_STEPS, DEFAULT_RTOL
 from ._inputs import as_si
-from ._io import dataset, write_csv
+from ._io import atomic_write, check_output, dataset, write_csv
 from ._progress import logger, progress_bar
 from ._result import EscapeResult, OUTPUTS
 from ._solve import estimated_steps, solve
@@ -196,24 +195,6 @@ def _solve_options(sweep: Sweep, solve_kwargs: dict | None) -> dict:
     return {"rtol": sweep.rtol, "atol": sweep.atol, **problem, **(solve_kwargs or {})}
 
 
-def _atomic_write(path: Path, write: Callable[[Path], None]) -> None:
-    """Write through `write(tmp)` in the same folder, flush it to disk, rename over `path`."""
-    # Not mkstemp, which makes the file 0600: the result is an ordinary file (umask).
-    tmp = path.parent / f".{path.name}.{secrets.token_hex(8)}.tmp"
-    os.close(os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666))
-    try:
-        write(tmp)
-        fd = os.open(tmp, os.O_RDONLY)
-        try:
-            os.fsync(fd)
-        finally:
-            os.close(fd)
-        os.replace(tmp, path)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
-
-
 def _chunk_file(parts: Path, i: int) -> Path:
     return parts / f"chunk_{i:06d}.npz"
 
@@ -228,9 +209,9 @@ def _save_chunk(parts: Path, i: int, arrays: dict[str, np.ndarray]) -> None:
     np.savez(buffer, **arrays)
     data = buffer.getvalue()
     chunk = _chunk_file(parts, i)
-    _atomic_write(chunk, lambda p: p.write_bytes(data))
+    atomic_write(chunk, lambda p: p.write_bytes(data))
     line = f"{hashlib.sha256(data).hexdigest()}  {chunk.name}\n"
-    _atomic_write(_checksum_file(parts, i), lambda p: p.write_text(line))
+    atomic_write(_checksum_file(parts, i), lambda p: p.write_text(line))
 
 
 class _BadChunk(Exception):
@@ -288,21 +269,6 @@ def _interrupted(exc: BaseException | None) -> bool:
             return True
         exc = exc.__cause__ or exc.__context__
     return False
-
-
-def _check_output(path: Path, what: str) -> None:
-    """Refuse an output that cannot be written, before any work; make missing folders."""
-    if path.is_dir():
-        raise ValueError(f"{what} {path}: is a folder; give a file name")
-    folder = path.parent
-    probe = folder / f".{path.name}.{secrets.token_hex(8)}.tmp"
-    try:
-        folder.mkdir(parents=True, exist_ok=True)
-        os.close(os.open(probe, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666))
-        probe.unlink()
-    except OSError as exc:
-        reason = "not a folder" if folder.exists() and not folder.is_dir() else exc.strerror
-        raise ValueError(f"{what} {path}: cannot write in the folder {folder} ({reason})") from None
 
 
 def _check_distinct(netcdf: Path | None, others: dict[str, Path]) -> None:
@@ -392,9 +358,9 @@ def run_sweep(
     parts = out.with_name(out.name + ".parts")
     lock_file = out.with_name(out.name + ".lock")
     _check_distinct(netcdf, {"out": out, "the checkpoint folder": parts, "the lock": lock_file})
-    _check_output(out, "out")
+    check_output(out, "out")
     if netcdf is not None:
-        _check_output(netcdf, "netcdf")
+        check_output(netcdf, "netcdf")
 
     chunks = -(-int(np.size(sweep.a)) // sweep.chunk_size)
     in_main_thread = threading.current_thread() is threading.main_thread()
@@ -443,7 +409,7 @@ def _run_locked(sweep, out, parts, netcdf, settings, options, resume, progress):
         record = json.dumps({"fingerprint": fingerprint, "settings": settings}, indent=1)
         new = parts.with_name(f".{parts.name}.{secrets.token_hex(8)}.tmp")
         new.mkdir()
-        _atomic_write(new / manifest.name, lambda p: p.write_text(record + "\n"))
+        atomic_write(new / manifest.name, lambda p: p.write_text(record + "\n"))
         os.rename(new, parts)
 
     eps = sweep.a * sweep.r0**2 / sweep.mu
@@ -505,9 +471,9 @@ def _run_locked(sweep, out, parts, netcdf, settings, options, resume, progress):
 
     # From the chunks verified above and those solved since, not read back again.
     table = _assemble(sweep, results)
-    _atomic_write(out, lambda p: write_csv(p, table))
+    atomic_write(out, lambda p: write_csv(p, table))
     if netcdf is not None:
-        _atomic_write(netcdf, lambda p: _write_netcdf(p, sweep, table, settings))
+        atomic_write(netcdf, lambda p: _write_netcdf(p, sweep, table, settings))
     _remove_tree(parts)
     return table
 

@@ -782,8 +782,14 @@ def _cmd_fit(args) -> int:
     import optax
 
     from ._fields import document
-    from ._fit import fit_corrections, save_user_corrections
+    from ._fit import fit_corrections, save_user_corrections, user_corrections_path
+    from ._io import atomic_write, check_output
 
+    # Before the fit (minutes): a file that cannot be written would lose it.
+    if args.out:
+        check_output(Path(args.out), "--out")
+    if args.write_default:
+        check_output(user_corrections_path(), "--write-default")
     optimizer = {"lbfgs": optax.lbfgs(), "adam": optax.adam(args.learning_rate)}[args.optimizer]
     res = fit_corrections(
         (args.eps_min, args.eps_max),
@@ -821,7 +827,7 @@ def _cmd_fit(args) -> int:
     )
     targets = [args.out] if args.out else []
     for path in targets:
-        Path(path).write_text(json.dumps(payload, indent=1) + "\n")
+        atomic_write(Path(path), lambda tmp: tmp.write_text(json.dumps(payload, indent=1) + "\n"))
     if args.write_default:
         targets.append(str(save_user_corrections(payload)))
     if args.json:

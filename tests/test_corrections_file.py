@@ -102,3 +102,16 @@ def test_the_user_data_file_is_used_when_it_exists(tmp_path, monkeypatch):
     assert coefficients(ej.default_corrections()) == mine["coefficients"]
     path.unlink()
     assert coefficients(ej.default_corrections()) == shipped["coefficients"]
+
+
+def test_fit_output_that_cannot_be_written_fails_before_fitting(tmp_path, capsys, monkeypatch):
+    import escape_jax._fit as fit
+
+    def never(*args, **kwargs):
+        raise AssertionError("the fit ran although its output cannot be written")
+
+    monkeypatch.setattr(fit, "fit_corrections", never)
+    blocker = tmp_path / "file"
+    blocker.write_text("")
+    assert main([*TINY_FIT[:-1], "--out", str(blocker / "c.json")]) == 2
+    assert "cannot write in the folder" in capsys.readouterr().err
