@@ -959,11 +959,10 @@ def _cmd_design(args) -> int:
     if status != Status.ok:
         print(f"escape-jax design: no {solve_for} found: {status.message}", file=sys.stderr)
         return 3
-    unit = {"a": "m/s^2", "r0": "m", "exhaust_velocity": "m/s"}[solve_for]
     shown = {"a": f"{value:.10g} m/s^2", "r0": f"{value / 1e3:,.6f} km", "exhaust_velocity": (
         f"{value:,.6f} m/s (Isp {value / _G0:,.3f} s)")}[solve_for]  # fmt: skip
     print(f"{args.quantity} = {args.target} ({body}, mu = {mu:.10g} m^3/s^2) needs")
-    print(f"  {solve_for} = {shown}    [{unit}; found in {int(res.iterations)} solves]")
+    print(f"  {solve_for} = {shown}    (found in {int(res.iterations)} solves)")
     if bool(res.multiple):
         print("  (the ripple gives several solutions; this is the smallest found)")
     print(f"eps = a r0^2/mu = {float(num.eps):.6e}")
