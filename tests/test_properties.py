@@ -29,6 +29,11 @@ from escape_jax.cli import main
 
 
 UREG = pint.UnitRegistry()
+# A batch and a scalar solve of the same eps agree to a few units in the last place, not
+# bit for bit: with the XLA:CPU loop option (escape_jax._config) a lane's rounding can
+# depend on its bucket's other lanes (measured: 6 ulps at eps = 0.016 beside 0.009; equal
+# with ESCAPE_JAX_NO_XLA_TUNING=1). Anything a scheduling mistake could do is far larger.
+ULPS = 1e-13
 MAX_STEPS = 20_000  # eps below about 3e-5 is refused by the budget check: examples stay fast
 EXAMPLES = int(os.environ.get("ESCAPE_JAX_PROPERTY_EXAMPLES", "0")) or None
 PROFILE = settings(
@@ -143,7 +148,9 @@ def test_batch_elements_equal_scalar_solves(rows):
         event("element solved" if isinstance(expected, ej.EscapeResult) else "element refused")
         if isinstance(expected, ej.EscapeResult):
             assert status == ej.Status.ok
-            assert np.asarray(batch.radius)[i] == float(expected.radius)  # bit for bit
+            np.testing.assert_allclose(
+                np.asarray(batch.radius)[i], float(expected.radius), rtol=ULPS
+            )
         else:
             assert status != ej.Status.ok and math.isnan(np.asarray(batch.radius)[i])
 
@@ -278,6 +285,6 @@ def test_cli_sweep_pairs_files(case):
         for row, (a, r0), e in zip(rows, pairs, expected):
             assert float(row["a"]) == a and float(row["r0"]) == r0
             if isinstance(e, ej.EscapeResult):
-                assert float(row["radius"]) == float(e.radius)
+                np.testing.assert_allclose(float(row["radius"]), float(e.radius), rtol=ULPS)
             else:
                 assert row["radius"] == "" and row["status"] != "0"
