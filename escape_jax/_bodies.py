@@ -64,8 +64,3 @@ def body_mu(name: str) -> float:
 def body_radius(name: str) -> float:
     """The mean radius of a body by name (case-insensitive), m."""
     return RADII[_key(name)]
-
-
-def body_of_mu(mu: float) -> str | None:
-    """The name of the body whose gravitational parameter is exactly `mu`, if any."""
-    return next((name for name, value in BODIES.items() if value == mu), None)

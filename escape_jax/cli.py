@@ -569,6 +569,7 @@ def _add_boundary_parser(sub) -> None:
     p.add_argument("--r0", help="also give the boundary as thrust a for this orbit radius")
     _add_body_options(p)
     p.add_argument("--rtol", type=float, default=defaults.DEFAULT_RTOL)
+    p.add_argument("--atol", type=float, default=defaults.DEFAULT_ATOL)
     _add_max_steps(p)
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=_cmd_boundary)
@@ -587,7 +588,7 @@ def _cmd_boundary(args) -> int:
         args.tol,
         eps_range,
         rtol=args.rtol,
-        atol=args.rtol,
+        atol=args.atol,
         max_steps=args.max_steps,
     )
     if args.json:
@@ -609,7 +610,7 @@ def _cmd_boundary(args) -> int:
         if r0 is not None:
             out["r0"], out["mu"] = r0, mu
             out["acceleration_intervals"] = [list(iv) for iv in result.acceleration(r0, mu)]
-        settings = {"rtol": args.rtol, "max_steps": args.max_steps}
+        settings = {"rtol": args.rtol, "atol": args.atol, "max_steps": args.max_steps}
         _print_json(document(out, names=("eps", "r0", "mu"), settings=settings))
         return 0
     what = "every quantity" if args.quantity == "all" else args.quantity
