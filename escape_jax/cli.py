@@ -110,6 +110,12 @@ def _add_solve_parser(sub) -> None:
     p.add_argument("--formulation", choices=("arc-length", "cartesian"), default="arc-length")
     p.add_argument("--rtol", type=float, default=defaults.DEFAULT_RTOL)
     p.add_argument("--atol", type=float, default=defaults.DEFAULT_ATOL)
+    p.add_argument(
+        "--accuracy",
+        type=float,
+        help="relative accuracy of every output (e.g. 1e-9) instead of --rtol/--atol: each "
+        "trajectory gets the tolerance its revolutions need",
+    )
     _add_max_steps(p)
     p.add_argument(
         "--sensitivities",
@@ -125,6 +131,7 @@ def _solve_settings(args) -> dict:
         "formulation": args.formulation,
         "rtol": args.rtol,
         "atol": args.atol,
+        "accuracy": args.accuracy,
         "max_steps": args.max_steps,
     }
 
@@ -171,6 +178,7 @@ def _cmd_solve(args) -> int:
         formulation=formulation,
         rtol=args.rtol,
         atol=args.atol,
+        accuracy=args.accuracy,
         max_steps=args.max_steps,
         **given,
     )
@@ -444,6 +452,12 @@ def _add_sweep_parser(sub) -> None:
     p.add_argument("--rtol", type=float, default=defaults.DEFAULT_RTOL)
     p.add_argument("--atol", type=float, default=defaults.DEFAULT_ATOL)
     p.add_argument(
+        "--accuracy",
+        type=float,
+        help="relative accuracy of every output (e.g. 1e-9) instead of --rtol/--atol: each "
+        "trajectory gets the tolerance its revolutions need",
+    )
+    p.add_argument(
         "--chunk-size",
         type=int,
         default=defaults.DEFAULT_CHUNK_SIZE,
@@ -521,7 +535,8 @@ def _cmd_sweep(args) -> int:
         resume=args.resume,
         netcdf=netcdf if writer else None,
         progress=not args.no_progress and not args.json,
-        solve_kwargs={"max_steps": args.max_steps},
+        solve_kwargs={"max_steps": args.max_steps}
+        | ({} if args.accuracy is None else {"accuracy": args.accuracy}),
     )
     status = table["status"]
     failures = _failures(status)

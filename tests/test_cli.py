@@ -158,3 +158,34 @@ def test_boundary_reads_its_input_before_searching(capsys, monkeypatch):
     monkeypatch.setattr(boundary, "applicability", must_not_run)
     assert main(["boundary", "--quantity", "delta_v", "--tol", "0.05", "--r0", "abc"]) == 2
     assert "r0: cannot read 'abc' as a number" in capsys.readouterr().err
+
+
+def test_accuracy_flag_on_solve_and_sweep(capsys, tmp_path):
+    out = run_json(
+        capsys, "solve", "--a", "0.01", "--r0", "1", "--mu", "1", "--accuracy", "1e-9", "--json"
+    )
+    assert out["numeric"]["radius"] == float(ej.solve(0.01, 1.0, 1.0, accuracy=1e-9).radius)
+    assert out["settings"]["accuracy"] == 1e-9
+    csv_out = tmp_path / "s.csv"
+    argv = ["sweep", "--a-lin", "0.01", "0.02", "2", "--r0-lin", "1", "1", "1", "--mu", "1"]
+    argv += ["--accuracy", "1e-9", "--out", str(csv_out), "--no-netcdf", "--json"]
+    assert run_json(capsys, *argv)["ok"] == 2
+    rows = csv_out.read_text().splitlines()
+    radius = rows[0].split(",").index("radius [m]")
+    expected = ej.solve(np.array([0.01, 0.02]), 1.0, 1.0, accuracy=1e-9).radius
+    assert [float(r.split(",")[radius]) for r in rows[1:]] == list(np.asarray(expected))
+    argv = [
+        "solve",
+        "--a",
+        "0.01",
+        "--r0",
+        "1",
+        "--mu",
+        "1",
+        "--accuracy",
+        "1e-9",
+        "--rtol",
+        "1e-10",
+    ]
+    assert main(argv) == 2
+    assert "give accuracy or rtol/atol, not both" in capsys.readouterr().err
