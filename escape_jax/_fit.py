@@ -311,6 +311,20 @@ def asymptotic_constants(eps, targets, degrees=(4, 5, 6, 7, 8)) -> dict[str, tup
     return out
 
 
+def optimiser_step(loss, params, optimizer: optax.GradientTransformation | None):
+    """An optax optimiser (default L-BFGS) on `loss`: its initial state at `params`, and
+    one jitted step `(params, state) -> (params, state, loss before the step)`."""
+    opt = optax.with_extra_args_support(optimizer if optimizer is not None else optax.lbfgs())
+
+    @eqx.filter_jit
+    def step(p, state):
+        value, grad = jax.value_and_grad(loss)(p)
+        updates, state = opt.update(grad, state, p, value=value, grad=grad, value_fn=loss)
+        return optax.apply_updates(p, updates), state, value
+
+    return opt.init(params), step
+
+
 def fit_corrections(
     eps_range: tuple[float, float] = DEFAULT_RANGE,
     *,
@@ -376,14 +390,7 @@ def fit_corrections(
         model = p.dimensionless(e_train)
         return sum(jnp.mean(((y[q] - model[q]) / y[q]) ** 2) for q in FITTED)
 
-    opt = optax.with_extra_args_support(optimizer if optimizer is not None else optax.lbfgs())
-    state = opt.init(params)
-
-    @eqx.filter_jit
-    def step(p, state):
-        value, grad = jax.value_and_grad(loss)(p)
-        updates, state = opt.update(grad, state, p, value=value, grad=grad, value_fn=loss)
-        return optax.apply_updates(p, updates), state, value
+    state, step = optimiser_step(loss, params, optimizer)
 
     history = []
     with progress_bar(progress, total=steps, desc="fit", unit=" step") as bar:

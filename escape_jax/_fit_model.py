@@ -15,7 +15,6 @@ no integration.
 import time
 from dataclasses import dataclass, field
 
-import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -23,7 +22,7 @@ import optax
 from jax.flatten_util import ravel_pytree
 
 from . import _x64  # noqa: F401 (switches JAX to 64-bit floats; see _x64)
-from ._fit import sample_eps
+from ._fit import optimiser_step, sample_eps
 from ._progress import logger, progress_bar
 from ._result import FIELDS
 from ._solve import solve
@@ -216,14 +215,7 @@ def fit_model(
         out = _as_dict(names, single, model(e_train, p))
         return sum(jnp.mean(((y[q] - out[q]) / y[q]) ** 2) for q in names)
 
-    opt = optax.with_extra_args_support(optimizer if optimizer is not None else optax.lbfgs())
-    state = opt.init(params)
-
-    @eqx.filter_jit
-    def step(p, state):
-        value, grad = jax.value_and_grad(loss)(p)
-        updates, state = opt.update(grad, state, p, value=value, grad=grad, value_fn=loss)
-        return optax.apply_updates(p, updates), state, value
+    state, step = optimiser_step(loss, params, optimizer)
 
     best, best_loss = params, float(loss(params))
     history = [best_loss]
