@@ -412,7 +412,7 @@ _CHECKS = {
 
 def general_inputs(a, r0, mu, exhaust_velocity, v_inf, eccentricity, true_anomaly, max_pf, throw):
     """SI arrays of one broadcast shape, and a `Status` code per element."""
-    from ._inputs import as_float_array, as_inputs, as_si
+    from ._inputs import _where, as_float_array, as_inputs, as_si
 
     a, r0, mu, code = as_inputs(a, r0, mu, throw=throw)
     values = {
@@ -446,11 +446,7 @@ def general_inputs(a, r0, mu, exhaust_velocity, v_inf, eccentricity, true_anomal
         if raise_now and concrete and bool(np.any(np.asarray(bad))):
             flat = np.asarray(arrays[name]).reshape(-1)
             i = int(np.argmax(np.asarray(bad).reshape(-1)))
-            where = (
-                name
-                if shape == ()
-                else f"{name}[{', '.join(map(str, np.unravel_index(i, shape)))}]"
-            )
+            where = _where(name, shape, i)
             raise ValueError(f"{name} must be {what}, got {where}={flat[i].item()!r}")
         code = jnp.where((code == Status.ok) & bad, Status.invalid_input, code)
     unbound = e0 >= 1.0
