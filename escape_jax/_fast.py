@@ -71,12 +71,12 @@ def _rms(x):  # diffrax's default norm, per trajectory (over the state axis 0)
     return jnp.sqrt(jnp.mean(x * x, axis=0))
 
 
-def _initial_step(f0, y0, eps, rtol, atol, error_order):
+def _initial_step(field, sigma0, f0, y0, args, rtol, atol, error_order):
     scale = atol + jnp.abs(y0) * rtol
     d0, d1 = _rms(y0 / scale), _rms(f0 / scale)
     small = (d0 < 1e-5) | (d1 < 1e-5)
     h0 = jnp.where(small, 1e-6, 0.01 * d0 / jnp.where(small, 1.0, d1))
-    f1 = arc_length_vector_field(h0, y0 + h0 * f0, eps)
+    f1 = field(sigma0 + h0, y0 + h0 * f0, args)
     d2 = _rms((f1 - f0) / scale) / h0
     max_d = jnp.maximum(d1, d2)
     h1 = jnp.where(
@@ -85,17 +85,28 @@ def _initial_step(f0, y0, eps, rtol, atol, error_order):
     return jnp.minimum(100 * h0, h1)
 
 
-def fast_solve(
-    eps: Float[Array, " batch"], rtol: float, atol: float, max_steps: int, method: str = "dopri8"
-) -> Float[Array, "batch 7"]:
-    """Dimensionless escape values for a batch of eps, in the order of `COLUMNS`."""
+def integrate(
+    field,
+    sigma0: Float[Array, " batch"],
+    y0: Float[Array, "n batch"],
+    args,
+    rtol,
+    atol,
+    max_steps: int,
+    method: str = "dopri8",
+):
+    """Integrate `dy/dsigma = field(sigma, y, args)` from `sigma0` to 1, per trajectory.
+
+    `field` maps `sigma [B]`, `y [n, B]` and `args` (a pytree of `[B]` arrays) to
+    `[n, B]`; `rtol` and `atol` are scalars or `[B]`. Returns `(y1, done, steps)`: the
+    state at `sigma = 1`, whether each trajectory got there within `max_steps`, and
+    the steps each one took.
+    """
     m = METHODS[method]
-    batch = eps.shape[0]
-    y0 = jnp.broadcast_to(jnp.array([1.0, 0.0, 0.0, 0.0])[:, None], (4, batch))
-    sigma0 = jnp.zeros(batch)
-    f0 = arc_length_vector_field(sigma0, y0, eps)
-    h0 = _initial_step(f0, y0, eps, rtol, atol, m.error_order)
-    h0 = jax.lax.stop_gradient(jnp.minimum(h0, 1.0))
+    batch = y0.shape[1]
+    f0 = field(sigma0, y0, args)
+    h0 = _initial_step(field, sigma0, f0, y0, args, rtol, atol, m.error_order)
+    h0 = jax.lax.stop_gradient(jnp.minimum(h0, 1.0 - sigma0))
 
     def cond(carry):
         it, _, _, _, _, done, _ = carry
@@ -104,10 +115,10 @@ def fast_solve(
     def body(carry):
         it, sigma, h, y, k0, done, steps = carry
         # FSAL: the first stage is the last one of the step before; else evaluated here.
-        ks = [k0 if m.fsal else arc_length_vector_field(sigma, y, eps)]
+        ks = [k0 if m.fsal else field(sigma, y, args)]
         for i in range(len(m.a)):
             yi = y + h * _combine(m.a[i], ks)
-            ks.append(arc_length_vector_field(sigma + m.c[i] * h, yi, eps))
+            ks.append(field(sigma + m.c[i] * h, yi, args))
         y1 = y + h * _combine(m.b_sol, ks)
         err = h * _combine(m.b_err, ks)
         scaled = _rms(err / (atol + jnp.maximum(jnp.abs(y), jnp.abs(y1)) * rtol))
@@ -131,8 +142,22 @@ def fast_solve(
         done = done | (accept & last)
         return it + 1, sigma_new, h_new, y, k0, done, steps + active
 
-    init = (0, sigma0, h0, y0, f0, jnp.zeros(batch, bool), jnp.zeros(batch, jnp.int32))
-    _, sigma, h, y, _, done, steps = jax.lax.while_loop(cond, body, init)
+    done0 = sigma0 >= 1.0
+    init = (0, sigma0, h0, y0, f0, done0, jnp.zeros(batch, jnp.int32))
+    _, _, _, y, _, done, steps = jax.lax.while_loop(cond, body, init)
+    return y, done, steps
+
+
+def fast_solve(
+    eps: Float[Array, " batch"], rtol: float, atol: float, max_steps: int, method: str = "dopri8"
+) -> Float[Array, "batch 7"]:
+    """Dimensionless escape values for a batch of eps, in the order of `COLUMNS`."""
+    batch = eps.shape[0]
+    y0 = jnp.broadcast_to(jnp.array([1.0, 0.0, 0.0, 0.0])[:, None], (4, batch))
+    sigma0 = jnp.zeros(batch)
+    y, done, steps = integrate(
+        arc_length_vector_field, sigma0, y0, eps, rtol, atol, max_steps, method
+    )
     radius, yy, time, theta = y
     finite = jnp.all(jnp.isfinite(y), axis=0)
     code = jnp.where(done & finite, CODE_OK, jnp.where(finite, CODE_MAX_STEPS, CODE_FAILED))
