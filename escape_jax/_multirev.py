@@ -1,0 +1,226 @@
+"""The multi-revolution engine: a cost that does not grow with the revolutions.
+
+At a small local thrust ratio `eps r^2` the spiral is a slowly deforming Kepler orbit.
+With the polar angle `theta` as the independent variable every revolution spans exactly
+`2 pi`, and the map `Phi` that carries the state over one revolution is the identity plus
+a small smooth change. The states at `theta = 2 pi k` then lie on a smooth curve `X(k)`,
+the flow of an autonomous field `dX/dk = F(X)` (the logarithm of `Phi`). This engine
+integrates that curve with macro steps of many revolutions, in the spirit of the
+multi-revolution methods of orbit computation (Mace and Thomas, Astron. J. 65, 1960;
+Chartier, Makazaga, Murua and Vilmart, Numer. Math. 128, 2014):
+
+1. **Micro revolutions.** `F(X)` is estimated from four revolutions integrated from `X`
+   with a fixed-step Dopri8 (`MICRO_STEPS` steps a revolution), two forward and two
+   backward, by the central difference of order four on their increments,
+   `F = (8 (D1 - D-1) - (D2 - D-2)) / 12`, whose error is `(1/30) X^(5)`: each
+   `k`-derivative carries a factor of the order of `4 pi eps r^2`, so the estimate is
+   good to about `(4 pi eps r^2)^4 / 30` relative. The increments are integrated from
+   zero (the state is the start plus the increment), so that the small change of a
+   revolution keeps its own digits rather than those left over from the full state.
+2. **Macro steps.** `X(k)` is integrated by Dormand-Prince 8(7) in `k`, with the error
+   estimate of the embedded pair and an integer step `H` (revolutions), so that each
+   macro step lands exactly on a whole revolution: the phase of the free oscillation
+   (the small eccentricity the spiral carries) is never averaged away, and the ripple
+   of the outputs with eps survives.
+3. **Hand-over.** Once `eps r^2` exceeds `HANDOVER` (about 400 revolutions before
+   escape), the state goes to the direct integration of the seed's arc-length system
+   (`_fast.integrate`), from the exact path reached to the exact escape path
+   `S = 1/(2 eps)`, with `theta = 2 pi K`.
+
+The state of the macro integration is `X = (r, gamma, t, w, q, s)`: radius, flight-path
+angle, time, characteristic velocity `w`, `q = r v^2 - 1` and path. `q` (zero on a
+circular orbit) replaces the energy `E = (q - 1)/(2 r)`: `dgamma/dtheta = q/(q + 1)`
+then has no cancellation of nearly equal terms (written in `E`, it is `1 - 1/(r v^2)`,
+whose rounding is as large as the change of `gamma` over a revolution at small eps).
+With `a = eps exp(kappa w)` the field covers a finite exhaust velocity too (the rocket
+equation, as in `_general`); the engine here runs the seed's case (`kappa = 0`).
+
+Everything is a pure JAX function of eps: `jax.jvp` goes through the while loops and
+scans (the step sizes are not differentiated, as in diffrax), and `_solve`'s custom JVP
+rule makes `jax.grad` work on top.
+"""
+
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+from jaxtyping import Array, Float
+
+from . import _x64  # noqa: F401 (switches JAX to 64-bit floats; see _x64)
+from ._fast import _combine, _rms, integrate, METHODS
+from ._model import arc_length_vector_field, CODE_FAILED, CODE_MAX_STEPS, CODE_OK, pack
+
+
+MICRO_STEPS = 16
+"""Fixed Dopri8 steps per micro revolution (relative error of a revolution's increments
+below 1e-14 for a near-circular spiral; measured against 256 steps)."""
+
+HANDOVER = 1e-4
+"""The local thrust ratio `eps r^2` above which the direct integration takes over."""
+
+MICRO_REVOLUTIONS = 4
+"""Revolutions integrated per evaluation of `dX/dk` (two forward, two backward)."""
+
+DEFAULT_MACRO_TOL = 1e-12
+"""Default tolerance (relative, and absolute on the small angle and `q`) of a macro step."""
+
+MAX_MACRO_STEPS = 4096
+"""The budget of macro steps per trajectory (a few hundred is usual)."""
+
+_MACRO = METHODS["dopri8"]
+_SAFETY, _FACTORMIN, _FACTORMAX = 0.9, 0.2, 5.0
+_FIRST_STEP = 0.05  # the first macro step: this fraction of the time scale of r
+
+
+def theta_field(state, eps, kappa):
+    """`dX/dtheta` for `X = (r, y, t, w, q, s)`, a batch `[6, B]`, `y = sin(gamma)`.
+
+    With `v^2 = (q + 1)/r`, `c = cos(gamma) = sqrt(1 - y^2)` and `a = eps exp(kappa w)`:
+    `ds = r/c`, `dr = y ds`, `dy = c q/(q + 1)`, `dt = ds/v`, `dw = a dt`, and
+    `dq = d(r v^2) = (q - 1) y/c + 2 a r ds` (from `dE/dtheta = a ds`, `q = 1 + 2 r E`).
+    Two square roots and two divisions, as the seed's arc-length field.
+    """
+    r, y, _, w, q, _ = state
+    a = eps if kappa is None else eps * jnp.exp(kappa * w)
+    c = jnp.sqrt(jnp.maximum(1.0 - y * y, 0.0))
+    inv_c = 1.0 / c
+    inv_p1 = 1.0 / (q + 1.0)
+    ds = r * inv_c
+    dt = ds * jnp.sqrt(r * inv_p1)
+    return jnp.stack([y * ds, c * q * inv_p1, dt, a * dt, (q - 1.0) * y * inv_c + 2.0 * a * r * ds, ds])
+
+
+def _revolutions(start, eps, kappa, h):
+    """Increments after one and two revolutions from `start`, steps `h` (`[B]`, signed)."""
+    m = METHODS["dopri8"]
+
+    def step(carry, i):
+        d, one = carry
+        ks = [theta_field(start + d, eps, kappa)]
+        for row in m.a[:-1]:  # the last stage serves only the error estimate and FSAL
+            ks.append(theta_field(start + d + h * _combine(row, ks), eps, kappa))
+        d = d + h * _combine(m.b_sol, ks)
+        return (d, jnp.where(i == MICRO_STEPS - 1, d, one)), None
+
+    zero = jnp.zeros_like(start)
+    (two, one), _ = jax.lax.scan(step, (zero, zero), jnp.arange(2 * MICRO_STEPS))
+    return one, two
+
+
+def revolution_rate(state, eps, kappa=None):
+    """`dX/dk` at `state` (`[6, B]`), from four micro revolutions about it."""
+    batch = state.shape[1]
+    both = jnp.concatenate([state, state], axis=1)  # forward and backward in one scan
+    h = jnp.concatenate([jnp.full(batch, 1.0), jnp.full(batch, -1.0)]) * (2 * jnp.pi / MICRO_STEPS)
+
+    def twice(x):
+        return None if x is None else jnp.concatenate([x, x])
+
+    one, two = _revolutions(both, twice(eps), twice(kappa), h)
+    d1, m1 = one[:, :batch], one[:, batch:]
+    d2, m2 = two[:, :batch], two[:, batch:]
+    return (8.0 * (d1 - m1) - (d2 - m2)) / 12.0
+
+
+class MacroResult(NamedTuple):
+    state: Float[Array, "6 batch"]
+    revolutions: Float[Array, " batch"]  # whole revolutions K flown by macro steps
+    macro_steps: Float[Array, " batch"]
+    evaluations: Float[Array, " batch"]  # evaluations of dX/dk
+    ok: Float[Array, " batch"]  # within the macro step budget
+
+
+def _time_scale(state, eps):
+    """Revolutions over which `r` changes by its own size: `1/(4 pi eps r^2)`."""
+    r = state[0]
+    return 1.0 / (4.0 * jnp.pi * eps * r * r)
+
+
+def macro_integrate(eps, tol, max_macro_steps=MAX_MACRO_STEPS, kappa=None) -> MacroResult:
+    """The spiral from the circular orbit `r = 1` to the hand-over, in macro steps."""
+    m = _MACRO
+    batch = eps.shape[0]
+    x0 = jnp.broadcast_to(jnp.array([1.0, 0.0, 0.0, 0.0, 0.0, 0.0])[:, None], (6, batch))
+
+    def local_ratio(x):
+        a = eps if kappa is None else eps * jnp.exp(kappa * x[3])
+        return a * x[0] * x[0]
+
+    active0 = local_ratio(x0) < HANDOVER
+    h0 = jax.lax.stop_gradient(jnp.maximum(jnp.floor(_FIRST_STEP * _time_scale(x0, eps)), 1.0))
+    zeros = jnp.zeros(batch)
+
+    def cond(carry):
+        it, *_, active, _, _ = carry
+        return (it < max_macro_steps) & jnp.any(active)
+
+    stages = len(m.a) + 1
+    a_matrix = jnp.zeros((stages, stages))
+    for i, row in enumerate(m.a):
+        a_matrix = a_matrix.at[i + 1, : len(row)].set(row)
+
+    def body(carry):
+        it, k, h, x, f_first, active, steps, evals = carry
+
+        def stage(i, ks):  # one copy of the micro revolutions in the compiled loop
+            xi = x + h * jnp.tensordot(a_matrix[i], ks, axes=1)
+            return ks.at[i].set(revolution_rate(xi, eps, kappa))
+
+        # The first stage is the last of the step before (FSAL), except on the first step.
+        ks = jnp.zeros((stages,) + x.shape).at[0].set(f_first)
+        ks = jax.lax.fori_loop(jnp.where(it == 0, 0, 1), stages, stage, ks)
+        x1 = x + h * jnp.tensordot(jnp.asarray(m.b_sol), ks, axes=1)
+        err = h * jnp.tensordot(jnp.asarray(m.b_err), ks, axes=1)
+        scaled = _rms(err / (tol * (1.0 + jnp.maximum(jnp.abs(x), jnp.abs(x1)))))
+        scaled = jax.lax.stop_gradient(scaled)
+        keep = scaled < 1.0
+        factor = jnp.clip(
+            _SAFETY * (1.0 / scaled) ** (1.0 / m.error_order),
+            jnp.where(keep, 1.0, _FACTORMIN),
+            jnp.where(keep, _FACTORMAX, _SAFETY),
+        )
+        factor = jnp.where(jnp.isfinite(scaled), factor, _FACTORMIN)
+        accept = keep & active
+        x = jnp.where(accept, x1, x)
+        k = jnp.where(accept, k + h, k)
+        f_first = jnp.where(accept, ks[-1], ks[0])
+        evals = evals + jnp.where(active, stages - jnp.where(it == 0, 0, 1), 0)
+        active = active & ~(accept & (local_ratio(x) >= HANDOVER))
+        h = jnp.where(active, jnp.maximum(jnp.floor(h * factor), 1.0), h)
+        h = jax.lax.stop_gradient(h)
+        return it + 1, k, h, x, f_first, active, steps + accept, evals
+
+    init = (0, zeros, h0, x0, jnp.zeros_like(x0), active0, zeros, zeros)
+    _, k, _, x, _, active, steps, evals = jax.lax.while_loop(cond, body, init)
+    return MacroResult(x, k, steps, evals, ~active)
+
+
+def multirev_solve(
+    eps: Float[Array, " batch"],
+    rtol,
+    atol,
+    max_steps: int,
+    macro_tol: float = DEFAULT_MACRO_TOL,
+    method: str = "dopri8",
+) -> Float[Array, "batch 7"]:
+    """Dimensionless escape values for a batch of eps, in the order of `COLUMNS`.
+
+    `rtol`, `atol` (scalars or `[B]`) are the direct integration's tolerances after the
+    hand-over; `macro_tol` the macro steps'. Trajectories that start above the hand-over
+    ratio (eps >= `HANDOVER`) are integrated directly from the start, as by `_fast`.
+    """
+    macro = macro_integrate(eps, macro_tol)
+    r, y, t, _, q, _ = macro.state
+    # The arc-length system's sigma = s/S = 2 eps s = 2 E + 1, with E = (q - 1)/(2 r).
+    sigma0 = (r + q - 1.0) / r
+    y0 = jnp.stack([r, y, t, 2.0 * jnp.pi * macro.revolutions])
+    y, done, direct_steps = integrate(
+        arc_length_vector_field, sigma0, y0, eps, rtol, atol, max_steps, method
+    )
+    radius, yy, time, theta = y
+    finite = jnp.all(jnp.isfinite(y), axis=0)
+    done = done & macro.ok
+    code = jnp.where(done & finite, CODE_OK, jnp.where(finite, CODE_MAX_STEPS, CODE_FAILED))
+    micro_steps = macro.evaluations * (MICRO_REVOLUTIONS * MICRO_STEPS)
+    steps = direct_steps + micro_steps
+    return pack(0.5 / eps, radius, time, theta, yy, steps, code, axis=1)
