@@ -195,6 +195,21 @@ def macro_integrate(eps, tol, max_macro_steps=MAX_MACRO_STEPS, kappa=None) -> Ma
     return MacroResult(x, k, steps, evals, ~active)
 
 
+def estimated_steps_multirev(eps) -> Array:
+    """A conservative estimate of the steps (micro and direct) at the default tolerances.
+
+    The macro steps grow with `ln(r)` at the hand-over, `r_K = sqrt(HANDOVER / eps)`:
+    measured, about 400 evaluations of `dX/dk` per unit of `ln(r_K)` plus 100, each of
+    `MICRO_REVOLUTIONS * MICRO_STEPS` steps; the direct part flies the last
+    `1/(8 pi HANDOVER)` revolutions (about 400) at up to 16 steps each.
+    """
+    eps = jnp.asarray(eps)
+    log_r = 0.5 * jnp.log(jnp.maximum(HANDOVER / eps, 1.0))
+    evaluations = jnp.where(eps < HANDOVER, 500.0 * log_r + 100.0, 0.0)
+    direct = 16.0 * (1.0 / (8.0 * jnp.pi * jnp.maximum(eps, HANDOVER)) + 1.0) + 100.0
+    return evaluations * (MICRO_REVOLUTIONS * MICRO_STEPS) + direct
+
+
 def multirev_solve(
     eps: Float[Array, " batch"],
     rtol,
@@ -205,12 +220,14 @@ def multirev_solve(
 ) -> Float[Array, "batch 7"]:
     """Dimensionless escape values for a batch of eps, in the order of `COLUMNS`.
 
-    `rtol`, `atol` (scalars or `[B]`) are the direct integration's tolerances after the
-    hand-over; `macro_tol` the macro steps'. Trajectories that start above the hand-over
+    `rtol`, `atol` (scalars, `[B]`, or functions of `(eps, r)` at the hand-over) are the
+    direct integration's tolerances after the hand-over; `macro_tol` the macro steps'. Trajectories that start above the hand-over
     ratio (eps >= `HANDOVER`) are integrated directly from the start, as by `_fast`.
     """
     macro = macro_integrate(eps, macro_tol)
     r, y, t, _, q, _ = macro.state
+    if callable(rtol):  # tolerances that depend on where the hand-over came
+        rtol, atol = rtol(eps, r), atol(eps, r)
     # The arc-length system's sigma = s/S = 2 eps s = 2 E + 1, with E = (q - 1)/(2 r).
     sigma0 = (r + q - 1.0) / r
     y0 = jnp.stack([r, y, t, 2.0 * jnp.pi * macro.revolutions])

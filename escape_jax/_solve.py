@@ -22,6 +22,7 @@ from ._defaults import (
     MIN_TOL as MIN_TOL,
 )
 from ._fast import fast_solve
+from ._multirev import DEFAULT_MACRO_TOL, estimated_steps_multirev, HANDOVER, multirev_solve
 from ._general import at_defaults, solve_general
 from ._inputs import as_inputs, eps_of
 from ._model import AbstractFormulation, ArcLength, COLUMNS
@@ -61,8 +62,9 @@ class AbstractEngine(eqx.Module):
       function of `eps`, differentiable in forward mode (`jax.jvp`): `solve` puts one
       derivative rule above the scheduler that calls the engine on the tangent too.
 
-    `solve(..., engine=...)` takes `"auto"`, `"fast"`, `"diffrax"` or an instance of a
-    subclass (an engine of one's own).
+    `solve(..., engine=...)` takes `"auto"`, `"multirev"`, `"fast"`, `"diffrax"` or an
+    instance of a subclass (an engine of one's own). `estimated_steps` may be overridden
+    to say what the engine's step budget check should expect.
     """
 
     width: eqx.AbstractClassVar[int]
@@ -70,6 +72,11 @@ class AbstractEngine(eqx.Module):
     @abc.abstractmethod
     def __call__(self, eps: Float[Array, " bucket"]) -> Float[Array, "bucket width"]:
         """The dimensionless results of a bucket of eps, a row per trajectory."""
+
+    def estimated_steps(self, eps: ArrayLike, formulation: AbstractFormulation) -> Array:
+        """The steps a trajectory of `eps` is expected to take (checked against
+        `max_steps` before solving); by default the formulation's estimate."""
+        return estimated_steps(eps, formulation)
 
 
 class _DiffraxRun(AbstractEngine):
@@ -87,7 +94,7 @@ class _DiffraxRun(AbstractEngine):
         )(eps)
 
 
-def tolerance_for_accuracy(eps: ArrayLike, accuracy: float) -> Array:
+def tolerance_for_accuracy(eps: ArrayLike, accuracy: float, revolutions=None) -> Array:
     """The tolerance (rtol = atol) at which a trajectory of `eps` meets `accuracy`.
 
     The global error of the fast engine grows with the revolutions flown. Calibrated
@@ -100,9 +107,13 @@ def tolerance_for_accuracy(eps: ArrayLike, accuracy: float) -> Array:
     came out at 0.43-0.52 of the accuracy asked for, from 1e-10 to 1e-6. The tolerance
     is clipped to [1e-15, 1e-6], so below eps of about 1e-8 the accuracy is what
     float64 and 1e-15 allow.
+
+    `revolutions` (default `1/(8 pi eps)`, from the start) are those the integration
+    flies: the multi-revolution engine integrates directly only the last few hundred.
     """
     eps = jnp.asarray(eps)
-    revolutions = 1.0 / (8.0 * jnp.pi * eps)
+    if revolutions is None:
+        revolutions = 1.0 / (8.0 * jnp.pi * eps)
     return jnp.clip(accuracy / (0.5 * (1.0 + revolutions) + eps / 1000.0), 1e-15, 1e-6)
 
 
@@ -125,6 +136,45 @@ class _FastRun(AbstractEngine):
             return fast_solve(eps, self.rtol, self.atol, self.max_steps, self.method)
         tol = jax.lax.stop_gradient(tolerance_for_accuracy(eps, self.accuracy))
         return fast_solve(eps, tol, tol, self.max_steps, self.method)
+
+
+class _MultirevRun(AbstractEngine):
+    """The multi-revolution engine of `_multirev.py`: macro steps of many revolutions
+    while `eps r^2 < HANDOVER`, then the fast stepper to escape.
+
+    `rtol`/`atol` (or, with `accuracy`, the tolerance law on the revolutions left at the
+    hand-over) govern the direct part; `macro_tol` the macro steps (`accuracy / 10`
+    with `accuracy`). A trajectory with `eps >= HANDOVER` takes no macro step and gets
+    exactly the fast engine's result.
+    """
+
+    rtol: float = eqx.field(static=True)
+    atol: float = eqx.field(static=True)
+    max_steps: int = eqx.field(static=True)
+    method: str = eqx.field(static=True, default="dopri8")
+    accuracy: float | None = eqx.field(static=True, default=None)
+    macro_tol: float = eqx.field(static=True, default=DEFAULT_MACRO_TOL)
+    width: ClassVar[int] = len(COLUMNS)
+
+    def __call__(self, eps: Float[Array, " bucket"]) -> Float[Array, "bucket 7"]:
+        if self.accuracy is None:
+            return multirev_solve(
+                eps, self.rtol, self.atol, self.max_steps, self.macro_tol, self.method
+            )
+        accuracy = self.accuracy
+
+        def tol(eps, radius):  # the law on the revolutions left after the hand-over
+            left = 1.0 / (8.0 * jnp.pi * eps * radius * radius)
+            return jax.lax.stop_gradient(tolerance_for_accuracy(eps, accuracy, left))
+
+        return multirev_solve(eps, tol, tol, self.max_steps, accuracy / 10.0, self.method)
+
+    def estimated_steps(self, eps, formulation):
+        return estimated_steps_multirev(eps)
+
+    def direct(self) -> _FastRun:
+        """The fast engine that gives the same results where no macro step is taken."""
+        return _FastRun(self.rtol, self.atol, self.max_steps, self.method, self.accuracy)
 
 
 class _WithTangent(AbstractEngine):
@@ -152,11 +202,22 @@ def _solve_all(work, run, bucket_size, devices, progress=False):
     # eps stay a NumPy array: under reverse mode this runs inside JAX's partial
     # evaluation, where `jnp.asarray` of a constant would hand the scheduler a tracer.
     unique, inverse = np.unique(np.asarray(work), return_inverse=True)
+    run = _without_macro_steps(run, unique)
     desc = "solve" if run.width == len(COLUMNS) else "solve with derivatives"
     with progress_bar(progress, total=unique.size, desc=desc, unit=" eps") as bar:
         on_group = bar.update if progress else None
         out = run_sorted(unique, run, bucket_size, devices, on_group=on_group)
     return out[inverse.reshape(-1)]
+
+
+def _without_macro_steps(run, eps):
+    """The fast engine for a multi-revolution one when no eps in `eps` takes a macro
+    step: the same results, and a smaller function to compile."""
+    if isinstance(run, _WithTangent):
+        return _WithTangent(_without_macro_steps(run.run, eps))
+    if isinstance(run, _MultirevRun) and eps.size and eps.min() >= HANDOVER:
+        return run.direct()
+    return run
 
 
 def _dimensionless(work, run, bucket_size, devices, progress=False) -> Float[Array, "n 7"]:
@@ -189,22 +250,30 @@ def _dimensionless(work, run, bucket_size, devices, progress=False) -> Float[Arr
 _FAST_METHODS = {dfx.Dopri8: "dopri8", Vern9: "vern9"}
 
 
+ENGINES = ("auto", "multirev", "fast", "diffrax")
+"""The engines `solve(..., engine=...)` takes by name."""
+
+
 def _engine(engine, formulation, solver, controller, rtol, atol, max_steps) -> AbstractEngine:
     if isinstance(engine, AbstractEngine):
         return engine
     fast_ok = (
         isinstance(formulation, ArcLength) and type(solver) in _FAST_METHODS and controller is None
     )
-    if engine not in ("auto", "diffrax", "fast"):
-        raise ValueError(f"engine must be 'auto', 'diffrax' or 'fast', got engine={engine!r}")
-    if engine == "fast" and not fast_ok:
+    if engine not in ENGINES:
         raise ValueError(
-            "engine='fast' integrates the arc-length system with Dopri8 or Vern9 and the PID "
-            "controller on rtol/atol; use engine='diffrax' for formulation="
+            f"engine must be one of {', '.join(map(repr, ENGINES))}, got engine={engine!r}"
+        )
+    if engine in ("fast", "multirev") and not fast_ok:
+        raise ValueError(
+            f"engine={engine!r} integrates the arc-length system with Dopri8 or Vern9 and the "
+            "PID controller on rtol/atol; use engine='diffrax' for formulation="
             f"{formulation!r}, solver={solver!r}, controller={controller!r}"
         )
-    if engine == "fast" or (engine == "auto" and fast_ok):
+    if engine == "fast":
         return _FastRun(float(rtol), float(atol), max_steps, _FAST_METHODS[type(solver)])
+    if engine == "multirev" or (engine == "auto" and fast_ok):
+        return _MultirevRun(float(rtol), float(atol), max_steps, _FAST_METHODS[type(solver)])
     if controller is None:
         controller = dfx.PIDController(rtol=rtol, atol=atol)
     return _DiffraxRun(formulation, solver, controller, max_steps)
@@ -221,12 +290,12 @@ def _with_accuracy(run, accuracy, rtol, atol) -> AbstractEngine:
             f"give accuracy or rtol/atol, not both (got accuracy={accuracy!r}, "
             f"rtol={rtol!r}, atol={atol!r})"
         )
-    if not isinstance(run, _FastRun) or run.method != "dopri8":
+    if not isinstance(run, (_FastRun, _MultirevRun)) or run.method != "dopri8":
         raise ValueError(
-            "accuracy= is calibrated for the fast engine (arc-length system, Dopri8, no "
-            "controller of one's own); use rtol/atol with other settings"
+            "accuracy= is calibrated for the fast and multi-revolution engines (arc-length "
+            "system, Dopri8, no controller of one's own); use rtol/atol with other settings"
         )
-    return _FastRun(run.rtol, run.atol, run.max_steps, run.method, float(accuracy))
+    return type(run)(run.rtol, run.atol, run.max_steps, run.method, float(accuracy))
 
 
 def _as_float(x) -> float:
@@ -236,9 +305,9 @@ def _as_float(x) -> float:
         return math.nan
 
 
-def _budget_message(eps: float, formulation, max_steps: int) -> str:
+def _budget_message(eps: float, run: AbstractEngine, formulation, max_steps: int) -> str:
     revs = float(estimated_revolutions(eps))
-    steps = float(estimated_steps(eps, formulation))
+    steps = float(run.estimated_steps(eps, formulation))
     return (
         f"eps={eps:.6g} needs about {revs:,.0f} revolutions, roughly {steps:,.0f} "
         f"integrator steps, over the step budget max_steps={max_steps:,}. Pass "
@@ -315,9 +384,13 @@ def solve(
     - `engine`: `"diffrax"` runs `diffrax.diffeqsolve` (the integrator of record);
       `"fast"` runs a lean batched stepper with the solver's tableau and diffrax's error
       control, several times faster on batches, for the arc-length system with
-      `Dopri8` or `Vern9` and the PID controller; `"auto"` (default) picks `"fast"`
-      when those are the settings and `"diffrax"` otherwise; or an `AbstractEngine` of
-      one's own.
+      `Dopri8` or `Vern9` and the PID controller; `"multirev"` the multi-revolution
+      engine (macro steps of many revolutions while the local thrust ratio
+      `eps r^2` is below 1e-4, then the fast stepper: its cost grows like `ln(1/eps)`
+      instead of `1/eps`, and it gives exactly the fast engine's results for
+      `eps >= 1e-4`, where it takes no macro step); `"auto"` (default) picks
+      `"multirev"` when the settings allow the fast stepper and `"diffrax"`
+      otherwise; or an `AbstractEngine` of one's own.
     - `progress`: show a progress bar (tqdm) over the distinct eps as their buckets
       finish; for large batches solved eagerly (not under `jax.jit`).
     - `devices`: the local JAX devices to spread buckets over (default: all of the
@@ -407,13 +480,14 @@ def solve(
 
     eps = eps_of(a, r0, mu)
     flat_eps = eps.reshape(-1)
-    over = jnp.where(bad, False, estimated_steps(eps, formulation) > max_steps).reshape(-1)
+    over = jnp.where(bad, False, run.estimated_steps(eps, formulation) > max_steps)
+    over = over.reshape(-1)
     skip = bad.reshape(-1) | over
     work = jnp.where(skip, 1.0, flat_eps)  # solved cheaply, then discarded
     concrete = not isinstance(work, jax.core.Tracer)
     if concrete and raise_now and bool(over.any()):
         first = float(flat_eps[jnp.argmax(over)])
-        raise ValueError(_budget_message(first, formulation, max_steps))
+        raise ValueError(_budget_message(first, run, formulation, max_steps))
     out = _dimensionless(work, run, bucket_size, devices, progress)
 
     code = out[:, _COL["code"]].astype(jnp.int32)

@@ -54,14 +54,19 @@ def test_batch_with_throw_raises_naming_element():
 
 
 def test_step_budget_is_refused_with_revolutions_and_how_to_raise():
+    # Direct integration of 40 million revolutions is over the default budget ...
     with pytest.raises(
         ValueError,
         match=r"eps=1e-09 needs about 39,788,737 revolutions.*"
         r"max_steps=16,777,216.*Pass max_steps=",
     ):
-        ej.solve(1e-9, 1.0, 1.0)
-    r = ej.solve(np.array([1e-9, 0.01]), 1.0, 1.0)
+        ej.solve(1e-9, 1.0, 1.0, engine="fast")
+    r = ej.solve(np.array([1e-9, 0.01]), 1.0, 1.0, engine="fast")
     assert list(np.asarray(r.status)) == [ej.Status.budget_exceeded, ej.Status.ok]
+    # ... and the multi-revolution engine's own estimate (about 1e5 steps) is what it
+    # checks: under a budget of 10^4 the same refusal, naming its estimate.
+    with pytest.raises(ValueError, match=r"eps=1e-09 .* roughly 1[0-9]{2},[0-9]{3} integrator"):
+        ej.solve(1e-9, 1.0, 1.0, engine="multirev", max_steps=10_000)
 
 
 def test_truncated_integration_is_never_returned():

@@ -200,11 +200,13 @@ def test_fast_engine_derivatives_match_diffrax():
 
 def test_engine_choice_errors():
     with pytest.raises(
-        ValueError, match="engine must be 'auto', 'diffrax' or 'fast', got engine='rk4'"
+        ValueError,
+        match="engine must be one of 'auto', 'multirev', 'fast', 'diffrax', got engine='rk4'",
     ):
         ej.solve(0.1, 1.0, 1.0, engine="rk4")
-    with pytest.raises(ValueError, match="engine='fast' integrates the arc-length system"):
-        ej.solve(0.1, 1.0, 1.0, engine="fast", formulation=ej.Cartesian())
+    for engine in ("fast", "multirev"):
+        with pytest.raises(ValueError, match=f"engine='{engine}' integrates the arc-length"):
+            ej.solve(0.1, 1.0, 1.0, engine=engine, formulation=ej.Cartesian())
 
 
 def test_compiled_kernel_is_reused_across_buckets_and_calls(caplog):
@@ -241,5 +243,5 @@ def test_accuracy_is_met_from_small_to_large_thrust():
         ej.solve(0.01, 1.0, 1.0, accuracy=0.5)
     with pytest.raises(ValueError, match="give accuracy or rtol/atol, not both"):
         ej.solve(0.01, 1.0, 1.0, accuracy=1e-9, rtol=1e-10)
-    with pytest.raises(ValueError, match="calibrated for the fast engine"):
+    with pytest.raises(ValueError, match="calibrated for the fast and multi-revolution engines"):
         ej.solve(0.01, 1.0, 1.0, accuracy=1e-9, engine="diffrax")
