@@ -87,7 +87,8 @@ def theta_field(state, eps, kappa):
     inv_p1 = 1.0 / (q + 1.0)
     ds = r * inv_c
     dt = ds * jnp.sqrt(r * inv_p1)
-    return jnp.stack([y * ds, c * q * inv_p1, dt, a * dt, (q - 1.0) * y * inv_c + 2.0 * a * r * ds, ds])
+    dq = (q - 1.0) * y * inv_c + 2.0 * a * r * ds
+    return jnp.stack([y * ds, c * q * inv_p1, dt, a * dt, dq, ds])
 
 
 def _revolutions(start, eps, kappa, h):
@@ -221,8 +222,9 @@ def multirev_solve(
     """Dimensionless escape values for a batch of eps, in the order of `COLUMNS`.
 
     `rtol`, `atol` (scalars, `[B]`, or functions of `(eps, r)` at the hand-over) are the
-    direct integration's tolerances after the hand-over; `macro_tol` the macro steps'. Trajectories that start above the hand-over
-    ratio (eps >= `HANDOVER`) are integrated directly from the start, as by `_fast`.
+    direct integration's tolerances after the hand-over; `macro_tol` the macro steps'.
+    Trajectories that start above the hand-over ratio (eps >= `HANDOVER`) are
+    integrated directly from the start, as by `_fast`.
     """
     macro = macro_integrate(eps, macro_tol)
     r, y, t, _, q, _ = macro.state

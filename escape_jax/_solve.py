@@ -22,10 +22,10 @@ from ._defaults import (
     MIN_TOL as MIN_TOL,
 )
 from ._fast import fast_solve
-from ._multirev import DEFAULT_MACRO_TOL, estimated_steps_multirev, HANDOVER, multirev_solve
 from ._general import at_defaults, solve_general
 from ._inputs import as_inputs, eps_of
 from ._model import AbstractFormulation, ArcLength, COLUMNS
+from ._multirev import DEFAULT_MACRO_TOL, estimated_steps_multirev, HANDOVER, multirev_solve
 from ._progress import progress_bar
 from ._result import EscapeResult, Status
 from ._schedule import run_sorted
