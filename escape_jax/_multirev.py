@@ -27,13 +27,14 @@ Chartier, Makazaga, Murua and Vilmart, Numer. Math. 128, 2014):
    (`_fast.integrate`), from the exact path reached to the exact escape path
    `S = 1/(2 eps)`, with `theta = 2 pi K`.
 
-The state of the macro integration is `X = (r, gamma, t, w, q, s)`: radius, flight-path
-angle, time, characteristic velocity `w`, `q = r v^2 - 1` and path. `q` (zero on a
-circular orbit) replaces the energy `E = (q - 1)/(2 r)`: `dgamma/dtheta = q/(q + 1)`
-then has no cancellation of nearly equal terms (written in `E`, it is `1 - 1/(r v^2)`,
-whose rounding is as large as the change of `gamma` over a revolution at small eps).
-With `a = eps exp(kappa w)` the field covers a finite exhaust velocity too (the rocket
-equation, as in `_general`); the engine here runs the seed's case (`kappa = 0`).
+The state of the macro integration is `X = (r, y, t, q)`: radius, `y = sin(gamma)` of
+the flight-path angle, time and `q = r v^2 - 1`. `q` (zero on a circular orbit)
+replaces the energy `E = (q - 1)/(2 r)`: `dgamma/dtheta = q/(q + 1)` then has no
+cancellation of nearly equal terms (written in `E`, it is `1 - 1/(r v^2)`, whose
+rounding is as large as the change of `gamma` over a revolution at small eps). With
+the characteristic velocity `w` and the path `s` added and `a = eps exp(kappa w)`, the
+same field covers a finite exhaust velocity (the rocket equation, as in `_general`);
+the engine runs the seed's case (`kappa = 0`) so far.
 
 Everything is a pure JAX function of eps: `jax.jvp` goes through the while loops and
 scans (the step sizes are not differentiated, as in diffrax), and `_solve`'s custom JVP
@@ -58,6 +59,12 @@ below 1e-14 for a near-circular spiral; measured against 256 steps)."""
 HANDOVER = 1e-4
 """The local thrust ratio `eps r^2` above which the direct integration takes over."""
 
+MACRO_BELOW = 1e-5
+"""The eps below which a trajectory takes macro steps. Above it they do not pay: the
+micro revolutions of a macro step cost about what the revolutions it skips would
+(measured on buckets of 16: equal cost at eps = 1e-5, 1.3x faster at 5e-6, 1.7x slower
+at 3e-5, flat below), so the trajectory is integrated directly from the start."""
+
 MICRO_REVOLUTIONS = 4
 """Revolutions integrated per evaluation of `dX/dk` (two forward, two backward)."""
 
@@ -72,23 +79,27 @@ _SAFETY, _FACTORMIN, _FACTORMAX = 0.9, 0.2, 5.0
 _FIRST_STEP = 0.05  # the first macro step: this fraction of the time scale of r
 
 
-def theta_field(state, eps, kappa):
-    """`dX/dtheta` for `X = (r, y, t, w, q, s)`, a batch `[6, B]`, `y = sin(gamma)`.
+def theta_field(state, eps, kappa=None):
+    """`dX/dtheta` for `X = (r, y, t, q)` (`[4, B]`), or `(r, y, t, q, w, s)` with `kappa`.
 
-    With `v^2 = (q + 1)/r`, `c = cos(gamma) = sqrt(1 - y^2)` and `a = eps exp(kappa w)`:
-    `ds = r/c`, `dr = y ds`, `dy = c q/(q + 1)`, `dt = ds/v`, `dw = a dt`, and
-    `dq = d(r v^2) = (q - 1) y/c + 2 a r ds` (from `dE/dtheta = a ds`, `q = 1 + 2 r E`).
-    Two square roots and two divisions, as the seed's arc-length field.
+    `y = sin(gamma)`, `q = r v^2 - 1`. With `v^2 = (q + 1)/r`, `c = cos(gamma) =
+    sqrt(1 - y^2)` and `a = eps exp(kappa w)` (`eps` without `kappa`): `ds = r/c`,
+    `dr = y ds`, `dy = c q/(q + 1)`, `dt = ds/v`, `dq = d(r v^2) = (q - 1) y/c + 2 a r ds`
+    (from `dE/dtheta = a ds` and `q = 1 + 2 r E`), `dw = a dt`. Two square roots and two
+    divisions, as the seed's arc-length field. The seed's case needs neither `w`
+    (`= eps t`) nor `s` (escape is at the exact path `1/(2 eps)`).
     """
-    r, y, _, w, q, _ = state
-    a = eps if kappa is None else eps * jnp.exp(kappa * w)
+    r, y, q = state[0], state[1], state[3]
+    a = eps if kappa is None else eps * jnp.exp(kappa * state[4])
     c = jnp.sqrt(jnp.maximum(1.0 - y * y, 0.0))
     inv_c = 1.0 / c
     inv_p1 = 1.0 / (q + 1.0)
     ds = r * inv_c
     dt = ds * jnp.sqrt(r * inv_p1)
-    dq = (q - 1.0) * y * inv_c + 2.0 * a * r * ds
-    return jnp.stack([y * ds, c * q * inv_p1, dt, a * dt, dq, ds])
+    rates = [y * ds, c * q * inv_p1, dt, (q - 1.0) * y * inv_c + 2.0 * a * r * ds]
+    if kappa is not None:
+        rates += [a * dt, ds]
+    return jnp.stack(rates)
 
 
 def _revolutions(start, eps, kappa, h):
@@ -109,7 +120,7 @@ def _revolutions(start, eps, kappa, h):
 
 
 def revolution_rate(state, eps, kappa=None):
-    """`dX/dk` at `state` (`[6, B]`), from four micro revolutions about it."""
+    """`dX/dk` at `state` (`[n, B]`), from four micro revolutions about it."""
     batch = state.shape[1]
     both = jnp.concatenate([state, state], axis=1)  # forward and backward in one scan
     h = jnp.concatenate([jnp.full(batch, 1.0), jnp.full(batch, -1.0)]) * (2 * jnp.pi / MICRO_STEPS)
@@ -124,7 +135,7 @@ def revolution_rate(state, eps, kappa=None):
 
 
 class MacroResult(NamedTuple):
-    state: Float[Array, "6 batch"]
+    state: Float[Array, "n batch"]
     revolutions: Float[Array, " batch"]  # whole revolutions K flown by macro steps
     macro_steps: Float[Array, " batch"]
     evaluations: Float[Array, " batch"]  # evaluations of dX/dk
@@ -141,13 +152,14 @@ def macro_integrate(eps, tol, max_macro_steps=MAX_MACRO_STEPS, kappa=None) -> Ma
     """The spiral from the circular orbit `r = 1` to the hand-over, in macro steps."""
     m = _MACRO
     batch = eps.shape[0]
-    x0 = jnp.broadcast_to(jnp.array([1.0, 0.0, 0.0, 0.0, 0.0, 0.0])[:, None], (6, batch))
+    n = 4 if kappa is None else 6
+    x0 = jnp.zeros((n, batch)).at[0].set(1.0)  # r = 1 on the circle, the rest zero
 
     def local_ratio(x):
-        a = eps if kappa is None else eps * jnp.exp(kappa * x[3])
+        a = eps if kappa is None else eps * jnp.exp(kappa * x[4])
         return a * x[0] * x[0]
 
-    active0 = local_ratio(x0) < HANDOVER
+    active0 = eps < MACRO_BELOW
     h0 = jax.lax.stop_gradient(jnp.maximum(jnp.floor(_FIRST_STEP * _time_scale(x0, eps)), 1.0))
     zeros = jnp.zeros(batch)
 
@@ -206,8 +218,9 @@ def estimated_steps_multirev(eps) -> Array:
     """
     eps = jnp.asarray(eps)
     log_r = 0.5 * jnp.log(jnp.maximum(HANDOVER / eps, 1.0))
-    evaluations = jnp.where(eps < HANDOVER, 500.0 * log_r + 100.0, 0.0)
-    direct = 16.0 * (1.0 / (8.0 * jnp.pi * jnp.maximum(eps, HANDOVER)) + 1.0) + 100.0
+    macro = eps < MACRO_BELOW
+    evaluations = jnp.where(macro, 500.0 * log_r + 100.0, 0.0)
+    direct = 16.0 * (1.0 / (8.0 * jnp.pi * jnp.where(macro, HANDOVER, eps)) + 1.0) + 100.0
     return evaluations * (MICRO_REVOLUTIONS * MICRO_STEPS) + direct
 
 
@@ -218,16 +231,17 @@ def multirev_solve(
     max_steps: int,
     macro_tol: float = DEFAULT_MACRO_TOL,
     method: str = "dopri8",
+    max_macro_steps: int = MAX_MACRO_STEPS,
 ) -> Float[Array, "batch 7"]:
     """Dimensionless escape values for a batch of eps, in the order of `COLUMNS`.
 
     `rtol`, `atol` (scalars, `[B]`, or functions of `(eps, r)` at the hand-over) are the
     direct integration's tolerances after the hand-over; `macro_tol` the macro steps'.
-    Trajectories that start above the hand-over ratio (eps >= `HANDOVER`) are
-    integrated directly from the start, as by `_fast`.
+    Trajectories with eps >= `MACRO_BELOW` are integrated directly from the start,
+    exactly as by `_fast.fast_solve`.
     """
-    macro = macro_integrate(eps, macro_tol)
-    r, y, t, _, q, _ = macro.state
+    macro = macro_integrate(eps, macro_tol, max_macro_steps)
+    r, y, t, q = macro.state
     if callable(rtol):  # tolerances that depend on where the hand-over came
         rtol, atol = rtol(eps, r), atol(eps, r)
     # The arc-length system's sigma = s/S = 2 eps s = 2 E + 1, with E = (q - 1)/(2 r).

@@ -25,7 +25,7 @@ from ._fast import fast_solve
 from ._general import at_defaults, solve_general
 from ._inputs import as_inputs, eps_of
 from ._model import AbstractFormulation, ArcLength, COLUMNS
-from ._multirev import DEFAULT_MACRO_TOL, estimated_steps_multirev, HANDOVER, multirev_solve
+from ._multirev import DEFAULT_MACRO_TOL, estimated_steps_multirev, MACRO_BELOW, multirev_solve
 from ._progress import progress_bar
 from ._result import EscapeResult, Status
 from ._schedule import run_sorted
@@ -144,7 +144,7 @@ class _MultirevRun(AbstractEngine):
 
     `rtol`/`atol` (or, with `accuracy`, the tolerance law on the revolutions left at the
     hand-over) govern the direct part; `macro_tol` the macro steps (`accuracy / 10`
-    with `accuracy`). A trajectory with `eps >= HANDOVER` takes no macro step and gets
+    with `accuracy`). A trajectory with `eps >= MACRO_BELOW` (1e-5) takes no macro step and gets
     exactly the fast engine's result.
     """
 
@@ -215,7 +215,7 @@ def _without_macro_steps(run, eps):
     step: the same results, and a smaller function to compile."""
     if isinstance(run, _WithTangent):
         return _WithTangent(_without_macro_steps(run.run, eps))
-    if isinstance(run, _MultirevRun) and eps.size and eps.min() >= HANDOVER:
+    if isinstance(run, _MultirevRun) and eps.size and eps.min() >= MACRO_BELOW:
         return run.direct()
     return run
 
@@ -388,7 +388,7 @@ def solve(
       engine (macro steps of many revolutions while the local thrust ratio
       `eps r^2` is below 1e-4, then the fast stepper: its cost grows like `ln(1/eps)`
       instead of `1/eps`, and it gives exactly the fast engine's results for
-      `eps >= 1e-4`, where it takes no macro step); `"auto"` (default) picks
+      `eps >= 1e-5`, where it takes no macro step); `"auto"` (default) picks
       `"multirev"` when the settings allow the fast stepper and `"diffrax"`
       otherwise; or an `AbstractEngine` of one's own.
     - `progress`: show a progress bar (tqdm) over the distinct eps as their buckets

@@ -67,7 +67,7 @@ def test_table(capsys):
         ),
         (["--a", "0.01", "--r0", "7000 parsecs"], "r0: unknown unit 'parsecs'"),
         (["--a", "0.01", "--r0", "1", "--body", "vulcan"], "unknown body 'vulcan'"),
-        (["--a", "1e-9", "--r0", "1", "--mu", "1"], "revolutions"),
+        (["--a", "1e-9", "--r0", "1", "--mu", "1", "--max-steps", "10000"], "revolutions"),
         (["--a", "0.01", "--r0", "1", "--mu", "1", "--atol", "-1"], "atol must be a number"),
     ],
 )

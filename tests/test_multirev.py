@@ -1,0 +1,140 @@
+"""The multi-revolution engine against direct integration, a long-double reference,
+Richardson differences, and its own bookkeeping.
+
+Sources of the expected numbers:
+- direct integration: the fast engine at rtol = atol = 1e-14, itself checked against
+  diffrax, scipy and the Cartesian formulation (tests/test_solve.py, benchmarks/);
+- below eps = 1e-6, where float64 direct integration accumulates 1e-10..1e-9 of
+  rounding: heyoka's Taylor integrator in 80-bit long double on the seed's arc-length
+  system at tolerances 1e-19 and 1e-20 (benchmarks/reference_ld.py, whose two runs
+  agree to 1.2e-11 on the radius at eps = 1e-7 and 1.6e-10 at eps = 1e-8);
+- derivatives: central differences at 1/16 of the ripple period, Richardson-extrapolated.
+"""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import escape_jax as ej
+from escape_jax._fast import fast_solve
+from escape_jax._multirev import MACRO_BELOW, macro_integrate, multirev_solve
+
+
+TIGHT = {"rtol": 1e-14, "atol": 1e-14}
+SMALL = np.array([1e-6, 3e-6, 9e-6])
+
+# benchmarks/results/reference_ld.json at tol = 1e-20 (dimensionless: mu = r0 = 1).
+REFERENCE = {
+    1e-7: {
+        "radius": 2.77833725261106656035e03,
+        "time": 9.85627633662260137498e06,
+        "revolutions": 3.97887473264975764323e05,
+        "flight_path_angle": 6.84327314880545101161e-01,
+    },
+    1e-8: {
+        "radius": 8.78587384734380611917e03,
+        "time": 9.91917824484872072935e07,
+        "revolutions": 3.97887369283261056989e06,
+        "flight_path_angle": 6.84327313411768001217e-01,
+    },
+}
+
+
+def _rows(r):
+    return {q: np.asarray(getattr(r, q)) for q in ("radius", "time", "revolutions")}
+
+
+@pytest.fixture(scope="module")
+def direct():
+    return ej.solve(SMALL, 1.0, 1.0, engine="fast", **TIGHT)
+
+
+def test_agrees_with_direct_integration(direct):
+    r = ej.solve(SMALL, 1.0, 1.0, engine="multirev", **TIGHT)
+    for q, ref in _rows(direct).items():
+        np.testing.assert_allclose(getattr(r, q), ref, rtol=1e-10, atol=0, err_msg=q)
+    np.testing.assert_allclose(r.flight_path_angle, direct.flight_path_angle, rtol=0, atol=1e-10)
+    # The cost: fewer steps than direct integration (micro and direct steps counted).
+    assert np.all(np.asarray(r.num_steps) < np.asarray(direct.num_steps))
+
+
+@pytest.mark.parametrize("eps", [1e-7, 1e-8])
+def test_small_eps_meets_the_long_double_reference(eps):
+    r = ej.solve(eps, 1.0, 1.0)  # "auto" is the multi-revolution engine here
+    ref = REFERENCE[eps]
+    for q in ("radius", "time", "revolutions"):
+        assert abs(float(getattr(r, q)) / ref[q] - 1) < 1e-9, q
+    assert abs(float(r.flight_path_angle) - ref["flight_path_angle"]) < 1e-9
+    # Cost that does not grow with the revolutions: 4 million of them in ~1e5 steps.
+    assert int(r.num_steps) < 150_000
+
+
+def test_no_macro_step_above_macro_below_gives_the_fast_engines_numbers():
+    eps = np.array([MACRO_BELOW, 1e-4, 0.3, 5.0])
+    a = multirev_solve(jnp.asarray(eps), 1e-13, 1e-13, 2**24)
+    b = fast_solve(jnp.asarray(eps), 1e-13, 1e-13, 2**24)
+    np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+
+
+def test_ripple_survives(direct):
+    # Across one ripple period (d eps = 8 pi eps^2) at eps = 5e-6 the radius oscillates
+    # about its trend; the macro steps land on whole revolutions, so the phase of the
+    # oscillation, and with it the ripple, is the direct integration's.
+    eps = 5e-6 + 8 * np.pi * (5e-6) ** 2 * np.linspace(0.0, 1.0, 9)
+    m = np.asarray(ej.solve(eps, 1.0, 1.0, engine="multirev", **TIGHT).radius)
+    d = np.asarray(ej.solve(eps, 1.0, 1.0, engine="fast", **TIGHT).radius)
+    trend = np.polyval(np.polyfit(eps, d, 1), eps)
+    assert np.ptp(d / trend) > 1e-6  # the ripple is there to be reproduced
+    np.testing.assert_allclose(m, d, rtol=1e-10)
+
+
+def test_batch_lanes_equal_scalar_solves():
+    eps = np.array([1e-8, 1e-6, 9e-6, 1e-3, 0.3])
+    batch = ej.solve(eps, 1.0, 1.0)
+    for i, e in enumerate(eps):
+        one = ej.solve(e, 1.0, 1.0)
+        np.testing.assert_allclose(float(one.radius), batch.radius[i], rtol=1e-13)
+
+
+def richardson(f, eps):
+    period = 8 * np.pi * eps**2
+    h = period / 16
+    steps = [h, h / 2, h / 4]
+    shifted = np.concatenate([eps + s * k for k in steps for s in (-1, 1)])
+    v = np.asarray(f(shifted)).reshape(len(steps), 2, -1)
+    d = [(v[i, 1] - v[i, 0]) / (2 * k) for i, k in enumerate(steps)]
+    d1 = [(4 * d[i + 1] - d[i]) / 3 for i in range(2)]
+    return (16 * d1[1] - d1[0]) / 15
+
+
+def test_derivatives_match_richardson_differences():
+    eps = np.array([1e-6, 5e-6])
+
+    def f(e):
+        return ej.solve(e, 1.0, 1.0, engine="multirev", **TIGHT).delta_v
+
+    _, tangent = jax.jvp(f, (jnp.asarray(eps),), (jnp.ones(eps.size),))
+    rel = np.abs(np.asarray(tangent) / richardson(f, eps) - 1)
+    assert np.all(rel < 1e-6), rel
+    # and against direct integration's derivative (itself checked the same way),
+    # to the accuracy of the latter's tangent over 10^4 revolutions
+    g = jax.grad(lambda e: f(e).sum())(jnp.asarray(eps))
+    np.testing.assert_allclose(g, tangent, rtol=1e-12)
+    _, t_direct = jax.jvp(
+        lambda e: ej.solve(e, 1.0, 1.0, engine="fast", **TIGHT).delta_v,
+        (jnp.asarray(eps),),
+        (jnp.ones(eps.size),),
+    )
+    np.testing.assert_allclose(tangent, t_direct, rtol=1e-5)
+
+
+def test_macro_budget_gives_a_status_not_a_number():
+    # Three macro steps cannot reach the hand-over from eps = 1e-7: max_steps_reached.
+    out = multirev_solve(jnp.array([1e-7, 1e-3]), 1e-13, 1e-13, 2**24, max_macro_steps=3)
+    assert [int(c) for c in np.asarray(out[:, -1])] == [
+        ej.Status.max_steps_reached,
+        ej.Status.ok,
+    ]
+    macro = macro_integrate(jnp.array([1e-7, 1e-3]), 1e-12, max_macro_steps=3)
+    assert [bool(x) for x in np.asarray(macro.ok)] == [False, True]
