@@ -53,8 +53,10 @@ from ._model import arc_length_vector_field, CODE_FAILED, CODE_MAX_STEPS, CODE_O
 
 
 MICRO_STEPS = 16
-"""Fixed Dopri8 steps per micro revolution (relative error of a revolution's increments
-below 1e-14 for a near-circular spiral; measured against 256 steps)."""
+"""Fixed Dopri8 steps per micro revolution. Against 256 steps, at local thrust ratios
+`eps r^2` from 1e-8 to 1e-4, a revolution's increments of radius and time came out
+good to about 1e-15 relative and the flight-path angle's to 1e-11 (the angle's
+increment is itself of order `eps^2 r^4`)."""
 
 HANDOVER = 1e-4
 """The local thrust ratio `eps r^2` above which the direct integration takes over."""

@@ -138,3 +138,21 @@ def test_macro_budget_gives_a_status_not_a_number():
     ]
     macro = macro_integrate(jnp.array([1e-7, 1e-3]), 1e-12, max_macro_steps=3)
     assert [bool(x) for x in np.asarray(macro.ok)] == [False, True]
+
+
+def test_far_below_any_direct_integration_the_small_eps_scaling_holds():
+    # As eps -> 0 the escape radius scales like eps^(-1/2) and the revolutions like
+    # (1 + c eps)/(8 pi eps): the low-thrust limit. From the long-double reference at
+    # eps = 1e-8, r sqrt(eps) = 0.878587384734 (the ripple, about 2e-10 relative there,
+    # is all that is left of its eps dependence) and c = 2.9037. At 1e-10 and 1e-12,
+    # 4e8 and 4e10 revolutions, out of reach of direct integration, the engine must
+    # follow the same limit.
+    eps = np.array([1e-10, 1e-12])
+    r = ej.solve(eps, 1.0, 1.0)
+    ref = REFERENCE[1e-8]
+    limit = ref["radius"] * np.sqrt(1e-8)
+    np.testing.assert_allclose(np.asarray(r.radius) * np.sqrt(eps), limit, rtol=1e-9)
+    c = (ref["revolutions"] * 8 * np.pi * 1e-8 - 1) / 1e-8
+    turns = np.asarray(r.revolutions) * 8 * np.pi * eps
+    np.testing.assert_allclose(turns, 1 + c * eps, rtol=1e-10)
+    assert np.all(np.asarray(r.num_steps) < 300_000)
