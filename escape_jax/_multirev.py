@@ -52,26 +52,28 @@ from ._fast import _combine, _rms, integrate, METHODS
 from ._model import arc_length_vector_field, CODE_FAILED, CODE_MAX_STEPS, CODE_OK, pack
 
 
-MICRO_STEPS = 16
-"""Fixed Dopri8 steps per micro revolution. Against 256 steps, at local thrust ratios
-`eps r^2` from 1e-8 to 1e-4, a revolution's increments of radius and time came out
-good to about 1e-15 relative and the flight-path angle's to 1e-11 (the angle's
-increment is itself of order `eps^2 r^4`)."""
+MICRO_STEPS = 8
+"""Fixed Dopri8 steps per micro revolution. In theta the near-circular spiral is smooth
+and nearly sinusoidal: at eps = 1e-6, 1e-7 and 1e-8 the escape values with 8 steps
+came out within 4e-11 of the long-double reference (with 12 and 16 steps within
+1e-11; with 6 steps, 6e-10)."""
 
 HANDOVER = 1e-4
 """The local thrust ratio `eps r^2` above which the direct integration takes over."""
 
-MACRO_BELOW = 1e-5
-"""The eps below which a trajectory takes macro steps. Above it they do not pay: the
-micro revolutions of a macro step cost about what the revolutions it skips would
-(measured on buckets of 16: equal cost at eps = 1e-5, 1.3x faster at 5e-6, 1.7x slower
-at 3e-5, flat below), so the trajectory is integrated directly from the start."""
+MACRO_BELOW = 1e-4
+"""The eps below which a trajectory takes macro steps (the hand-over ratio at the
+start). Measured on buckets of 16 with the defaults, against direct integration: 2.8x
+faster at eps = 1e-5, 1.4x at 3e-5, 1.1x at 5e-5, equal at 1e-4. Above it the
+trajectory is integrated directly from the start."""
 
 MICRO_REVOLUTIONS = 4
 """Revolutions integrated per evaluation of `dX/dk` (two forward, two backward)."""
 
-DEFAULT_MACRO_TOL = 1e-12
-"""Default tolerance (relative, and absolute on the small angle and `q`) of a macro step."""
+DEFAULT_MACRO_TOL = 1e-10
+"""Default tolerance (relative, and absolute on the small angle and `q`) of a macro step.
+With it the escape values at eps = 1e-6 .. 1e-8 came out within 4e-11 of the reference
+(1e-11 with a tolerance of 1e-12, for 25-30% more micro revolutions)."""
 
 MAX_MACRO_STEPS = 4096
 """The budget of macro steps per trajectory (a few hundred is usual)."""
@@ -162,7 +164,10 @@ def macro_integrate(eps, tol, max_macro_steps=MAX_MACRO_STEPS, kappa=None) -> Ma
         return a * x[0] * x[0]
 
     active0 = eps < MACRO_BELOW
-    h0 = jax.lax.stop_gradient(jnp.maximum(jnp.floor(_FIRST_STEP * _time_scale(x0, eps)), 1.0))
+    # The step is controlled as a fraction `c` of the time scale of r, `1/(4 pi eps r^2)`
+    # revolutions, which shrinks like 1/r^2 as the spiral opens: a controller on `H`
+    # itself would see every step after an accepted one rejected.
+    c0 = jnp.full(batch, _FIRST_STEP)
     zeros = jnp.zeros(batch)
 
     def cond(carry):
@@ -175,7 +180,8 @@ def macro_integrate(eps, tol, max_macro_steps=MAX_MACRO_STEPS, kappa=None) -> Ma
         a_matrix = a_matrix.at[i + 1, : len(row)].set(row)
 
     def body(carry):
-        it, k, h, x, f_first, active, steps, evals = carry
+        it, k, c, x, f_first, active, steps, evals = carry
+        h = jax.lax.stop_gradient(jnp.maximum(jnp.floor(c * _time_scale(x, eps)), 1.0))
 
         def stage(i, ks):  # one copy of the micro revolutions in the compiled loop
             xi = x + h * jnp.tensordot(a_matrix[i], ks, axes=1)
@@ -201,11 +207,10 @@ def macro_integrate(eps, tol, max_macro_steps=MAX_MACRO_STEPS, kappa=None) -> Ma
         f_first = jnp.where(accept, ks[-1], ks[0])
         evals = evals + jnp.where(active, stages - jnp.where(it == 0, 0, 1), 0)
         active = active & ~(accept & (local_ratio(x) >= HANDOVER))
-        h = jnp.where(active, jnp.maximum(jnp.floor(h * factor), 1.0), h)
-        h = jax.lax.stop_gradient(h)
-        return it + 1, k, h, x, f_first, active, steps + accept, evals
+        c = jax.lax.stop_gradient(jnp.where(active, c * factor, c))
+        return it + 1, k, c, x, f_first, active, steps + accept, evals
 
-    init = (0, zeros, h0, x0, jnp.zeros_like(x0), active0, zeros, zeros)
+    init = (0, zeros, c0, x0, jnp.zeros_like(x0), active0, zeros, zeros)
     _, k, _, x, _, active, steps, evals = jax.lax.while_loop(cond, body, init)
     return MacroResult(x, k, steps, evals, ~active)
 

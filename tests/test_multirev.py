@@ -71,10 +71,24 @@ def test_small_eps_meets_the_long_double_reference(eps):
 
 
 def test_no_macro_step_above_macro_below_gives_the_fast_engines_numbers():
-    eps = np.array([MACRO_BELOW, 1e-4, 0.3, 5.0])
+    eps = np.array([MACRO_BELOW, 1e-3, 0.3, 5.0])
     a = multirev_solve(jnp.asarray(eps), 1e-13, 1e-13, 2**24)
     b = fast_solve(jnp.asarray(eps), 1e-13, 1e-13, 2**24)
     np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+
+
+def test_accuracy_is_met(direct):
+    # accuracy= sets the macro tolerance to accuracy / 10 and the direct part's
+    # tolerance by the revolutions left after the hand-over.
+    for accuracy in (1e-7, 1e-9):
+        r = ej.solve(SMALL, 1.0, 1.0, accuracy=accuracy)
+        for q, ref in _rows(direct).items():
+            np.testing.assert_allclose(getattr(r, q), ref, rtol=accuracy, atol=0, err_msg=q)
+        np.testing.assert_allclose(
+            r.flight_path_angle, direct.flight_path_angle, rtol=0, atol=accuracy
+        )
+    loose = ej.solve(SMALL, 1.0, 1.0, accuracy=1e-7).num_steps
+    assert np.all(np.asarray(loose) < np.asarray(ej.solve(SMALL, 1.0, 1.0).num_steps))
 
 
 def test_ripple_survives(direct):
@@ -109,7 +123,12 @@ def richardson(f, eps):
 
 
 def test_derivatives_match_richardson_differences():
-    eps = np.array([1e-6, 5e-6])
+    # The steps are whole revolutions, so a shifted eps can round a macro step to the
+    # next integer, and the direct part's adaptive steps move too: the outputs jump by
+    # about the tolerance, 1e-12 relative. At eps = 1e-6 and 2e-6 the difference step
+    # (1/16 of the ripple period) is 1.6e-6 and 3e-6 relative, and such jumps moved the
+    # differences by 2e-6 and 3e-6; from 5e-6 up they stay below 2e-7.
+    eps = np.array([5e-6, 2e-5])
 
     def f(e):
         return ej.solve(e, 1.0, 1.0, engine="multirev", **TIGHT).delta_v
