@@ -17,9 +17,11 @@ Chartier, Makazaga, Murua and Vilmart, Numer. Math. 128, 2014):
    good to about `(4 pi eps r^2)^4 / 30` relative. The increments are integrated from
    zero (the state is the start plus the increment), so that the small change of a
    revolution keeps its own digits rather than those left over from the full state.
-2. **Macro steps.** `X(k)` is integrated by Dormand-Prince 8(7) in `k`, with the error
-   estimate of the embedded pair and an integer step `H` (revolutions), so that each
-   macro step lands exactly on a whole revolution: the phase of the free oscillation
+2. **Macro steps.** `X(k)` is integrated by Dormand-Prince 8(7), with the error
+   estimate of the embedded pair, in `u` with `dk/du = 1/(4 pi eps r^2)` (about
+   `ln r`: in `k` the curve runs into the escape singularity, in `u` it is nearly
+   exponential), and a last step in `k` lands on a whole revolution `K`: the state
+   there is the physical one at `theta = 2 pi K`, so the phase of the free oscillation
    (the small eccentricity the spiral carries) is never averaged away, and the ripple
    of the outputs with eps survives.
 3. **Hand-over.** Once `eps r^2` exceeds `HANDOVER` (about 400 revolutions before
@@ -63,8 +65,8 @@ HANDOVER = 1e-4
 
 MACRO_BELOW = 1e-4
 """The eps below which a trajectory takes macro steps (the hand-over ratio at the
-start). Measured on buckets of 16 with the defaults, against direct integration: 2.8x
-faster at eps = 1e-5, 1.4x at 3e-5, 1.1x at 5e-5, equal at 1e-4. Above it the
+start). Measured on buckets of 16 with the defaults, against direct integration: 5.9x
+faster at eps = 1e-5, 1.8x at 3e-5, 1.3x at 5e-5, equal at 1e-4. Above it the
 trajectory is integrated directly from the start."""
 
 MICRO_REVOLUTIONS = 4
@@ -80,7 +82,7 @@ MAX_MACRO_STEPS = 4096
 
 _MACRO = METHODS["dopri8"]
 _SAFETY, _FACTORMIN, _FACTORMAX = 0.9, 0.2, 5.0
-_FIRST_STEP = 0.05  # the first macro step: this fraction of the time scale of r
+_FIRST_STEP = 0.05  # the first macro step in u (about ln r)
 
 
 def theta_field(state, eps, kappa=None):
@@ -153,7 +155,17 @@ def _time_scale(state, eps):
 
 
 def macro_integrate(eps, tol, max_macro_steps=MAX_MACRO_STEPS, kappa=None) -> MacroResult:
-    """The spiral from the circular orbit `r = 1` to the hand-over, in macro steps."""
+    """The spiral from the circular orbit `r = 1` to the hand-over, in macro steps.
+
+    The curve `X(k)` runs into the escape singularity (`r` grows like `(k* - k)^(-1/2)`),
+    so steps in `k` would have to shrink with the distance to it. The macro steps are
+    taken instead in `u`, with `dk/du = g(X) = 1/(4 pi eps r^2)` (the time scale of `r`,
+    so that `u` is about `ln r`): in `u` the state is close to exponential, and an
+    8th-order step spans about 0.2 in `ln r`. The revolution count `k` is a state of its
+    own. Once the hand-over ratio is reached, one last step in `k` itself (of less than
+    a revolution) lands on the next whole revolution `K`, where the state is the
+    physical one at `theta = 2 pi K`.
+    """
     m = _MACRO
     batch = eps.shape[0]
     n = 4 if kappa is None else 6
@@ -164,10 +176,6 @@ def macro_integrate(eps, tol, max_macro_steps=MAX_MACRO_STEPS, kappa=None) -> Ma
         return a * x[0] * x[0]
 
     active0 = eps < MACRO_BELOW
-    # The step is controlled as a fraction `c` of the time scale of r, `1/(4 pi eps r^2)`
-    # revolutions, which shrinks like 1/r^2 as the spiral opens: a controller on `H`
-    # itself would see every step after an accepted one rejected.
-    c0 = jnp.full(batch, _FIRST_STEP)
     zeros = jnp.zeros(batch)
 
     def cond(carry):
@@ -178,23 +186,37 @@ def macro_integrate(eps, tol, max_macro_steps=MAX_MACRO_STEPS, kappa=None) -> Ma
     a_matrix = jnp.zeros((stages, stages))
     for i, row in enumerate(m.a):
         a_matrix = a_matrix.at[i + 1, : len(row)].set(row)
+    b_sol, b_err = jnp.asarray(m.b_sol), jnp.asarray(m.b_err)
 
     def body(carry):
-        it, k, c, x, f_first, active, steps, evals = carry
-        h = jax.lax.stop_gradient(jnp.maximum(jnp.floor(c * _time_scale(x, eps)), 1.0))
+        it, k, du, x, f_first, landing, active, steps, evals = carry
+        # Normal steps: `du` in u, rates F g and g. The landing step: `ceil(k) - k` in k.
+        h = jnp.where(landing, jnp.ceil(k) - k, du)
 
-        def stage(i, ks):  # one copy of the micro revolutions in the compiled loop
-            xi = x + h * jnp.tensordot(a_matrix[i], ks, axes=1)
-            return ks.at[i].set(revolution_rate(xi, eps, kappa))
+        def g(xi):
+            return jnp.where(landing, 1.0, _time_scale(xi, eps))
+
+        def stage(i, state):  # one copy of the micro revolutions in the compiled loop
+            fs, gs = state
+            w = a_matrix[i][:, None] * gs  # the stage's weights times g at each stage
+            xi = x + h * jnp.einsum("sb,snb->nb", w, fs)
+            return fs.at[i].set(revolution_rate(xi, eps, kappa)), gs.at[i].set(g(xi))
 
         # The first stage is the last of the step before (FSAL), except on the first step.
-        ks = jnp.zeros((stages,) + x.shape).at[0].set(f_first)
-        ks = jax.lax.fori_loop(jnp.where(it == 0, 0, 1), stages, stage, ks)
-        x1 = x + h * jnp.tensordot(jnp.asarray(m.b_sol), ks, axes=1)
-        err = h * jnp.tensordot(jnp.asarray(m.b_err), ks, axes=1)
-        scaled = _rms(err / (tol * (1.0 + jnp.maximum(jnp.abs(x), jnp.abs(x1)))))
+        fs = jnp.zeros((stages,) + x.shape).at[0].set(f_first)
+        gs = jnp.zeros((stages, batch)).at[0].set(g(x))
+        fs, gs = jax.lax.fori_loop(jnp.where(it == 0, 0, 1), stages, stage, (fs, gs))
+        x1 = x + h * jnp.einsum("s,sb,snb->nb", b_sol, gs, fs)
+        k1 = k + h * jnp.einsum("s,sb->b", b_sol, gs)
+        k1 = jnp.where(landing, jnp.ceil(k), k1)  # exactly, not to rounding
+        err = h * jnp.einsum("s,sb,snb->nb", b_err, gs, fs)
+        err = jnp.concatenate([err, h[None] * jnp.einsum("s,sb->b", b_err, gs)[None]])
+        size = jnp.maximum(
+            jnp.abs(jnp.concatenate([x, k[None]])), jnp.abs(jnp.concatenate([x1, k1[None]]))
+        )
+        scaled = _rms(err / (tol * (1.0 + size)))
         scaled = jax.lax.stop_gradient(scaled)
-        keep = scaled < 1.0
+        keep = (scaled < 1.0) | landing  # a step of under a revolution: error ~ eps^5
         factor = jnp.clip(
             _SAFETY * (1.0 / scaled) ** (1.0 / m.error_order),
             jnp.where(keep, 1.0, _FACTORMIN),
@@ -203,30 +225,33 @@ def macro_integrate(eps, tol, max_macro_steps=MAX_MACRO_STEPS, kappa=None) -> Ma
         factor = jnp.where(jnp.isfinite(scaled), factor, _FACTORMIN)
         accept = keep & active
         x = jnp.where(accept, x1, x)
-        k = jnp.where(accept, k + h, k)
-        f_first = jnp.where(accept, ks[-1], ks[0])
+        k = jnp.where(accept, k1, k)
+        f_first = jnp.where(accept, fs[-1], fs[0])
         evals = evals + jnp.where(active, stages - jnp.where(it == 0, 0, 1), 0)
-        active = active & ~(accept & (local_ratio(x) >= HANDOVER))
-        c = jax.lax.stop_gradient(jnp.where(active, c * factor, c))
-        return it + 1, k, c, x, f_first, active, steps + accept, evals
+        active = active & ~(accept & landing)
+        landing = landing | (accept & (local_ratio(x) >= HANDOVER))
+        du = jax.lax.stop_gradient(jnp.where(active & ~landing, du * factor, du))
+        return it + 1, k, du, x, f_first, landing, active, steps + accept, evals
 
-    init = (0, zeros, c0, x0, jnp.zeros_like(x0), active0, zeros, zeros)
-    _, k, _, x, _, active, steps, evals = jax.lax.while_loop(cond, body, init)
+    du0 = jnp.full(batch, _FIRST_STEP)
+    init = (0, zeros, du0, x0, jnp.zeros_like(x0), zeros > 1, active0, zeros, zeros)
+    _, k, _, x, _, _, active, steps, evals = jax.lax.while_loop(cond, body, init)
     return MacroResult(x, k, steps, evals, ~active)
 
 
 def estimated_steps_multirev(eps) -> Array:
     """A conservative estimate of the steps (micro and direct) at the default tolerances.
 
-    The macro steps grow with `ln(r)` at the hand-over, `r_K = sqrt(HANDOVER / eps)`:
-    measured, about 400 evaluations of `dX/dk` per unit of `ln(r_K)` plus 100, each of
-    `MICRO_REVOLUTIONS * MICRO_STEPS` steps; the direct part flies the last
+    The macro steps grow with `ln(r_K)`, `r_K = sqrt(HANDOVER / eps)` the radius at the
+    hand-over: measured, about 40 evaluations of `dX/dk` per unit of `ln(r_K)` plus 50
+    (92 at eps = 1e-5, 222 at 1e-8), each of `MICRO_REVOLUTIONS * MICRO_STEPS` steps;
+    estimated as 100 per unit plus 150. The direct part flies the last
     `1/(8 pi HANDOVER)` revolutions (about 400) at up to 16 steps each.
     """
     eps = jnp.asarray(eps)
     log_r = 0.5 * jnp.log(jnp.maximum(HANDOVER / eps, 1.0))
     macro = eps < MACRO_BELOW
-    evaluations = jnp.where(macro, 500.0 * log_r + 100.0, 0.0)
+    evaluations = jnp.where(macro, 100.0 * log_r + 150.0, 0.0)
     direct = 16.0 * (1.0 / (8.0 * jnp.pi * jnp.where(macro, HANDOVER, eps)) + 1.0) + 100.0
     return evaluations * (MICRO_REVOLUTIONS * MICRO_STEPS) + direct
 

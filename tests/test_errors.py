@@ -63,9 +63,9 @@ def test_step_budget_is_refused_with_revolutions_and_how_to_raise():
         ej.solve(1e-9, 1.0, 1.0, engine="fast")
     r = ej.solve(np.array([1e-9, 0.01]), 1.0, 1.0, engine="fast")
     assert list(np.asarray(r.status)) == [ej.Status.budget_exceeded, ej.Status.ok]
-    # ... and the multi-revolution engine's own estimate (about 1e5 steps) is what it
+    # ... and the multi-revolution engine's own estimate (about 3e4 steps) is what it
     # checks: under a budget of 10^4 the same refusal, naming its estimate.
-    with pytest.raises(ValueError, match=r"eps=1e-09 .* roughly 1[0-9]{2},[0-9]{3} integrator"):
+    with pytest.raises(ValueError, match=r"eps=1e-09 .* roughly [2-4][0-9],[0-9]{3} integrator"):
         ej.solve(1e-9, 1.0, 1.0, engine="multirev", max_steps=10_000)
 
 
