@@ -41,3 +41,20 @@ DEFAULT_FIT_SEED = 0
 # adam too, at this learning rate.
 DEFAULT_FIT_OPTIMIZER = "lbfgs"
 DEFAULT_FIT_LEARNING_RATE = 1e-4
+
+# escape_jax.fit_kappa_corrections (`escape-jax fit --kappa`): the forms for a finite
+# exhaust velocity over (eps, kappa = v0/c).
+DEFAULT_KAPPA_FIT_EPS_RANGE = (1e-5, 0.1)
+DEFAULT_KAPPA_FIT_KAPPA_RANGE = (0.0, 2.0)
+DEFAULT_KAPPA_FIT_DEGREE = 8
+DEFAULT_KAPPA_FIT_KAPPA_DEGREE = 3
+DEFAULT_KAPPA_FIT_RIPPLE_DEGREE = 10
+DEFAULT_KAPPA_FIT_RIPPLE_KAPPA_DEGREE = 2
+DEFAULT_KAPPA_FIT_SAMPLES = 1200
+DEFAULT_KAPPA_FIT_HOLDOUT = 300
+# The pairs reach this factor above the top of the eps range, so that the top is not
+# the edge of the fitted series (where a degree-8 series extrapolates: fitted up to
+# eps = 0.1 exactly, 1.4e-3 on delta-v at eps = 0.1; up to 0.15, 1.2e-4).
+DEFAULT_KAPPA_FIT_OVERSHOOT = 1.5
+DEFAULT_KAPPA_FIT_STEPS = 200
+DEFAULT_KAPPA_FIT_SEED = 0

@@ -18,6 +18,11 @@ follows exactly from `delta_v = a t`, and the path is exact already. The fit sta
 weighted linear least squares (the model is linear in every coefficient once the phase
 is fixed by a first fit of `S`), then an optax optimiser refines all coefficients
 together, the phase included, on the mean squared relative error of batched solves.
+Each of the three stages is a call of `escape_jax.fit_model` (whose cache solves each
+eps once).
+
+For a finite exhaust velocity, `corrected` uses the forms over `(eps, kappa = v0/c)`
+of `escape_jax._fit_kappa` (`KappaCorrections`, fitted the same way over two inputs).
 """
 
 import errno
@@ -50,9 +55,8 @@ from ._defaults import (
 )
 from ._inputs import as_inputs, eps_of
 from ._io import atomic_write, check_output
-from ._progress import logger, progress_bar
-from ._result import closed_form_result, EscapeResult, QUANTITIES
-from ._solve import solve
+from ._progress import logger
+from ._result import closed_form_result, EscapeResult, QUANTITIES, Status
 
 
 FITTED = ("radius", "delta_v", "revolutions")
@@ -110,27 +114,45 @@ CORRECTIONS_ENV = "ESCAPE_JAX_CORRECTIONS"
 """The environment variable naming a corrections file to use instead of the shipped one."""
 
 
-def user_corrections_path() -> Path:
-    """Where `escape-jax fit --write-default` writes the coefficients, and where
-    `default_corrections` looks first: the file named by $ESCAPE_JAX_CORRECTIONS if set,
-    else `corrections.json` in the user data folder (`platformdirs.user_data_dir`)."""
-    named = os.environ.get(CORRECTIONS_ENV, "")
+def _user_path(env: str, filename: str) -> Path:
+    named = os.environ.get(env, "")
     if named:
         return Path(named).expanduser()
     import platformdirs
 
-    return Path(platformdirs.user_data_dir("escape_jax")) / "corrections.json"
+    return Path(platformdirs.user_data_dir("escape_jax")) / filename
 
 
-def save_user_corrections(payload: dict) -> Path:
+def user_corrections_path(kappa: bool = False) -> Path:
+    """Where `escape-jax fit --write-default` writes the coefficients, and where
+    `default_corrections` looks first: the file named by $ESCAPE_JAX_CORRECTIONS if set,
+    else `corrections.json` in the user data folder (`platformdirs.user_data_dir`).
+
+    With `kappa=True`, those of the finite-exhaust-velocity forms (`escape-jax fit
+    --kappa --write-default`, `default_kappa_corrections`): $ESCAPE_JAX_KAPPA_CORRECTIONS,
+    else `corrections_kappa.json` in the same folder.
+    """
+    if kappa:
+        from ._fit_kappa import KAPPA_CORRECTIONS_FILE, KAPPA_ENV
+
+        return _user_path(KAPPA_ENV, KAPPA_CORRECTIONS_FILE)
+    return _user_path(CORRECTIONS_ENV, "corrections.json")
+
+
+def save_user_corrections(payload: dict, kappa: bool = False) -> Path:
     """Write `payload` (the JSON of `escape-jax fit`, with its "coefficients") to
-    `user_corrections_path()`, making its folder if needed; returns the path.
+    `user_corrections_path(kappa)`, making its folder if needed; returns the path.
 
     The file is replaced atomically: a process reading it meanwhile sees the old or the
     new coefficients, never part of a file.
     """
-    Corrections.from_json(payload["coefficients"])  # refuse what could not be read back
-    path = user_corrections_path()
+    if kappa:
+        from ._fit_kappa import KappaCorrections
+
+        KappaCorrections.from_json(payload["coefficients"])  # refuse what could not be read
+    else:
+        Corrections.from_json(payload["coefficients"])  # refuse what could not be read back
+    path = user_corrections_path(kappa)
     check_output(path, "corrections")
     atomic_write(path, lambda tmp: tmp.write_text(json.dumps(payload, indent=1) + "\n"))
     return path
@@ -145,19 +167,29 @@ def default_corrections() -> Corrections:
     A file is read once per process while it is unchanged (`corrected` calls this on
     every call); a rewritten file is read again.
     """
-    path = user_corrections_path()
-    if os.environ.get(CORRECTIONS_ENV, ""):
+    return _default_file(
+        CORRECTIONS_ENV, "corrections.json", _shipped_corrections, _parse_corrections
+    )
+
+
+def _default_file(env: str, filename: str, shipped, parse):
+    """The coefficients of the file named by `$env`, else of the user data file
+    `filename`, else `shipped()`; a file is parsed by `parse(text, where)` once while it
+    is unchanged."""
+    path = _user_path(env, filename)
+    if os.environ.get(env, ""):
         if not path.is_file():
+            option = " --kappa" if env != CORRECTIONS_ENV else ""
             raise FileNotFoundError(
                 errno.ENOENT,
-                f"{CORRECTIONS_ENV} names no file (write one with `escape-jax fit "
-                f"--write-default`, or unset {CORRECTIONS_ENV})",
+                f"{env} names no file (write one with `escape-jax fit{option} "
+                f"--write-default`, or unset {env})",
                 str(path),
             )
     elif not path.is_file():
-        return _shipped_corrections()
+        return shipped()
     stat = path.stat()
-    return _read_corrections(str(path.resolve()), stat.st_mtime_ns, stat.st_size)
+    return _read_file(parse, str(path.resolve()), stat.st_mtime_ns, stat.st_size)
 
 
 @functools.cache
@@ -177,8 +209,8 @@ def _shipped_corrections() -> Corrections:
 
 
 @functools.lru_cache(maxsize=8)
-def _read_corrections(path: str, mtime_ns: int, size: int) -> Corrections:
-    return _parse_corrections(Path(path).read_text(), path)
+def _read_file(parse, path: str, mtime_ns: int, size: int):
+    return parse(Path(path).read_text(), path)
 
 
 def corrected(
@@ -191,15 +223,33 @@ def corrected(
     v_inf: ArrayLike = 0.0,
     eccentricity: ArrayLike = 0.0,
     true_anomaly: ArrayLike = 0.0,
+    kappa_corrections=None,
 ) -> EscapeResult:
     """The corrected closed forms as an `EscapeResult` in SI units.
 
-    Elements with eps outside the fitted range (default [1e-6, 0.1]) are NaN with
-    `Status.outside_validity`; `flight_path_angle` is NaN (not modelled). So are
-    elements away from the seed's case (finite `exhaust_velocity`, `v_inf > 0`,
-    `eccentricity > 0`): the forms are not applicable there.
+    **Arguments:**
+
+    - `a`, `r0`, `mu`: as for `escape_jax.solve`.
+    - `corrections`: the constant-acceleration coefficients (default
+      `default_corrections()`).
+    - `exhaust_velocity`: the exhaust velocity `c`, m/s (default inf: constant
+      acceleration, the forms of `corrections`). Finite, the finite-exhaust-velocity
+      forms over `(eps, kappa = sqrt(mu/r0)/c)` (`kappa_corrections`, default
+      `default_kappa_corrections()`: fitted for eps in [1e-5, 0.1] and kappa in [0, 2])
+      give every quantity and the propellant fraction.
+    - `v_inf`, `eccentricity`, `true_anomaly`: as for `solve`; the forms cover a
+      circular start to zero energy only (`v_inf = 0`, `eccentricity = 0`).
+    - `kappa_corrections`: a `KappaCorrections` to use instead of the default ones.
+
+    **Returns:** an `EscapeResult`. Elements outside the fitted range (default eps in
+    [1e-6, 0.1] at constant acceleration) are NaN with `Status.outside_validity`;
+    `flight_path_angle` is NaN (not modelled). So are elements away from a circular
+    start to zero energy (`v_inf > 0`, `eccentricity > 0`): the forms are not
+    applicable there. A non-positive or NaN `exhaust_velocity` is invalid input (a
+    `ValueError` for scalar input).
     """
     from ._general import seed_case
+    from ._inputs import as_float_array, as_si
 
     c = default_corrections() if corrections is None else corrections
     a, r0, mu, code = as_inputs(a, r0, mu, throw=None)
@@ -208,8 +258,47 @@ def corrected(
     )
     eps = eps_of(a, r0, mu)
     lo, hi = c.eps_range
+    fallback = math.sqrt(lo * hi)
     valid = (eps >= lo * (1 - 1e-12)) & (eps <= hi * (1 + 1e-12)) & seed
-    return closed_form_result(a, r0, mu, code, valid, c.dimensionless, math.sqrt(lo * hi))
+    ev = jnp.broadcast_to(
+        as_float_array("exhaust_velocity", as_si("exhaust_velocity", exhaust_velocity))[0],
+        eps.shape,
+    )
+    concrete = not isinstance(ev, jax.core.Tracer)
+    if concrete and bool(np.all(np.asarray(ev) == np.inf)):  # constant acceleration
+        return closed_form_result(a, r0, mu, code, valid, c.dimensionless, fallback)
+
+    from ._fit_kappa import default_kappa_corrections, kappa_of
+
+    bad = ~(ev > 0)
+    if concrete and eps.shape == () and bool(bad):
+        raise ValueError(
+            "exhaust_velocity must be positive (inf for constant acceleration), got "
+            f"exhaust_velocity={float(ev)!r}"
+        )
+    code = jnp.where((code == Status.ok) & bad, Status.invalid_input, code)
+    constant = closed_form_result(a, r0, mu, code, valid, c.dimensionless, fallback)
+    k = default_kappa_corrections() if kappa_corrections is None else kappa_corrections
+    names = ("v_inf", "eccentricity")
+    v, e = (as_float_array(n, as_si(n, x))[0] for n, x in zip(names, (v_inf, eccentricity)))
+    finite = (ev > 0) & (ev < jnp.inf)
+    kappa = kappa_of(r0, mu, jnp.where(finite, ev, 1.0))
+    (elo, ehi), (klo, khi) = k.eps_range, k.kappa_range
+    valid_k = (
+        finite
+        & (v == 0.0)
+        & (e == 0.0)
+        & (eps >= elo * (1 - 1e-12))
+        & (eps <= ehi * (1 + 1e-12))
+        & (kappa >= klo * (1 - 1e-12))
+        & (kappa <= khi * (1 + 1e-12))
+    )
+    with_mass = closed_form_result(
+        a, r0, mu, code, valid_k, k.dimensionless, math.sqrt(elo * ehi), kappa=kappa,
+        fallback_kappa=0.5 * (klo + khi),
+    )  # fmt: skip
+    pick = finite | bad
+    return jax.tree_util.tree_map(lambda m, n: jnp.where(pick, m, n), with_mass, constant)
 
 
 @dataclass
@@ -232,11 +321,6 @@ def sample_eps(n: int, eps_range, seed: int) -> np.ndarray:
     return np.sort(np.exp(np.random.default_rng(seed).uniform(lo, hi, n)))
 
 
-def _targets(eps, **solve_kwargs) -> dict[str, np.ndarray]:
-    r = solve(eps, 1.0, 1.0, throw=True, **solve_kwargs)
-    return {q: np.asarray(getattr(r, q)) for q in (*QUANTITIES, "flight_path_angle")}
-
-
 def worst_errors(corrections: Corrections, eps, targets) -> dict[str, float]:
     """Worst `|(numeric - corrected) / numeric|` per quantity over `eps`."""
     model = corrections.dimensionless(jnp.asarray(eps))
@@ -244,47 +328,6 @@ def worst_errors(corrections: Corrections, eps, targets) -> dict[str, float]:
         q: float(np.max(np.abs((targets[q] - np.asarray(model[q])) / targets[q])))
         for q in QUANTITIES
     }
-
-
-def _design(q, eps, theta, degree, ripple_degree):
-    """Columns and offset of the model for quantity `q`, linear in its coefficients."""
-    x = eps**0.25
-    smooth = np.stack([x**k for k in range(degree + 1)], 1)
-    ripple = np.stack([x**k for k in range(2, ripple_degree + 1)], 1)
-    cols = [smooth]
-    if theta is not None:
-        cols += [ripple * np.cos(theta)[:, None], ripple * np.sin(theta)[:, None]]
-    a = np.concatenate(cols, 1)
-    if q == "radius":
-        return a / x[:, None] ** 2, np.zeros_like(x)
-    if q == "delta_v":
-        return -a * x[:, None], np.ones_like(x)
-    return a, 1.0 / (8 * np.pi * eps)
-
-
-def _least_squares(q, eps, y, theta, degree, ripple_degree):
-    a, b0 = _design(q, eps, theta, degree, ripple_degree)
-    w = 1.0 / y
-    coef, *_ = np.linalg.lstsq(a * w[:, None], (y - b0) * w, rcond=None)
-    n = degree + 1
-    if theta is None:
-        return coef, np.zeros(ripple_degree - 1), np.zeros(ripple_degree - 1)
-    m = ripple_degree - 1
-    return coef[:n], coef[n : n + m], coef[n + m :]
-
-
-def linear_start(eps, targets, degree, ripple_degree, eps_range) -> Corrections:
-    """Weighted least squares: `S` first (no ripple), its phase, then every quantity."""
-    s0, _, _ = _least_squares("revolutions", eps, targets["revolutions"], None, degree, 2)
-    x = eps**0.25
-    theta = 2 * np.pi * (1 / (8 * np.pi * eps) + np.polyval(s0[::-1], x))
-    coeffs = {
-        q: tuple(
-            jnp.asarray(c) for c in _least_squares(q, eps, targets[q], theta, degree, ripple_degree)
-        )
-        for q in FITTED
-    }
-    return Corrections(coeffs, jnp.asarray(s0), eps_range=tuple(map(float, eps_range)))
 
 
 def asymptotic_constants(eps, targets, degrees=(4, 5, 6, 7, 8)) -> dict[str, tuple[float, float]]:
@@ -378,28 +421,51 @@ def fit_corrections(
         raise ValueError(
             f"eps_range must be (lo, hi) with 0 < lo < hi, got eps_range={eps_range!r}"
         )
+    from ._fit_model import exact, fit_model
+
     t0 = time.perf_counter()
-    train = sample_eps(samples, eps_range, seed)
-    test = sample_eps(holdout, eps_range, seed + 1)
-    y_train, y_test = _targets(train, **solve_kwargs), _targets(test, **solve_kwargs)
-    params = linear_start(train, y_train, degree, ripple_degree, eps_range)
-    e_train = jnp.asarray(train)
-    y = {q: jnp.asarray(y_train[q]) for q in FITTED}
+    eps_range = (float(lo), float(hi))
+    common = dict(samples=samples, holdout=holdout, seed=seed, **solve_kwargs)
 
-    def loss(p: Corrections) -> Array:
-        model = p.dimensionless(e_train)
-        return sum(jnp.mean(((y[q] - model[q]) / y[q]) ** 2) for q in FITTED)
+    # 1. The phase: the smooth revolution count `S` alone (no ripple), linear in its
+    # coefficients: fit_model's least-squares start, no optimiser steps.
+    def smooth_revolutions(eps, s):
+        return 1.0 / (8 * jnp.pi * eps) + jnp.polyval(s[::-1], eps**0.25)
 
-    state, step = optimiser_step(loss, params, optimizer)
+    first = fit_model(
+        smooth_revolutions, jnp.zeros(degree + 1), "revolutions", eps_range, steps=0,
+        linear=True, **common,
+    )  # fmt: skip
+    phase = first.params
 
-    history = []
-    with progress_bar(progress, total=steps, desc="fit", unit=" step") as bar:
-        for _ in range(steps):
-            params, state, value = step(params, state)
-            history.append(float(value))
-            bar.set_postfix_str(f"loss {history[-1]:.3e}")
-            bar.update(1)
-    logger.info("fit: loss %s after %d optimiser steps", history[-1] if history else None, steps)
+    # 2. With the phase fixed, every quantity is linear in its coefficients.
+    zeros = {
+        q: (jnp.zeros(degree + 1), jnp.zeros(ripple_degree - 1), jnp.zeros(ripple_degree - 1))
+        for q in FITTED
+    }
+
+    def fixed_phase(eps, coeffs):
+        return Corrections(coeffs, phase, eps_range=eps_range).dimensionless(eps)
+
+    second = fit_model(fixed_phase, zeros, FITTED, eps_range, steps=0, linear=True, **common)
+    start = Corrections(second.params, phase, eps_range=eps_range)
+
+    # 3. The optimiser on every coefficient together, the phase included.
+    third = fit_model(
+        lambda eps, c: c.dimensionless(eps), start, FITTED, eps_range, steps=steps,
+        linear=False, optimizer=optimizer, progress=progress, **common,
+    )  # fmt: skip
+    params = third.params
+    # The loss before each optimiser step (fit_model's history has the start and the
+    # loss after each step).
+    history = third.history[:steps]
+    logger.info(
+        "fit: loss %s after %d optimiser steps", history[-1] if history.size else None, steps
+    )
+    hold = third.table["holdout"]
+    train, test = third.table["eps"][~hold], third.table["eps"][hold]
+    y_train = exact(train, **solve_kwargs)
+    y_test = exact(test, **solve_kwargs)
     return FitResult(
         corrections=params,
         history=np.asarray(history),

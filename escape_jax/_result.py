@@ -96,19 +96,26 @@ class EscapeResult(eqx.Module):
         }
 
 
-def closed_form_result(a, r0, mu, code, valid, forms, fallback_eps: float) -> EscapeResult:
+def closed_form_result(
+    a, r0, mu, code, valid, forms, fallback_eps: float, kappa=None, fallback_kappa: float = 0.0
+) -> EscapeResult:
     """An `EscapeResult` in SI units from dimensionless closed forms.
 
     `a, r0, mu, code` come from `as_inputs`; `valid` marks the eps where the forms apply
     (elsewhere NaN with `Status.outside_validity`); `forms(eps)` returns the five
     quantities in units of r0, v0 and sqrt(r0^3/mu), evaluated at `fallback_eps` where
     an element is not kept (so that no NaN or inf enters a derivative).
+
+    With `kappa` (an array of the inputs' shape), `forms(eps, kappa)` is called instead
+    (`fallback_kappa` where an element is not kept), and may return a
+    `propellant_fraction` too (else 0).
     """
     eps = a * r0**2 / mu
     bad = code != Status.ok
     status = jnp.where(bad, code, jnp.where(valid, 0, Status.outside_validity))
     keep = status == 0
-    d = forms(jnp.where(keep, eps, fallback_eps))
+    e = jnp.where(keep, eps, fallback_eps)
+    d = forms(e) if kappa is None else forms(e, jnp.where(keep, kappa, fallback_kappa))
     v0 = jnp.sqrt(mu / r0)
     scale = {"path": r0, "radius": r0, "time": r0 / v0, "delta_v": v0, "revolutions": 1.0}
     return EscapeResult(
@@ -116,7 +123,7 @@ def closed_form_result(a, r0, mu, code, valid, forms, fallback_eps: float) -> Es
         flight_path_angle=jnp.full(eps.shape, jnp.nan, dtype=jnp.float64),
         status=status.astype(jnp.int32),
         num_steps=jnp.zeros(eps.shape, jnp.int32),
-        propellant_fraction=jnp.where(keep, 0.0, jnp.nan),
+        propellant_fraction=jnp.where(keep, d.get("propellant_fraction", 0.0), jnp.nan),
         **{q: jnp.where(keep, d[q] * scale[q], jnp.nan) for q in QUANTITIES},
     )
 

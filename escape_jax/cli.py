@@ -758,19 +758,71 @@ def _cmd_study(args) -> int:
     return 0
 
 
+class _Default(float):
+    """A number default that `_cmd_fit` can tell from the same number typed in (a typed
+    value is a plain float or int): `fit --kappa` has defaults of its own."""
+
+
+class _DefaultInt(int):
+    """As `_Default`, for integers."""
+
+
 def _add_fit_parser(sub) -> None:
     p = sub.add_parser("fit", help="fit the corrected closed forms (optax)")
-    p.add_argument("--eps-min", type=float, default=defaults.DEFAULT_FIT_RANGE[0], dest="eps_min")
-    p.add_argument("--eps-max", type=float, default=defaults.DEFAULT_FIT_RANGE[1], dest="eps_max")
-    p.add_argument("--degree", type=int, default=defaults.DEFAULT_FIT_DEGREE)
+    p.add_argument(
+        "--kappa",
+        action="store_true",
+        help="fit the forms for a finite exhaust velocity over (eps, kappa = v0/c) instead "
+        "(the shipped escape_jax/corrections_kappa.json; defaults: eps in "
+        f"[{defaults.DEFAULT_KAPPA_FIT_EPS_RANGE[0]:g}, "
+        f"{defaults.DEFAULT_KAPPA_FIT_EPS_RANGE[1]:g}], --degree "
+        f"{defaults.DEFAULT_KAPPA_FIT_DEGREE}, --samples {defaults.DEFAULT_KAPPA_FIT_SAMPLES}, "
+        f"--holdout {defaults.DEFAULT_KAPPA_FIT_HOLDOUT})",
+    )
+    p.add_argument(
+        "--eps-min", type=float, default=_Default(defaults.DEFAULT_FIT_RANGE[0]), dest="eps_min"
+    )
+    p.add_argument(
+        "--eps-max", type=float, default=_Default(defaults.DEFAULT_FIT_RANGE[1]), dest="eps_max"
+    )
+    p.add_argument(
+        "--kappa-min",
+        type=float,
+        default=defaults.DEFAULT_KAPPA_FIT_KAPPA_RANGE[0],
+        dest="kappa_min",
+        help="with --kappa: the smallest kappa = v0/c (default 0: constant acceleration)",
+    )
+    p.add_argument(
+        "--kappa-max",
+        type=float,
+        default=defaults.DEFAULT_KAPPA_FIT_KAPPA_RANGE[1],
+        dest="kappa_max",
+        help="with --kappa: the largest kappa "
+        f"(default {defaults.DEFAULT_KAPPA_FIT_KAPPA_RANGE[1]:g})",
+    )
+    p.add_argument("--degree", type=int, default=_DefaultInt(defaults.DEFAULT_FIT_DEGREE))
     p.add_argument(
         "--ripple-degree",
         type=int,
-        default=defaults.DEFAULT_FIT_RIPPLE_DEGREE,
+        default=_DefaultInt(defaults.DEFAULT_FIT_RIPPLE_DEGREE),
         dest="ripple_degree",
     )
-    p.add_argument("--samples", type=int, default=defaults.DEFAULT_FIT_SAMPLES)
-    p.add_argument("--holdout", type=int, default=defaults.DEFAULT_FIT_HOLDOUT)
+    p.add_argument(
+        "--kappa-degree",
+        type=int,
+        default=defaults.DEFAULT_KAPPA_FIT_KAPPA_DEGREE,
+        dest="kappa_degree",
+        help="with --kappa: the degree in kappa of the smooth series and the phase",
+    )
+    p.add_argument(
+        "--ripple-kappa-degree",
+        type=int,
+        default=defaults.DEFAULT_KAPPA_FIT_RIPPLE_KAPPA_DEGREE,
+        dest="ripple_kappa_degree",
+        help="with --kappa: the degree in kappa of the ripple amplitudes",
+    )
+    p.add_argument("--samples", type=int, default=_DefaultInt(defaults.DEFAULT_FIT_SAMPLES))
+    p.add_argument("--holdout", type=int, default=_DefaultInt(defaults.DEFAULT_FIT_HOLDOUT))
     p.add_argument("--optimizer", choices=("lbfgs", "adam"), default=defaults.DEFAULT_FIT_OPTIMIZER)
     p.add_argument(
         "--learning-rate",
@@ -788,10 +840,31 @@ def _add_fit_parser(sub) -> None:
         dest="write_default",
         help="write the coefficients where escape_jax.default_corrections() reads them: "
         "$ESCAPE_JAX_CORRECTIONS if set, else corrections.json in the user data folder "
-        "(never the shipped escape_jax/corrections.json: refresh that with --out)",
+        "(never the shipped escape_jax/corrections.json: refresh that with --out); with "
+        "--kappa, where default_kappa_corrections() reads them: "
+        "$ESCAPE_JAX_KAPPA_CORRECTIONS, else corrections_kappa.json there",
     )
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=_cmd_fit)
+
+
+def _plain(value):
+    """A default's number as a plain float or int (for JSON and comparisons)."""
+    if isinstance(value, _Default):
+        return float(value)
+    if isinstance(value, _DefaultInt):
+        return int(value)
+    return value
+
+
+_KAPPA_FIT_DEFAULTS = {
+    "eps_min": defaults.DEFAULT_KAPPA_FIT_EPS_RANGE[0],
+    "eps_max": defaults.DEFAULT_KAPPA_FIT_EPS_RANGE[1],
+    "degree": defaults.DEFAULT_KAPPA_FIT_DEGREE,
+    "ripple_degree": defaults.DEFAULT_KAPPA_FIT_RIPPLE_DEGREE,
+    "samples": defaults.DEFAULT_KAPPA_FIT_SAMPLES,
+    "holdout": defaults.DEFAULT_KAPPA_FIT_HOLDOUT,
+}
 
 
 def _cmd_fit(args) -> int:
@@ -801,65 +874,105 @@ def _cmd_fit(args) -> int:
     from ._fit import fit_corrections, save_user_corrections, user_corrections_path
     from ._io import atomic_write, check_output
 
+    kappa = args.kappa
+    if kappa:  # the options left at their defaults take the kappa fit's
+        for name, value in _KAPPA_FIT_DEFAULTS.items():
+            if isinstance(getattr(args, name), (_Default, _DefaultInt)):
+                setattr(args, name, value)
     # Before the fit (minutes): a file that cannot be written would lose it.
     if args.out:
         check_output(Path(args.out), "--out")
     if args.write_default:
-        check_output(user_corrections_path(), "--write-default")
+        check_output(user_corrections_path(kappa), "--write-default")
     optimizer = {"lbfgs": optax.lbfgs(), "adam": optax.adam(args.learning_rate)}[args.optimizer]
-    res = fit_corrections(
-        (args.eps_min, args.eps_max),
-        degree=args.degree,
-        ripple_degree=args.ripple_degree,
-        samples=args.samples,
-        holdout=args.holdout,
-        optimizer=optimizer,
-        steps=args.steps,
-        seed=args.seed,
-        max_steps=args.max_steps,
-    )
+    names = ["eps_min", "eps_max", "degree", "ripple_degree", "samples", "holdout"]
+    names += ["optimizer", "steps", "seed"]
+    if kappa:
+        from ._fit_kappa import fit_kappa_corrections
+
+        res = fit_kappa_corrections(
+            (args.eps_min, args.eps_max),
+            (args.kappa_min, args.kappa_max),
+            degree=args.degree,
+            kappa_degree=args.kappa_degree,
+            ripple_degree=args.ripple_degree,
+            ripple_kappa_degree=args.ripple_kappa_degree,
+            samples=args.samples,
+            holdout=args.holdout,
+            optimizer=optimizer,
+            steps=args.steps,
+            seed=args.seed,
+            max_steps=args.max_steps,
+        )
+        names[2:2] = ["kappa_min", "kappa_max"]
+        names[6:6] = ["kappa_degree", "ripple_kappa_degree"]
+        lo, hi = args.eps_min, args.eps_max
+        edges = [
+            lo,
+            *(10.0**k for k in range(math.ceil(math.log10(lo)), 1) if lo < 10.0**k < hi),
+            hi,
+        ]
+        table = res.fit.error_table(eps_edges=edges)
+        extra = {
+            "holdout_error_table": {
+                k: [[None if math.isnan(x) else float(x) for x in row] for row in v]
+                if v.ndim == 2
+                else v.tolist()
+                for k, v in table.items()
+            },
+            "seconds": {"fit": res.seconds, "solves": res.solve_seconds},
+        }
+        final_loss = float(res.history.min()) if res.history.size else None
+    else:
+        res = fit_corrections(
+            (args.eps_min, args.eps_max),
+            degree=args.degree,
+            ripple_degree=args.ripple_degree,
+            samples=args.samples,
+            holdout=args.holdout,
+            optimizer=optimizer,
+            steps=args.steps,
+            seed=args.seed,
+            max_steps=args.max_steps,
+        )
+        extra = {
+            "asymptotics": {k: {"value": v, "error": e} for k, (v, e) in res.asymptotics.items()},
+        }
+        final_loss = float(res.history[-1]) if res.history.size else None
+    settings = {k: _plain(getattr(args, k)) for k in names}
+    if kappa:
+        settings["overshoot"] = defaults.DEFAULT_KAPPA_FIT_OVERSHOOT
     payload = document(
         {
             "coefficients": res.corrections.to_json(),
             "holdout_error": res.holdout_error,
             "train_error": res.train_error,
-            "asymptotics": {k: {"value": v, "error": e} for k, (v, e) in res.asymptotics.items()},
-            "settings": {
-                k: getattr(args, k)
-                for k in (
-                    "eps_min",
-                    "eps_max",
-                    "degree",
-                    "ripple_degree",
-                    "samples",
-                    "holdout",
-                    "optimizer",
-                    "steps",
-                    "seed",
-                )
-            },
-            "final_loss": float(res.history[-1]) if res.history.size else None,
+            **extra,
+            "settings": settings,
+            "final_loss": final_loss,
         }
     )
     targets = [args.out] if args.out else []
     for path in targets:
         atomic_write(Path(path), lambda tmp: tmp.write_text(json.dumps(payload, indent=1) + "\n"))
     if args.write_default:
-        targets.append(str(save_user_corrections(payload)))
+        targets.append(str(save_user_corrections(payload, kappa)))
     if args.json:
         _print_json(payload)
         return 0
+    over = f" and kappa in [{args.kappa_min:g}, {args.kappa_max:g}]" if kappa else ""
     print(
-        f"Fitted on {args.samples} log-uniform eps in [{args.eps_min:g}, {args.eps_max:g}] "
-        f"in {res.seconds:.0f} s ({args.optimizer}, {args.steps} steps, final loss "
+        f"Fitted on {args.samples} log-uniform eps in [{args.eps_min:g}, {args.eps_max:g}]"
+        f"{over} in {res.seconds:.0f} s ({args.optimizer}, {args.steps} steps, final loss "
         f"{payload['final_loss']:.3e})"
     )
-    print("worst |relative error| on", args.holdout, "held-out eps:")
-    for q in ("radius", "time", "delta_v", "revolutions"):
+    print("worst |relative error| on", args.holdout, "held-out", "pairs:" if kappa else "eps:")
+    for q in ("radius", "time", "delta_v", "revolutions", *(("path",) if kappa else ())):
         print(f"  {q:<12}{res.holdout_error[q]:.2e}")
-    print("asymptotic constants of the exact solution as eps -> 0:")
-    for name, (v, e) in res.asymptotics.items():
-        print(f"  {name:<28}{v:.5f} +/- {e:.5f}")
+    if not kappa:
+        print("asymptotic constants of the exact solution as eps -> 0:")
+        for name, (v, e) in res.asymptotics.items():
+            print(f"  {name:<28}{v:.5f} +/- {e:.5f}")
     if targets:
         print("wrote " + ", ".join(targets))
     return 0
