@@ -5,7 +5,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: run test docs fit bench clean
+.PHONY: run test docs fit fit-kappa bench clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -29,6 +29,11 @@ docs: $(STAMP)
 # tree; `escape-jax fit --write-default` writes a user's own file instead, see README).
 fit: $(STAMP)
 	$(BIN)/escape-jax fit --out escape_jax/corrections.json
+
+# Refit the shipped forms for a finite exhaust velocity (escape_jax/corrections_kappa.json,
+# over eps in [1e-5, 0.1] and kappa = v0/c in [0, 2]; about 40 s on two cores).
+fit-kappa: $(STAMP)
+	$(BIN)/escape-jax fit --kappa --out escape_jax/corrections_kappa.json
 
 bench: $(STAMP)
 	$(BIN)/python benchmarks/accuracy.py

@@ -57,6 +57,10 @@ _MODULES = {
     "default_corrections": "_fit",
     "fit_corrections": "_fit",
     "FitResult": "_fit",
+    "default_kappa_corrections": "_fit_kappa",
+    "fit_kappa_corrections": "_fit_kappa",
+    "KappaCorrections": "_fit_kappa",
+    "KappaFitResult": "_fit_kappa",
     "fit_model": "_fit_model",
     "ModelFit": "_fit_model",
     "as_si": "_inputs",
@@ -121,6 +125,12 @@ if TYPE_CHECKING:  # what the lazy names are, for type checkers and documentatio
         default_corrections as default_corrections,
         fit_corrections as fit_corrections,
         FitResult as FitResult,
+    )
+    from ._fit_kappa import (
+        default_kappa_corrections as default_kappa_corrections,
+        fit_kappa_corrections as fit_kappa_corrections,
+        KappaCorrections as KappaCorrections,
+        KappaFitResult as KappaFitResult,
     )
     from ._fit_model import (
         fit_model as fit_model,

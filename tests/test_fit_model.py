@@ -6,6 +6,7 @@ asymptotic series of the exact solution, `escape_jax._fit.asymptotic_constants`)
 
 import jax.numpy as jnp
 import numpy as np
+import pytest
 
 import escape_jax as ej
 from escape_jax._fit_model import exact, is_linear
@@ -71,3 +72,56 @@ def test_nonlinear_model_and_several_quantities():
     import matplotlib.pyplot as plt
 
     plt.close(fig)
+
+
+def test_two_input_fit_reproduces_the_least_squares_optimum():
+    # A model over (eps, kappa), affine in its parameters: the deficit of Battin's form
+    # at the end-of-spiral acceleration eps exp(kappa), with a kappa term of its own.
+    def model(e, k, p):
+        x = (e * jnp.exp(k)) ** 0.25
+        return 1 - (p[0] + p[1] * k) * x
+
+    rng, kappa = (1e-4, 1e-3), (0.0, 1.0)
+    f = ej.fit_model(model, jnp.zeros(2), "delta_v", rng, kappa_range=kappa, samples=12,
+                     holdout=6, steps=5)  # fmt: skip
+    assert f.linear and f.kappa_range == kappa
+    hold = f.table["holdout"]
+    eps, k = f.table["eps"][~hold], f.table["kappa"][~hold]
+    assert np.all((k >= 0) & (k <= 1)) and len(set(k)) == 12
+    # The eps of a two-input sample are those of a one-input fit with the same seed.
+    one = ej.fit_model(battin_dv, jnp.zeros(2), "delta_v", rng, samples=12, holdout=6, steps=0)
+    np.testing.assert_array_equal(eps, one.table["eps"][:12])
+    # The weighted least-squares optimum by hand, against solves made here.
+    r = ej.solve(eps, 1.0, 1.0, exhaust_velocity=1 / k)
+    y = np.asarray(r.delta_v)
+    x = (eps * np.exp(k)) ** 0.25
+    design = np.stack([-x, -k * x], 1) / y[:, None]
+    coef, *_ = np.linalg.lstsq(design, (y - 1) / y, rcond=None)
+    np.testing.assert_allclose(f.start_params, coef, rtol=1e-8)
+    np.testing.assert_allclose(f.params, coef, rtol=1e-6)
+    # From a poor start, without the least-squares start, L-BFGS finds the same optimum.
+    g = ej.fit_model(model, jnp.array([0.5, 0.0]), "delta_v", rng, kappa_range=kappa,
+                     samples=12, holdout=6, steps=30, linear=False)  # fmt: skip
+    assert not g.linear
+    np.testing.assert_allclose(g.params, coef, rtol=1e-5)
+    # The constant is near c1 = 0.8081 (kappa = 0); measured held-out error 1.03e-3.
+    assert abs(float(coef[0]) - C1) < 0.02 and f.holdout_error < 2e-3
+    np.testing.assert_allclose(f.predict(eps, k), y, rtol=2e-3)
+    table = f.error_table(eps_edges=[1e-4, 1e-3], kappa_edges=[0, 0.5, 1])
+    assert table["delta_v"].shape == (1, 2) and np.nanmax(table["delta_v"]) == f.holdout_error
+    with pytest.raises(ValueError, match=r"predict\(eps, kappa\)"):
+        f.predict(eps)
+
+
+def test_two_input_arguments_are_checked():
+    def model(e, k, p):
+        return 1 - p[0] * e**0.25
+
+    for bad in ((-0.5, 1.0), (1.0, 0.5), (0.0, np.inf), "ab"):
+        with pytest.raises(ValueError, match="kappa_range must be"):
+            ej.fit_model(model, jnp.zeros(1), "delta_v", (1e-3, 1e-2), kappa_range=bad)
+    with pytest.raises(ValueError, match="exhaust_velocity is set by kappa"):
+        ej.fit_model(model, jnp.zeros(1), "delta_v", (1e-3, 1e-2), kappa_range=(0, 1),
+                     samples=2, holdout=1, exhaust_velocity=3.0)  # fmt: skip
+    with pytest.raises(ValueError, match="propellant_fraction"):
+        ej.fit_model(lambda e, p: e, jnp.zeros(1), "propellant_fraction", (1e-3, 1e-2))

@@ -367,16 +367,24 @@ def test_closed_forms_are_not_applicable_away_from_the_seed():
     kw = {"exhaust_velocity": np.array([np.inf, 2.0, np.inf, np.inf])}
     kw["v_inf"] = np.array([0.0, 0.0, 0.3, 0.0])
     kw["eccentricity"] = np.array([0.0, 0.0, 0.0, 0.2])
-    for r in (ej.battin(0.01, 1.0, 1.0, **kw), ej.corrected(0.01, 1.0, 1.0, **kw)):
-        assert np.asarray(r.status).tolist() == [0, 6, 6, 6]
-        assert np.isfinite(float(r.radius[0])) and np.all(np.isnan(np.asarray(r.radius)[1:]))
-        assert float(r.propellant_fraction[0]) == 0.0
+    r = ej.battin(0.01, 1.0, 1.0, **kw)
+    assert np.asarray(r.status).tolist() == [0, 6, 6, 6]
+    assert np.isfinite(float(r.radius[0])) and np.all(np.isnan(np.asarray(r.radius)[1:]))
+    assert float(r.propellant_fraction[0]) == 0.0
+    # The corrected forms cover a finite exhaust velocity from a circular start too
+    # (kappa = 0.5 here; escape_jax._fit_kappa), not v_inf > 0 or an elliptic start.
+    r = ej.corrected(0.01, 1.0, 1.0, **kw)
+    assert np.asarray(r.status).tolist() == [0, 0, 6, 6]
+    assert np.all(np.isfinite(np.asarray(r.radius)[:2])) and np.all(np.isnan(r.radius[2:]))
+    assert float(r.propellant_fraction[0]) == 0.0 and float(r.propellant_fraction[1]) > 0
     assert "not applicable" in ej.Status.outside_validity.message
     c = ej.compare(0.01, 1.0, 1.0, **kw)
     assert np.asarray(c.numeric.status).tolist() == [0, 0, 0, 0]
     assert np.asarray(c.battin.status).tolist() == [0, 6, 6, 6]
     assert float(c.numeric.propellant_fraction[1]) > 0
     assert np.all(np.isnan(np.asarray(c.relative_error["radius"])[1:]))
+    assert abs(float(c.corrected_relative_error["delta_v"][1])) < 1e-3
+    assert np.all(np.isnan(np.asarray(c.corrected_relative_error["radius"])[2:]))
 
 
 # --- the command line -------------------------------------------------------------------

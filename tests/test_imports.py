@@ -177,6 +177,8 @@ def test_the_public_names_are_those_of_before():
         *("DEFAULT_MAX_STEPS", "EscapeSolveError", "estimated_revolutions"),
         *("estimated_steps", "solve", "run_sweep", "Sweep", "trajectory", "__version__"),
         *("design", "DesignResult", "sensitivities", "Sensitivities", "fit_model", "ModelFit"),
+        *("KappaCorrections", "default_kappa_corrections", "fit_kappa_corrections"),
+        "KappaFitResult",
     }
 
 
@@ -188,6 +190,8 @@ def test_defaults_are_shared_by_the_library_and_its_modules():
     assert _solve.MIN_TOL == _defaults.MIN_TOL
     assert _solve.DEFAULT_BUCKET_SIZE is _defaults.DEFAULT_BUCKET_SIZE
     assert _fit.DEFAULT_RANGE == _defaults.DEFAULT_FIT_RANGE
+    assert _defaults.DEFAULT_KAPPA_FIT_EPS_RANGE == (1e-5, 0.1)
+    assert _defaults.DEFAULT_KAPPA_FIT_KAPPA_RANGE == (0.0, 2.0)
     assert _sweep.Sweep.__dataclass_fields__["chunk_size"].default == 2048
     # _defaults imports nothing: the parser reads it without loading JAX.
     tree = ast.parse(inspect.getsource(_defaults))

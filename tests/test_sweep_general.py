@@ -48,7 +48,10 @@ def test_cli_isp_sweep_equals_solve_bit_for_bit(tmp_path, capsys):
     np.testing.assert_allclose(column(rows, "delta_v"), C * np.log(1 / (1 - fraction)), rtol=1e-9)
     assert np.all((fraction > 0.1) & (fraction < 0.5))
     # Battin's forms are for constant acceleration: not applicable here (empty cells).
-    assert all(r["battin_delta_v"] == "" and r["corrected_time"] == "" for r in rows)
+    assert all(r["battin_delta_v"] == "" for r in rows)
+    # The corrected forms cover a finite exhaust velocity (kappa = v0/c = 0.42 to 0.48,
+    # eps = 1.2e-4 to 2.0e-3 here), within 1e-3 of the numeric time.
+    np.testing.assert_allclose(column(rows, "corrected_time"), column(rows, "time"), rtol=1e-3)
     with xr.open_dataset(nc, engine="h5netcdf") as ds:
         np.testing.assert_array_equal(ds["propellant_fraction"].values, direct.propellant_fraction)
         assert "exhaust_velocity=15690.64" in ds.attrs["history"]
