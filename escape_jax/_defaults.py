@@ -53,8 +53,9 @@ DEFAULT_KAPPA_FIT_RIPPLE_KAPPA_DEGREE = 2
 DEFAULT_KAPPA_FIT_SAMPLES = 1200
 DEFAULT_KAPPA_FIT_HOLDOUT = 300
 # The pairs reach this factor above the top of the eps range, so that the top is not
-# the edge of the fitted series (where a degree-8 series extrapolates: fitted up to
-# eps = 0.1 exactly, 1.4e-3 on delta-v at eps = 0.1; up to 0.15, 1.2e-4).
+# the edge of the fitted series, where it extrapolates (fitted up to eps = 0.1 exactly:
+# 2.2e-3 on the revolutions, 9.6e-4 on delta-v at eps = 0.1, kappa = 2; up to 0.15:
+# 8.6e-5 and 7.5e-5 on the edges of the range, benchmarks/corrections_kappa.py).
 DEFAULT_KAPPA_FIT_OVERSHOOT = 1.5
 DEFAULT_KAPPA_FIT_STEPS = 200
 DEFAULT_KAPPA_FIT_SEED = 0

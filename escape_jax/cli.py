@@ -248,14 +248,31 @@ def _cmd_solve(args) -> int:
             f"{_pct(err):>12}{_fmt(k, getattr(cor, k)):>30}{_pct(err_c):>12}"
         )
     print()
-    lo, hi = default_corrections().eps_range
-    print(
-        "relative error = (numeric - approximation) / numeric; corrected = the fitted "
-        f"closed forms (escape_jax.corrected, valid for eps in [{lo:g}, {hi:g}])"
+    with_mass = (
+        given["exhaust_velocity"] != math.inf and given["v_inf"] == 0 and given["eccentricity"] == 0
     )
+    if with_mass:
+        from ._fit_kappa import default_kappa_corrections
+
+        k = default_kappa_corrections()
+        (lo, hi), (klo, khi) = k.eps_range, k.kappa_range
+        print(
+            "relative error = (numeric - approximation) / numeric; corrected = the fitted "
+            "closed forms for a finite exhaust velocity (escape_jax.corrected, valid for eps "
+            f"in [{lo:g}, {hi:g}] and kappa = v0/c in [{klo:g}, {khi:g}]; kappa = "
+            f"{v0 / given['exhaust_velocity']:.4g} here)"
+        )
+    else:
+        lo, hi = default_corrections().eps_range
+        print(
+            "relative error = (numeric - approximation) / numeric; corrected = the fitted "
+            f"closed forms (escape_jax.corrected, valid for eps in [{lo:g}, {hi:g}])"
+        )
     if elasticities is not None:
         _print_elasticities(elasticities)
-    if not seed_case:
+    if with_mass:
+        print("Battin's forms are not applicable here: they describe constant acceleration.")
+    elif not seed_case:
         print(
             "The closed forms are not applicable here: they describe constant acceleration "
             "from a circular orbit to zero energy."

@@ -4,8 +4,9 @@ at kappa = 0, obey the rocket equation, and refit through `fit_model` and the CL
 
 The bar is the issue's: held-out relative error at most 1e-3 on delta-v, time and
 revolutions for eps in [1e-5, 0.1] and kappa = v0/c in [0, 2] (circular start, zero
-target energy). The shipped fit measured 9.4e-5, 7.5e-5 and 8.6e-5 there on 2,300
-fresh pairs and the edges of the range (radius 4.2e-4, path 4.1e-5).
+target energy). The shipped fit measured 7.7e-5, 7.5e-5 and 8.6e-5 there on 300 fresh
+pairs and 124 on the edges of the range (radius 3.7e-4, path 4.1e-5;
+benchmarks/corrections_kappa.py, results/corrections_kappa.json).
 """
 
 import json
