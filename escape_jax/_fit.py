@@ -34,6 +34,7 @@ import time
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import equinox as eqx
 import jax
@@ -108,6 +109,10 @@ class Corrections(eqx.Module):
         coeffs = {q: tuple(jnp.asarray(c, dtype=jnp.float64) for c in data[q]) for q in FITTED}
         phase = jnp.asarray(data["phase"], dtype=jnp.float64)
         return cls(coeffs, phase, eps_range=tuple(data["eps_range"]))
+
+
+if TYPE_CHECKING:
+    from ._fit_kappa import KappaCorrections
 
 
 CORRECTIONS_ENV = "ESCAPE_JAX_CORRECTIONS"
@@ -223,7 +228,7 @@ def corrected(
     v_inf: ArrayLike = 0.0,
     eccentricity: ArrayLike = 0.0,
     true_anomaly: ArrayLike = 0.0,
-    kappa_corrections=None,
+    kappa_corrections: "KappaCorrections | None" = None,
 ) -> EscapeResult:
     """The corrected closed forms as an `EscapeResult` in SI units.
 

@@ -319,8 +319,9 @@ def fit_model(
       `model(eps, kappa, params)` of two arrays of one shape.
     - `params`: the initial parameters, any pytree of float arrays.
     - `quantity`: one of `path, radius, time, delta_v, revolutions, flight_path_angle`
-      (and `propellant_fraction` with `kappa_range`), or a tuple of them (the losses
-      add up).
+      (and `propellant_fraction` with `kappa_range`: 0 at `kappa = 0`, where its
+      relative error is undefined, so with `kappa_range` above 0), or a tuple of them
+      (the losses add up).
     - `eps_range`: `(lo, hi)`, where to sample eps (log-uniform).
     - `kappa_range`: `(lo, hi)` with `0 <= lo <= hi`: fit over a second input, `kappa =
       v0/c` with `c` the exhaust velocity (`kappa = 0`: constant acceleration), sampled
