@@ -1,6 +1,6 @@
-"""Cost of the applicability boundaries (issue: 5% delta-v in under a minute; the 1%
-delta-v boundary near eps = 5e-8, about a million revolutions, without running out of
-memory). Each case runs in a fresh process so that its time includes compilation and its
+"""Cost of the applicability boundaries (5% delta-v in under a minute; the 1% delta-v
+boundary near eps = 5e-8, about a million revolutions, in at most 10 s with the
+multi-revolution engine, and by direct integration for comparison). Each case runs in a fresh process so that its time includes compilation and its
 peak memory is its own.
 
     python benchmarks/bench_boundary.py
@@ -17,8 +17,14 @@ import time
 
 
 CASES = {
-    "delta_v 5%, default range [1e-7, 1/sqrt(20)]": ("delta_v", 0.05, None, {}),
-    "delta_v 1%, range [2e-8, 1e-7]": ("delta_v", 0.01, (2e-8, 1e-7), {"max_steps": 2**26}),
+    "delta_v 5%, default range [1e-8, 1/sqrt(20)]": ("delta_v", 0.05, None, {}),
+    "delta_v 1%, default range [1e-8, 1/sqrt(20)]": ("delta_v", 0.01, None, {}),
+    "delta_v 1%, range [2e-8, 1e-7], direct integration": (
+        "delta_v",
+        0.01,
+        (2e-8, 1e-7),
+        {"max_steps": 2**26, "engine": "fast"},
+    ),
 }
 
 

@@ -101,7 +101,7 @@ def applicability(
     - `quantity`: one of `path, radius, time, delta_v, revolutions`, or `all` (every
       quantity at once: the intersection of their sets).
     - `tol`: the tolerance on `|(numeric - Battin) / numeric|`, e.g. `0.01`.
-    - `eps_range`: where to look (default from 1e-7 to 1/sqrt(20)).
+    - `eps_range`: where to look (default from 1e-8 to 1/sqrt(20)).
     - `points_per_decade`: density of the bracketing grid. Crossings closer together
       than the grid spacing can be missed; the ripple makes such pairs possible only
       where `|err|` stays within the ripple amplitude of `tol`.

@@ -22,7 +22,7 @@ DEFAULT_CHUNK_SIZE = 2048
 
 # escape_jax.applicability / applicability_table: the lower end of the eps search (the
 # upper end is Battin's limit 1/sqrt(20), escape_jax.EPS_BATTIN_MAX).
-DEFAULT_EPS_MIN = 1e-7
+DEFAULT_EPS_MIN = 1e-8
 
 # The study (escape_jax._study.run_study, `escape-jax study`).
 DEFAULT_STUDY_A_POINTS = 120
