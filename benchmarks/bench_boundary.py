@@ -1,7 +1,7 @@
 """Cost of the applicability boundaries (5% delta-v in under a minute; the 1% delta-v
 boundary near eps = 5e-8, about a million revolutions, in at most 10 s with the
-multi-revolution engine, and by direct integration for comparison). Each case runs in a fresh process so that its time includes compilation and its
-peak memory is its own.
+multi-revolution engine, and by direct integration for comparison). Each case runs in a
+fresh process so that its time includes compilation and its peak memory is its own.
 
     python benchmarks/bench_boundary.py
 
