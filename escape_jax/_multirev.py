@@ -148,13 +148,16 @@ class MacroResult(NamedTuple):
     ok: Float[Array, " batch"]  # within the macro step budget
 
 
-def _time_scale(state, eps):
-    """Revolutions over which `r` changes by its own size: `1/(4 pi eps r^2)`."""
+def _time_scale(state, eps, kappa=None):
+    """Revolutions over which `r` changes by its own size: `1/(4 pi a r^2)`."""
     r = state[0]
-    return 1.0 / (4.0 * jnp.pi * eps * r * r)
+    a = eps if kappa is None else eps * jnp.exp(kappa * state[4])
+    return 1.0 / (4.0 * jnp.pi * a * r * r)
 
 
-def macro_integrate(eps, tol, max_macro_steps=MAX_MACRO_STEPS, kappa=None) -> MacroResult:
+def macro_integrate(
+    eps, tol, max_macro_steps=MAX_MACRO_STEPS, kappa=None, where=None
+) -> MacroResult:
     """The spiral from the circular orbit `r = 1` to the hand-over, in macro steps.
 
     The curve `X(k)` runs into the escape singularity (`r` grows like `(k* - k)^(-1/2)`),
@@ -165,6 +168,11 @@ def macro_integrate(eps, tol, max_macro_steps=MAX_MACRO_STEPS, kappa=None) -> Ma
     own. Once the hand-over ratio is reached, one last step in `k` itself (of less than
     a revolution) lands on the next whole revolution `K`, where the state is the
     physical one at `theta = 2 pi K`.
+
+    With `kappa` (`[B]`), the mass flow of a finite exhaust velocity: the state gains
+    `w` and `s` and the acceleration is `eps exp(kappa w)`. `where` (`[B]` bool) limits
+    the macro steps to those lanes (besides eps below `MACRO_BELOW`); the others keep
+    the start state, with `k = 0`.
     """
     m = _MACRO
     batch = eps.shape[0]
@@ -176,6 +184,8 @@ def macro_integrate(eps, tol, max_macro_steps=MAX_MACRO_STEPS, kappa=None) -> Ma
         return a * x[0] * x[0]
 
     active0 = eps < MACRO_BELOW
+    if where is not None:
+        active0 = active0 & where
     zeros = jnp.zeros(batch)
 
     def cond(carry):
@@ -194,7 +204,7 @@ def macro_integrate(eps, tol, max_macro_steps=MAX_MACRO_STEPS, kappa=None) -> Ma
         h = jnp.where(landing, jnp.ceil(k) - k, du)
 
         def g(xi):
-            return jnp.where(landing, 1.0, _time_scale(xi, eps))
+            return jnp.where(landing, 1.0, _time_scale(xi, eps, kappa))
 
         def stage(i, state):  # one copy of the micro revolutions in the compiled loop
             fs, gs = state
@@ -289,3 +299,52 @@ def multirev_solve(
     micro_steps = macro.evaluations * (MICRO_REVOLUTIONS * MICRO_STEPS)
     steps = direct_steps + micro_steps
     return pack(0.5 / eps, radius, time, theta, yy, steps, code, axis=1)
+
+
+def multirev_general(
+    rows: Float[Array, "batch 5"],
+    rtol,
+    atol,
+    max_steps: int,
+    macro_tol: float = DEFAULT_MACRO_TOL,
+    method: str = "dopri8",
+    max_macro_steps: int = MAX_MACRO_STEPS,
+    field=None,
+) -> Float[Array, "batch 9"]:
+    """The generalised problem (rows of `_general.PARAMS`) with macro steps.
+
+    Circular starts (`e0 = 0`) with eps below `MACRO_BELOW` take macro steps with the
+    mass flow of `kappa` until the local ratio `a r^2` reaches `HANDOVER`; the energy
+    formulation of `_general` (`field`, default `energy_vector_field`) then goes from
+    the energy reached, `E = (q - 1)/(2 r)`, to the target `lam^2/2`, from
+    `theta = 2 pi K`. Elliptic starts are integrated directly from the start: on an
+    eccentric orbit the fixed micro steps do not resolve the periapsis passes. The
+    outputs are those of `_general.fast_general`, in the order of `_general.COLUMNS`.
+    """
+    from . import _general as g
+
+    field = g.energy_vector_field if field is None else field
+    eps, kappa, lam, e0, nu0 = (rows[:, i] for i in range(rows.shape[1]))
+    energy0, gamma0 = g.initial_energy(e0, nu0)
+    span = 0.5 * lam * lam - energy0
+    macro = macro_integrate(eps, macro_tol, max_macro_steps, kappa=kappa, where=e0 == 0.0)
+    r, y, t, q, w, s = macro.state
+    took = macro.revolutions > 0.0
+    energy = (q - 1.0) / (2.0 * r)
+    sigma0 = jnp.where(took, (energy - energy0) / span, 0.0)
+    gamma = jnp.where(took, jnp.arcsin(y), gamma0)
+    y0 = jnp.stack([r, 2.0 * jnp.pi * macro.revolutions, gamma, w, t, s])
+    if callable(rtol):
+        rtol, atol = rtol(rows, r), atol(rows, r)
+    y1, done, direct_steps = integrate(
+        field, sigma0, y0, (eps, kappa, energy0, span), rtol, atol, max_steps, method
+    )
+    r, theta, gamma, w, t, s = y1
+    propellant = -jnp.expm1(-kappa * w)
+    finite = jnp.all(jnp.isfinite(y1), axis=0)
+    done = done & macro.ok
+    code = jnp.where(done & finite, g.CODE_OK, jnp.where(finite, g.CODE_MAX_STEPS, g.CODE_FAILED))
+    code = jnp.where((code == g.CODE_OK) & ~(propellant < 1.0), g.CODE_PROPELLANT, code)
+    steps = direct_steps + macro.evaluations * (MICRO_REVOLUTIONS * MICRO_STEPS)
+    columns = (s, r, t, w, theta / (2.0 * jnp.pi), gamma, propellant, steps, code)
+    return jnp.stack([jnp.asarray(c, dtype=jnp.float64) for c in columns], axis=1)
