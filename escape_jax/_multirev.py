@@ -63,11 +63,12 @@ came out within 4e-11 of the long-double reference (with 12 and 16 steps within
 HANDOVER = 1e-4
 """The local thrust ratio `eps r^2` above which the direct integration takes over."""
 
-MACRO_BELOW = 1e-4
-"""The eps below which a trajectory takes macro steps (the hand-over ratio at the
-start). Measured on buckets of 16 with the defaults, against direct integration: 5.9x
-faster at eps = 1e-5, 1.8x at 3e-5, 1.3x at 5e-5, equal at 1e-4. Above it the
-trajectory is integrated directly from the start."""
+MACRO_BELOW = 5e-5
+"""The eps below which a trajectory takes macro steps. Measured on buckets of 16 with
+the defaults, against direct integration: 5.9x faster at eps = 1e-5, 1.8x at 3e-5,
+1.3x at 5e-5, equal at 1e-4. At and above it the trajectory is integrated directly
+from the start. (Where the engines meet, the outputs step by about their error, 1e-11
+relative: not at a round number such as 1e-4, which differences would straddle.)"""
 
 MICRO_REVOLUTIONS = 4
 """Revolutions integrated per evaluation of `dX/dk` (two forward, two backward)."""

@@ -144,7 +144,7 @@ class _MultirevRun(AbstractEngine):
 
     `rtol`/`atol` (or, with `accuracy`, the tolerance law on the revolutions left at the
     hand-over) govern the direct part; `macro_tol` the macro steps (`accuracy / 10`
-    with `accuracy`). A trajectory with `eps >= MACRO_BELOW` (1e-4) takes no macro step and gets
+    with `accuracy`). A trajectory with `eps >= MACRO_BELOW` (5e-5) takes no macro step and gets
     exactly the fast engine's result.
     """
 
@@ -388,7 +388,7 @@ def solve(
       engine (macro steps of many revolutions while the local thrust ratio
       `eps r^2` is below 1e-4, then the fast stepper: its cost grows like `ln(1/eps)`
       instead of `1/eps`, and it gives exactly the fast engine's results for
-      `eps >= 1e-4`, where it takes no macro step); `"auto"` (default) picks
+      `eps >= 5e-5`, where it takes no macro step); `"auto"` (default) picks
       `"multirev"` when the settings allow the fast stepper and `"diffrax"`
       otherwise; or an `AbstractEngine` of one's own.
     - `progress`: show a progress bar (tqdm) over the distinct eps as their buckets
