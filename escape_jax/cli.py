@@ -116,6 +116,13 @@ def _add_solve_parser(sub) -> None:
         help="relative accuracy of every output (e.g. 1e-9) instead of --rtol/--atol: each "
         "trajectory gets the tolerance its revolutions need",
     )
+    p.add_argument(
+        "--engine",
+        choices=("auto", "multirev", "fast", "diffrax"),
+        default="auto",
+        help="auto (default): multi-revolution below eps = 5e-5, where it pays; fast: "
+        "direct integration of every revolution; diffrax: the integrator of record",
+    )
     _add_max_steps(p)
     p.add_argument(
         "--sensitivities",
@@ -133,6 +140,7 @@ def _solve_settings(args) -> dict:
         "atol": args.atol,
         "accuracy": args.accuracy,
         "max_steps": args.max_steps,
+        "engine": args.engine,
     }
 
 
@@ -180,6 +188,7 @@ def _cmd_solve(args) -> int:
         atol=args.atol,
         accuracy=args.accuracy,
         max_steps=args.max_steps,
+        engine=args.engine,
         **given,
     )
     num, bat, cor = c.numeric, c.battin, c.corrected
