@@ -183,3 +183,21 @@ def test_far_below_any_direct_integration_the_small_eps_scaling_holds():
     turns = np.asarray(r.revolutions) * 8 * np.pi * eps
     np.testing.assert_allclose(turns, 1 + c * eps, rtol=1e-10)
     assert np.all(np.asarray(r.num_steps) < 15_000)
+
+
+def test_cli_engine_choice(capsys):
+    import json
+
+    from escape_jax.cli import main
+
+    out = {}
+    for engine in ("multirev", "fast"):
+        assert (
+            main(["solve", "--a", "1e-6", "--r0", "1", "--mu", "1", "--engine", engine, "--json"])
+            == 0
+        )
+        out[engine] = json.loads(capsys.readouterr().out)
+        assert out[engine]["settings"]["engine"] == engine
+    for q in ("radius", "time", "revolutions"):
+        # direct integration's own error at 40,000 revolutions is about 1e-10
+        assert out["multirev"]["numeric"][q] == pytest.approx(out["fast"]["numeric"][q], rel=1e-9)
