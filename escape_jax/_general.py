@@ -93,7 +93,7 @@ def _code(result: dfx.RESULTS) -> Scalar:
     )
 
 
-def _pack(path, radius, time, delta_v, theta, gamma, propellant, num_steps, code):
+def _pack(path, radius, time, delta_v, theta, gamma, propellant, num_steps, code, axis=0):
     return jnp.stack(
         [
             path,
@@ -105,7 +105,8 @@ def _pack(path, radius, time, delta_v, theta, gamma, propellant, num_steps, code
             propellant,
             jnp.asarray(num_steps).astype(jnp.float64),
             code,
-        ]
+        ],
+        axis=axis,
     )
 
 
@@ -295,6 +296,181 @@ def estimated_steps_general(
     return per_rev * factor * revs + 200.0
 
 
+def tolerance_for_accuracy_general(eps, kappa, lam, e0, nu0, accuracy, ceiling=1e-6) -> Array:
+    """The tolerance (rtol = atol) at which a trajectory of the fast engine meets `accuracy`.
+
+    PLACEHOLDER, to be calibrated.
+    """
+    revs = estimated_revolutions_general(eps, kappa, lam, e0, nu0)
+    return jnp.clip(accuracy / (0.5 * revs), 1e-15, ceiling)
+
+
+# --- the fast engine: the Energy system through the lean batched stepper --------------
+
+
+# fdlibm's kernels (`__kernel_sin`, `__kernel_cos`): minimax polynomials on [-pi/4,
+# pi/4], below an ulp there, and its two-part Cody-Waite reduction by pi/2.
+_SIN = (
+    -1.66666666666666324348e-01,
+    8.33333333332248946124e-03,
+    -1.98412698298579493134e-04,
+    2.75573137070700676789e-06,
+    -2.50507602534068634195e-08,
+    1.58969099521155010221e-10,
+)
+_COS = (
+    4.16666666666666019037e-02,
+    -1.38888888888741095749e-03,
+    2.48015872894767294178e-05,
+    -2.75573143513906633035e-07,
+    2.08757232129817482790e-09,
+    -1.13596475577881948265e-11,
+)
+_PIO2_HI, _PIO2_LO, _TWO_OVER_PI = 1.57079632673412561417, 6.07710050650619224932e-11, 2 / math.pi
+
+
+def _horner(z, coeffs):
+    out = coeffs[-1]
+    for c in reversed(coeffs[:-1]):
+        out = c + z * out
+    return out
+
+
+def sincos(x):
+    """`(sin x, cos x)` in float64 arithmetic that XLA vectorises: within 1.3 ulp of
+    the exact values (measured over |x| <= 10; the reduction is exact for
+    |x| < 2^20 pi/2, far beyond a flight-path angle).
+
+    XLA:CPU's own `sin` and `cos` cost about 14 ns per element each inside the
+    stepper's fused stages, over half of a step of the Energy system; this is a few
+    nanoseconds.
+    """
+    k = jnp.round(x * _TWO_OVER_PI)
+    xr = (x - k * _PIO2_HI) - k * _PIO2_LO
+    z = xr * xr
+    s = xr + xr * z * _horner(z, _SIN)
+    hz = 0.5 * z
+    w = 1.0 - hz
+    c = w + (((1.0 - w) - hz) + z * z * _horner(z, _COS))
+    quadrant = k - 4.0 * jnp.floor(0.25 * k)  # 0, 1, 2, 3
+    odd = (quadrant == 1.0) | (quadrant == 3.0)
+    sin = jnp.where(quadrant >= 2.0, -1.0, 1.0) * jnp.where(odd, c, s)
+    cos = jnp.where((quadrant == 1.0) | (quadrant == 2.0), -1.0, 1.0) * jnp.where(odd, s, c)
+    return sin, cos
+
+
+def _energy_terms(sigma, state, args):
+    # `energy_vector_field`'s operations in its order, with `sincos` for XLA's sine and
+    # cosine, and the subexpressions its tangent reuses: one division for 1/r, one for
+    # 1/v^2 inside the bend term, one reciprocal square root, one exponential and one
+    # sine-cosine pair per evaluation.
+    eps, kappa, energy0, span = args
+    r, _, gamma, w, _, _ = state
+    energy = energy0 + span * sigma
+    inv_r = 1.0 / r
+    v2 = 2.0 * (energy + inv_r)
+    inv_v = jax.lax.rsqrt(v2)
+    inv_a = jnp.exp(-kappa * w) / eps
+    sin_g, cos_g = sincos(gamma)
+    ratio = inv_r / v2
+    g = jnp.stack(
+        [
+            sin_g * inv_a,
+            cos_g * inv_a * inv_r,
+            inv_r * (1.0 - ratio) * cos_g * inv_a,
+            inv_v,
+            inv_a * inv_v,
+            inv_a,
+        ]
+    )
+    return inv_r, inv_v, inv_a, cos_g, sin_g, ratio, g
+
+
+@jax.custom_jvp
+def energy_field_batched(sigma, state, args):
+    """`energy_vector_field` for `_fast.integrate`, with a hand-written tangent.
+
+    The same equations and operations (it broadcasts over a struct-of-arrays batch,
+    `state [6, B]` and `args` of `[B]`), but with `sincos` for the sine and cosine of
+    the flight-path angle: the values differ from the diffrax engine's field by an ulp
+    or so. The rule below is its derivative written on its own subexpressions.
+    """
+    return args[3] * _energy_terms(sigma, state, args)[-1]
+
+
+def _energy_field_batched_jvp(primals, tangents):
+    # The traced derivative of the field takes further divisions (for 1/r, 1/v^2 and
+    # the reciprocal root) and is evaluated once per parameter direction in a forward-
+    # mode solve; this one takes none beyond the primal's (`deps/eps` is constant along
+    # the trajectory, so XLA computes it once, outside the loop).
+    sigma, state, args = primals
+    dsigma, dstate, dargs = tangents
+    zero = jax.custom_derivatives.SymbolicZero
+    eps, kappa, _, span = args
+    dstate = jnp.zeros_like(state) if isinstance(dstate, zero) else dstate
+    deps, dkappa, denergy0, dspan = (
+        jnp.zeros_like(x) if isinstance(dx, zero) else dx for x, dx in zip(args, dargs)
+    )
+    inv_r, inv_v, inv_a, cos_g, sin_g, ratio, g = _energy_terms(sigma, state, args)
+    w = state[3]
+    dr, dgamma, dw = dstate[0], dstate[2], dstate[3]
+    denergy = denergy0 + dspan * sigma
+    if not isinstance(dsigma, zero):
+        denergy = denergy + span * dsigma
+    inv_v2 = inv_v * inv_v
+    dinv_r = -inv_r * inv_r * dr
+    dv2 = 2.0 * (denergy + dinv_r)
+    dinv_v = -0.5 * inv_v * inv_v2 * dv2
+    dratio = (dinv_r - ratio * dv2) * inv_v2
+    dinv_a = -inv_a * (dkappa * w + kappa * dw + deps / eps)
+    cos_a = cos_g * inv_a
+    dcos_a = cos_g * dinv_a - sin_g * dgamma * inv_a
+    bend = inv_r * (1.0 - ratio)
+    dbend = dinv_r * (1.0 - ratio) - inv_r * dratio
+    dg = jnp.stack(
+        [
+            cos_g * dgamma * inv_a + sin_g * dinv_a,
+            dcos_a * inv_r + cos_a * dinv_r,
+            dbend * cos_a + bend * dcos_a,
+            dinv_v,
+            dinv_a * inv_v + inv_a * dinv_v,
+            dinv_a,
+        ]
+    )
+    return span * g, dspan * g + span * dg
+
+
+energy_field_batched.defjvp(_energy_field_batched_jvp, symbolic_zeros=True)
+
+
+def fast_general(
+    rows: Float[Array, "batch 5"], rtol, atol, max_steps: int, method: str = "dopri8"
+) -> Float[Array, "batch 9"]:
+    """The Energy system of a batch of parameter rows through `_fast.integrate`.
+
+    The outputs and codes of `Energy.outputs`, in the order of `COLUMNS`; `rtol`, `atol`
+    scalars or one per row.
+    """
+    from ._fast import integrate
+
+    eps, kappa, lam, e0, nu0 = (rows[:, i] for i in range(_NP))
+    energy0, gamma0 = initial_energy(e0, nu0)
+    span = 0.5 * lam * lam - energy0
+    zero = jnp.zeros_like(eps)
+    y0 = jnp.stack([jnp.ones_like(eps), zero, gamma0, zero, zero, zero])
+    args = (eps, kappa, energy0, span)
+    sigma0 = jnp.zeros(rows.shape[0])
+    y, done, steps = integrate(
+        energy_field_batched, sigma0, y0, args, rtol, atol, max_steps, method
+    )
+    r, theta, gamma, w, t, s = y
+    propellant = -jnp.expm1(-kappa * w)
+    finite = jnp.all(jnp.isfinite(y), axis=0)
+    code = jnp.where(done & finite, CODE_OK, jnp.where(finite, CODE_MAX_STEPS, CODE_FAILED))
+    code = jnp.where((code == CODE_OK) & ~(propellant < 1.0), CODE_PROPELLANT, code)
+    return _pack(s, r, t, w, theta, gamma, propellant, steps, code, axis=1)
+
+
 # --- batched, deduplicated solve ------------------------------------------------------
 
 
@@ -313,24 +489,67 @@ class GeneralRun(eqx.Module):
     def __call__(self, rows: Float[Array, "bucket 5"]) -> Float[Array, "bucket 9"]:
         return jax.vmap(self.one)(rows)
 
+    def with_jacobian(self, rows: Float[Array, "bucket 5"]) -> Float[Array, "bucket 54"]:
+        def both(p):
+            jac, out = jax.jacfwd(lambda q: (lambda y: (y, y))(self.one(q)), has_aux=True)(p)
+            return jnp.concatenate([out, jac.reshape(-1)])
+
+        return jax.vmap(both)(rows)
+
+
+class FastGeneralRun(eqx.Module):
+    """The Energy system through the lean batched stepper of `_fast.py`.
+
+    The same method as `GeneralRun` with `Energy()`, `Dopri8` (or `Vern9`) and the PID
+    controller on `rtol`/`atol`, with the struct-of-arrays state and per-trajectory
+    step sizes of the seed's fast engine. With `accuracy` set, each trajectory gets its
+    own tolerance from `tolerance_for_accuracy_general` (at most `ceiling`).
+    """
+
+    rtol: float = eqx.field(static=True)
+    atol: float = eqx.field(static=True)
+    max_steps: int = eqx.field(static=True)
+    method: str = eqx.field(static=True, default="dopri8")
+    accuracy: float | None = eqx.field(static=True, default=None)
+    ceiling: float = eqx.field(static=True, default=1e-6)
+    formulation: AbstractGeneralFormulation = Energy()
+    width: ClassVar[int] = _WIDTH
+
+    def tolerances(self, rows):
+        if self.accuracy is None:
+            return self.rtol, self.atol
+        tol = tolerance_for_accuracy_general(
+            *(rows[:, i] for i in range(_NP)), self.accuracy, self.ceiling
+        )
+        tol = jax.lax.stop_gradient(tol)
+        return tol, tol
+
+    def __call__(self, rows: Float[Array, "bucket 5"]) -> Float[Array, "bucket 9"]:
+        rtol, atol = self.tolerances(rows)
+        return fast_general(rows, rtol, atol, self.max_steps, self.method)
+
+    def with_jacobian(self, rows: Float[Array, "bucket 5"]) -> Float[Array, "bucket 54"]:
+        # Five tangent directions (one per parameter, the same for every row: each row's
+        # outputs depend on its own parameters alone) alongside one primal solve.
+        basis = jnp.broadcast_to(jnp.eye(_NP)[:, None, :], (_NP, *rows.shape))
+        out, jac = jax.vmap(lambda t: jax.jvp(self, (rows,), (t,)), out_axes=(None, 0))(basis)
+        return jnp.concatenate([out, jac.transpose(1, 2, 0).reshape(rows.shape[0], -1)], axis=1)
+
 
 class WithJacobian(eqx.Module):
     """Each trajectory's outputs and their Jacobian with respect to its five parameters.
 
-    Forward mode: five tangent solves (one per parameter, `jax.jacfwd`) alongside one
-    primal, for the whole bucket. Columns: the outputs, then the Jacobian row-major
-    (`width` outputs by 5 parameters).
+    Forward mode: five tangent solves (one per parameter) alongside one primal, for the
+    whole bucket (`jax.jacfwd` per row for `GeneralRun`, five batched tangent directions
+    for `FastGeneralRun`). Columns: the outputs, then the Jacobian row-major (`width`
+    outputs by 5 parameters).
     """
 
-    run: GeneralRun
+    run: GeneralRun | FastGeneralRun
     width: ClassVar[int] = _WIDTH * (1 + _NP)
 
     def __call__(self, rows: Float[Array, "bucket 5"]) -> Float[Array, "bucket k"]:
-        def both(p):
-            jac, out = jax.jacfwd(lambda q: (lambda y: (y, y))(self.run.one(q)), has_aux=True)(p)
-            return jnp.concatenate([out, jac.reshape(-1)])
-
-        return jax.vmap(both)(rows)
+        return self.run.with_jacobian(rows)
 
 
 def _solve_rows(rows, run, bucket_size, devices, cost_of):
@@ -485,6 +704,82 @@ def general_formulation(formulation, max_propellant_fraction: float = 1.0):
     )
 
 
+# The diffrax solvers the fast engine runs, by their names in `_fast.METHODS`.
+def _fast_methods():
+    from ._tableaus import Vern9
+
+    return {dfx.Dopri8: "dopri8", Vern9: "vern9"}
+
+
+DEFAULT_ACCURACY = 1e-9
+"""The accuracy the fast general engine's default tolerances are set for (every output
+relative, the flight-path angle in rad; `benchmarks/accuracy_general.py`)."""
+
+
+def general_engine(
+    engine, formulation, solver, controller, rtol, atol, max_steps, accuracy=None
+) -> "GeneralRun | FastGeneralRun":
+    """The engine of a general solve.
+
+    - `"diffrax"`: `GeneralRun`, `diffrax.diffeqsolve` vmapped (the integrator of
+      record), with `controller` or the PID controller on `rtol`/`atol`;
+    - `"fast"`: `FastGeneralRun`, the Energy system through the lean batched stepper,
+      for `Energy()` with `Dopri8` or `Vern9` and no controller of one's own;
+    - `"auto"`: `"fast"` where those are the settings, else `"diffrax"`.
+
+    The fast engine's tolerances: `rtol`/`atol` as given; at their defaults with Dopri8,
+    each trajectory's own from `tolerance_for_accuracy_general` for `DEFAULT_ACCURACY`
+    and never looser than the defaults; with `accuracy`, that law for `accuracy`.
+    """
+    methods = _fast_methods()
+    if engine not in ("auto", "diffrax", "fast"):
+        raise ValueError(f"engine must be 'auto', 'diffrax' or 'fast', got engine={engine!r}")
+    fast_ok = isinstance(formulation, Energy) and type(solver) in methods and controller is None
+    if engine == "fast" and not fast_ok:
+        raise ValueError(
+            "engine='fast' integrates the Energy system with Dopri8 or Vern9 and the PID "
+            "controller on rtol/atol; use engine='diffrax' for formulation="
+            f"{formulation!r}, solver={solver!r}, controller={controller!r}"
+        )
+    fast = engine == "fast" or (engine == "auto" and fast_ok)
+    defaults = (rtol, atol) == (DEFAULT_RTOL, DEFAULT_ATOL)
+    if accuracy is not None:
+        if isinstance(accuracy, (str, bytes)) or not 1e-14 <= _as_float(accuracy) < 1e-2:
+            raise ValueError(
+                f"accuracy must be a relative accuracy between 1e-14 and 1e-2, got "
+                f"accuracy={accuracy!r}"
+            )
+        if not defaults:
+            raise ValueError(
+                f"give accuracy or rtol/atol, not both (got accuracy={accuracy!r}, "
+                f"rtol={rtol!r}, atol={atol!r})"
+            )
+        if not fast or methods[type(solver)] != "dopri8":
+            raise ValueError(
+                "accuracy= is calibrated for the fast engine (Energy formulation, Dopri8, "
+                "no controller of one's own); use rtol/atol with other settings"
+            )
+    if fast:
+        method = methods[type(solver)]
+        if accuracy is not None:
+            return FastGeneralRun(float(rtol), float(atol), max_steps, method, float(accuracy))
+        if defaults and method == "dopri8":
+            return FastGeneralRun(
+                float(rtol), float(atol), max_steps, method, DEFAULT_ACCURACY, DEFAULT_RTOL
+            )
+        return FastGeneralRun(float(rtol), float(atol), max_steps, method)
+    if controller is None:
+        controller = dfx.PIDController(rtol=rtol, atol=atol)
+    return GeneralRun(formulation, solver, controller, max_steps)
+
+
+def _as_float(x) -> float:
+    try:
+        return float(x)
+    except (TypeError, ValueError):
+        return math.nan
+
+
 def solve_general(
     a: ArrayLike,
     r0: ArrayLike,
@@ -505,11 +800,14 @@ def solve_general(
     bucket_size: int | None = None,
     devices: Sequence[jax.Device] | None = None,
     prior_code: Array | None = None,
+    engine: str = "auto",
+    accuracy: float | None = None,
 ) -> EscapeResult:
     """The generalised solve in SI units; `escape_jax.solve` dispatches here.
 
     Validation of `rtol`, `atol`, `max_steps` and `bucket_size` is `solve`'s;
     `prior_code` is its `as_inputs` code of `a, r0, mu` (which knows masked elements).
+    `engine` and `accuracy` as in `general_engine`.
     """
     from ._defaults import DEFAULT_BUCKET_SIZE
     from ._solve import EscapeSolveError
@@ -537,9 +835,7 @@ def solve_general(
         bounds = np.broadcast_to(np.asarray(max_pf, float), shape)[valid]
         bound = float(np.max(bounds)) if bounds.size else 1.0
     form = general_formulation(Energy() if formulation is None else formulation, bound)
-    if controller is None:
-        controller = dfx.PIDController(rtol=rtol, atol=atol)
-    run = GeneralRun(form, solver, controller, max_steps)
+    run = general_engine(engine, form, solver, controller, rtol, atol, max_steps, accuracy)
 
     bad = (input_code != Status.ok).reshape(-1)
     rows = parameters(a, r0, mu, *arrays.values()).reshape(-1, _NP)

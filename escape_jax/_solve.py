@@ -449,22 +449,13 @@ def solve(
         if isinstance(engine, AbstractEngine) or engine not in ("auto", "diffrax", "fast"):
             raise ValueError(
                 "with exhaust_velocity, v_inf, eccentricity or true_anomaly the engine is "
-                f"the energy formulation's own: use engine='auto', got engine={engine!r}"
+                "the energy formulation's own: use engine='auto', 'fast' or 'diffrax', got "
+                f"engine={engine!r}"
             )
         if progress:
             raise ValueError(
                 "progress= shows the seed's case only; solve without it when giving "
                 "exhaust_velocity, v_inf, eccentricity or true_anomaly"
-            )
-        if accuracy is not None:
-            raise ValueError(
-                "accuracy= is calibrated for the seed's case; use rtol/atol with "
-                "exhaust_velocity, v_inf, eccentricity or true_anomaly"
-            )
-        if engine == "fast":
-            raise ValueError(
-                "engine='fast' integrates the seed's case only; use engine='auto' or "
-                "'diffrax' with exhaust_velocity, v_inf, eccentricity or true_anomaly"
             )
         return solve_general(
             a, r0, mu, exhaust_velocity=exhaust_velocity, v_inf=v_inf,
@@ -472,7 +463,7 @@ def solve(
             max_propellant_fraction=max_propellant_fraction, formulation=formulation,
             solver=solver, rtol=rtol, atol=atol, controller=controller,
             max_steps=max_steps, throw=throw, bucket_size=bucket_size, devices=devices,
-            prior_code=input_code,
+            prior_code=input_code, engine=engine, accuracy=accuracy,
         )  # fmt: skip
     run = _engine(engine, formulation, solver, controller, rtol, atol, max_steps)
     if accuracy is not None:
