@@ -6,13 +6,18 @@ in [0, 1], e0 in [0, 0.8], nu0 in [0, 2 pi): `--n` random points (fixed `--seed`
 the box's corners (kappa in {0, 3}, lambda in {0, 1}, e0 in {0, 0.8}, nu0 in {0, pi}:
 periapsis and apoapsis) at eps = 1e-5, 1e-3 and 1.
 
-The default solve (the Energy formulation, Dopri8, rtol = atol = 1e-13) is compared
-with two references:
+The default solve (the Energy formulation through the fast general engine, Dopri8, each
+trajectory's tolerance from `tolerance_for_accuracy_general` for 1e-9, at most 1e-13) is
+compared with two references:
 
-- the same Energy formulation at rtol = atol = 1e-15 (its agreement with itself at
-  1e-14 is reported too, to show that the reference has converged),
+- the same Energy formulation through diffrax at rtol = atol = 1e-15 (its agreement with
+  itself at 1e-14 is reported too, to show that the reference has converged),
 - the independent generalised Cartesian run (time domain, mass flow, an event at the
-  target energy) at rtol = atol = 1e-14, for the points with eps >= `--cartesian-eps-min`.
+  target energy) at rtol = atol = `--cartesian-tol` (1e-14), for the points with
+  eps >= `--cartesian-eps-min`.
+
+The diffrax engine at its default tolerances (uniform 1e-13, the generalised solve's
+default before the fast engine) is compared with the first reference too.
 
 Per output: relative error of path, radius, time, delta_v, revolutions and
 propellant_fraction (absolute where the reference is 0, i.e. kappa = 0), absolute error
@@ -21,6 +26,7 @@ that a run does not return (status not ok) are counted and left out of the compa
 Writes benchmarks/results/accuracy_general.json.
 
     python benchmarks/accuracy_general.py [--n 60] [--seed 0] [--cartesian-eps-min 0]
+        [--cartesian-tol 1e-14]
 """
 
 import argparse
@@ -59,15 +65,18 @@ def sample(n: int, seed: int) -> np.ndarray:
     return np.concatenate([random, corners])
 
 
-def run(p: np.ndarray, tol: float, formulation, **kw) -> tuple[dict, np.ndarray, float]:
-    """Outputs (dict of arrays, NaN where not ok), status, and wall time of one solve."""
+def run(p: np.ndarray, tol: float | None, formulation, **kw) -> tuple[dict, np.ndarray, float]:
+    """Outputs (dict of arrays, NaN where not ok), status, and wall time of one solve.
+
+    `tol=None`: the default tolerances."""
     kappa = p[:, 1]
     c = np.where(kappa > 0, 1.0 / np.where(kappa > 0, kappa, 1.0), np.inf)
+    if tol is not None:
+        kw = {"rtol": tol, "atol": tol, **kw}
     t0 = time.perf_counter()
     r = ej.solve(
         p[:, 0], 1.0, 1.0, exhaust_velocity=c, v_inf=p[:, 2], eccentricity=p[:, 3],
-        true_anomaly=p[:, 4], rtol=tol, atol=tol, formulation=formulation, throw=False,
-        bucket_size=4, **kw,
+        true_anomaly=p[:, 4], formulation=formulation, throw=False, bucket_size=4, **kw,
     )  # fmt: skip
     jax.block_until_ready(r)
     wall = time.perf_counter() - t0
@@ -106,30 +115,36 @@ def main():
     parser.add_argument("--n", type=int, default=60)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--cartesian-eps-min", type=float, default=0.0)
+    parser.add_argument("--cartesian-tol", type=float, default=1e-14)
     args = parser.parse_args()
     p = sample(args.n, args.seed)
     big = 2**26
-    default, st_default, t_default = run(p, 1e-13, ej.ArcLength())
-    tight, st_tight, t_tight = run(p, 1e-15, ej.ArcLength(), max_steps=big)
-    mid, st_mid, t_mid = run(p, 1e-14, ej.ArcLength(), max_steps=big)
+    default, st_default, t_default = run(p, None, ej.ArcLength())
+    old, st_old, t_old = run(p, None, ej.ArcLength(), engine="diffrax")
+    tight, st_tight, t_tight = run(p, 1e-15, ej.ArcLength(), max_steps=big, engine="diffrax")
+    mid, st_mid, t_mid = run(p, 1e-14, ej.ArcLength(), max_steps=big, engine="diffrax")
     cmask = p[:, 0] >= args.cartesian_eps_min
-    cart, st_cart_sub, t_cart = run(p[cmask], 1e-14, ej.Cartesian(), max_steps=big)
+    ctol = args.cartesian_tol
+    cart, st_cart_sub, t_cart = run(p[cmask], ctol, ej.Cartesian(), max_steps=big)
     st_cart = np.full(len(p), -1)
     st_cart[cmask] = st_cart_sub
     cart = {q: np.full(len(p), np.nan) for q in cart} | {
         q: _scatter(v, cmask) for q, v in cart.items()
     }
 
+    cname = f"cartesian_{ctol:g}"
     refs = {
         "energy_1e-15": errors(default, tight),
-        "cartesian_1e-14": errors(default, cart),
+        cname: errors(default, cart),
     }
+    diffrax_default = errors(old, tight)  # the diffrax engine at uniform 1e-13
     converged = errors(mid, tight)  # the reference against itself at 1e-14
     statuses = {
-        "default_1e-13": st_default,
+        "default": st_default,
+        "diffrax_1e-13": st_old,
         "energy_1e-15": st_tight,
         "energy_1e-14": st_mid,
-        "cartesian_1e-14": st_cart,
+        cname: st_cart,
     }
     failures = {
         name: [
@@ -142,18 +157,21 @@ def main():
 
     print(f"{len(p)} points ({args.n} random, seed {args.seed}, + {len(p) - args.n} corners)")
     print(
-        f"wall time (incl. compilation): default {t_default:.1f} s, 1e-15 {t_tight:.1f} s, "
-        f"1e-14 {t_mid:.1f} s, Cartesian {t_cart:.1f} s ({int(cmask.sum())} points)"
+        f"wall time (incl. compilation): default {t_default:.1f} s, diffrax 1e-13 "
+        f"{t_old:.1f} s, 1e-15 {t_tight:.1f} s, 1e-14 {t_mid:.1f} s, Cartesian {ctol:g} "
+        f"{t_cart:.1f} s ({int(cmask.sum())} points)"
     )
     print(
         f"steps of the default solve: median {int(np.median(default['num_steps'])):,}, "
-        f"max {int(default['num_steps'].max()):,}"
+        f"max {int(default['num_steps'].max()):,}, total {int(default['num_steps'].sum()):,} "
+        f"(diffrax at 1e-13: total {int(old['num_steps'].sum()):,})"
     )
     for name, f in failures.items():
         if f:
             print(f"{name}: {len(f)} element(s) not returned:", json.dumps(f))
 
     w = {name: worst(err, p) for name, err in refs.items()}
+    w["diffrax_1e-13_vs_1e-15"] = worst(diffrax_default, p)
     w["energy_1e-14_vs_1e-15"] = worst(converged, p)
     head = f"{'output':>20} " + " ".join(f"{n:>22}" for n in w)
     print(head)
@@ -182,7 +200,7 @@ def main():
             | {q: float(err[q][i]) for q in OUTPUTS if err[q][i] > TARGET}
             for i in np.flatnonzero(np.any([err[q] > TARGET for q in OUTPUTS], axis=0))
         ]
-        for name, err in refs.items()
+        for name, err in {**refs, "diffrax_1e-13_vs_1e-15": diffrax_default}.items()
     }
     for name, rows in over.items():
         print(f"{name}: {len(rows)} of {len(p)} point(s) over the target")
@@ -198,19 +216,26 @@ def main():
         "seed": args.seed,
         "n_random": args.n,
         "cartesian_eps_min": args.cartesian_eps_min,
+        "cartesian_tol": ctol,
         "params": PARAMS,
         "points": p.tolist(),
         "num_steps": default["num_steps"].tolist(),
+        "num_steps_diffrax_1e-13": old["num_steps"].tolist(),
         "wall_s": {
-            "default_1e-13": t_default,
+            "default": t_default,
+            "diffrax_1e-13": t_old,
             "energy_1e-15": t_tight,
             "energy_1e-14": t_mid,
-            "cartesian_1e-14": t_cart,
+            cname: t_cart,
         },
         "failures": failures,
         "errors": {
             n: {q: [None if np.isnan(x) else float(x) for x in v] for q, v in e.items()}
-            for n, e in {**refs, "energy_1e-14_vs_1e-15": converged}.items()
+            for n, e in {
+                **refs,
+                "diffrax_1e-13_vs_1e-15": diffrax_default,
+                "energy_1e-14_vs_1e-15": converged,
+            }.items()
         },
         "worst": w,
         "target": TARGET,

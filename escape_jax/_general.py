@@ -297,12 +297,26 @@ def estimated_steps_general(
 
 
 def tolerance_for_accuracy_general(eps, kappa, lam, e0, nu0, accuracy, ceiling=1e-6) -> Array:
-    """The tolerance (rtol = atol) at which a trajectory of the fast engine meets `accuracy`.
+    """The tolerance (rtol = atol) at which a trajectory of the fast general engine meets
+    `accuracy` (relative, for every output; rad for the flight-path angle).
 
-    PLACEHOLDER, to be calibrated.
+    `tol = accuracy / (N (0.5 + e0^2 N^(1/4) (accuracy/1e-9)^0.3))`, clipped to
+    [1e-15, `ceiling`], with `N` the estimated revolutions
+    (`estimated_revolutions_general`). As for the seed (`_solve.tolerance_for_accuracy`)
+    the global error grows with the revolutions flown, about `0.1-0.2 N tol` from a
+    circle; from an eccentric orbit it grows faster, with the eccentricity and with the
+    tolerance itself (near the start's eccentricity the radius and the angle at the
+    target energy depend on the phase of the last periapsis pass): measured up to
+    `2.9 N tol` at e0 = 0.8, N = 12,900 and 1e-9, `7.9 N tol` at 1e-8. Calibrated on the
+    108 points of `benchmarks/accuracy_general.py` (eps in [1e-5, 1], kappa in [0, 3],
+    lambda in [0, 1], e0 in [0, 0.8], any nu0) against the Energy formulation through
+    diffrax at rtol = atol = 1e-15, from tolerances 1e-6 to 1e-14
+    (`benchmarks/calibrate_general.py`).
     """
     revs = estimated_revolutions_general(eps, kappa, lam, e0, nu0)
-    return jnp.clip(accuracy / (0.5 * revs), 1e-15, ceiling)
+    e0 = jnp.asarray(e0)
+    spread = 0.5 + e0 * e0 * revs**0.25 * (accuracy / 1e-9) ** 0.3
+    return jnp.clip(accuracy / (revs * spread), 1e-15, ceiling)
 
 
 # --- the fast engine: the Energy system through the lean batched stepper --------------
@@ -497,25 +511,34 @@ class GeneralRun(eqx.Module):
         return jax.vmap(both)(rows)
 
 
+def _as_float64(x) -> Array:
+    return jnp.asarray(x, dtype=jnp.float64)
+
+
 class FastGeneralRun(eqx.Module):
     """The Energy system through the lean batched stepper of `_fast.py`.
 
     The same method as `GeneralRun` with `Energy()`, `Dopri8` (or `Vern9`) and the PID
     controller on `rtol`/`atol`, with the struct-of-arrays state and per-trajectory
     step sizes of the seed's fast engine. With `accuracy` set, each trajectory gets its
-    own tolerance from `tolerance_for_accuracy_general` (at most `ceiling`).
+    own tolerance from `tolerance_for_accuracy_general` (at most `ceiling`). The
+    tolerances are arrays, not compile-time constants: one compiled bucket serves every
+    tolerance and accuracy.
     """
 
-    rtol: float = eqx.field(static=True)
-    atol: float = eqx.field(static=True)
+    rtol: Array = eqx.field(converter=_as_float64)
+    atol: Array = eqx.field(converter=_as_float64)
     max_steps: int = eqx.field(static=True)
     method: str = eqx.field(static=True, default="dopri8")
-    accuracy: float | None = eqx.field(static=True, default=None)
-    ceiling: float = eqx.field(static=True, default=1e-6)
+    accuracy: Array | None = eqx.field(
+        default=None, converter=lambda x: None if x is None else _as_float64(x)
+    )
+    ceiling: Array = eqx.field(default=1e-6, converter=_as_float64)
     formulation: AbstractGeneralFormulation = Energy()
     width: ClassVar[int] = _WIDTH
 
     def tolerances(self, rows):
+        """`(rtol, atol)`: scalars, or one per row from the tolerance law."""
         if self.accuracy is None:
             return self.rtol, self.atol
         tol = tolerance_for_accuracy_general(

@@ -1,9 +1,11 @@
 """The generalised spiral: mass flow, target excess speed, elliptic starts.
 
-The energy formulation (`escape_jax._general.Energy`) against the independent Cartesian
-integration in time (`CartesianGeneral`, Newton's equations with `a = eps/(1 - eps kappa
-t)` and an event at the target energy), limits derived by hand, the planning check at
-Isp 1600 s, derivatives against Richardson differences, statuses and the seed's path.
+The energy formulation (`escape_jax._general.Energy`, through the fast general engine by
+default) against the independent Cartesian integration in time (`CartesianGeneral`,
+Newton's equations with `a = eps/(1 - eps kappa t)` and an event at the target energy)
+and against `diffrax.diffeqsolve` (the integrator of record), limits derived by hand, the
+planning check at Isp 1600 s, the default tolerance law, derivatives against Richardson
+differences, statuses and the seed's path.
 """
 
 import math
@@ -58,7 +60,12 @@ SAMPLE[1, 3] = 0.0  # a circular start
 
 @pytest.fixture(scope="module")
 def energy():
-    return general(SAMPLE)
+    return general(SAMPLE)  # the fast general engine at its default tolerances
+
+
+@pytest.fixture(scope="module")
+def energy_diffrax():
+    return general(SAMPLE, engine="diffrax")  # diffrax at rtol = atol = 1e-13
 
 
 @pytest.fixture(scope="module")
@@ -67,7 +74,8 @@ def cartesian():
 
 
 def test_energy_formulation_agrees_with_cartesian(energy, cartesian):
-    # Measured: 7e-12 relative at worst (radius), 6e-12 rad on the flight-path angle.
+    # The fast general engine at its defaults against the Cartesian run at 1e-14.
+    # Measured: 1.2e-12 relative at worst (radius, delta_v), 2.6e-12 rad on the angle.
     assert np.all(np.asarray(energy.status) == ej.Status.ok)
     assert np.all(np.asarray(cartesian.status) == ej.Status.ok)
     for q in Q:
@@ -75,6 +83,26 @@ def test_energy_formulation_agrees_with_cartesian(energy, cartesian):
         np.testing.assert_allclose(x, y, rtol=1e-9, atol=0)
     np.testing.assert_allclose(energy.flight_path_angle, cartesian.flight_path_angle, atol=1e-9)
     assert np.all(np.asarray(energy.propellant_fraction)[SAMPLE[:, 1] == 0] == 0)
+
+
+def test_fast_engine_agrees_with_diffrax(energy, energy_diffrax):
+    # The same method (Dopri8's tableau, diffrax's error norm and I-controller) at the
+    # same tolerance: the default law gives the ceiling 1e-13 on the whole sample
+    # (eps >= 1e-3; the law is at least 5e-11 there), diffrax's default. Measured:
+    # 3.1e-15 relative at worst, 3.3e-14 rad on the angle; steps differ by up to 7 of
+    # 418: diffrax 0.7.2 tries dt = 0.01 first (its initial-step rule is skipped for its
+    # wrapped terms), the fast engine the Hairer-Norsett-Wanner step, and a step's
+    # acceptance can flip on rounding.
+    assert np.all(np.asarray(_general.tolerance_for_accuracy_general(*SAMPLE.T, 1e-9)) > 1e-13)
+    assert np.all(np.asarray(energy_diffrax.status) == ej.Status.ok)
+    for q in Q:
+        x, y = np.asarray(getattr(energy, q)), np.asarray(getattr(energy_diffrax, q))
+        np.testing.assert_allclose(x, y, rtol=1e-12, atol=0, err_msg=q)
+    np.testing.assert_allclose(
+        energy.flight_path_angle, energy_diffrax.flight_path_angle, rtol=0, atol=1e-12
+    )
+    fast, ref = np.asarray(energy.num_steps), np.asarray(energy_diffrax.num_steps)
+    assert np.all(np.abs(fast - ref) <= 2 + 0.02 * ref), fast - ref
 
 
 def test_rocket_equation_holds(energy, cartesian):
@@ -239,6 +267,93 @@ def test_statuses():
         ej.solve(0.05, 1.0, 1.0, v_inf=np.array([0.0, -1.0]), throw=True)
 
 
+@pytest.mark.parametrize("engine", ["auto", "diffrax"])
+def test_statuses_per_element_in_a_mixed_batch(engine):
+    # One batch through either engine: each element keeps its own status, and the
+    # returned ones agree between the engines (measured 3e-15 relative).
+    p = np.array(
+        [
+            [0.05, 0.5, 0.3, 0.2, 1.0],  # fine
+            [6.15e-4, 0.4809, 0.0, 0.0, 0.0],  # Isp 1600 s from 7000 km: 33.9 % spent
+            [0.05, 0.5, 0.3, 1.2, 0.0],  # hyperbolic start: no escape needed
+            [0.05, -1.0, 0.3, 0.2, 0.0],  # negative exhaust velocity
+            [1e-8, 0.5, 0.0, 0.0, 0.0],  # about 6e8 steps: over the default budget
+            [0.01, 1.5, 0.7, 0.5, 4.0],  # fine
+        ]
+    )
+    bound = np.array([1.0, 0.3, 1.0, 1.0, 1.0, 1.0])
+    r = general(p, engine=engine, max_propellant_fraction=bound, throw=False)
+    S = ej.Status
+    expected = [S.ok, S.propellant_exhausted, S.no_escape_needed, S.invalid_input]
+    expected += [S.budget_exceeded, S.ok]
+    assert np.asarray(r.status).tolist() == [int(x) for x in expected]
+    ok = np.asarray(r.status) == 0
+    for q in (*Q, "flight_path_angle"):
+        values = np.asarray(getattr(r, q))
+        assert np.all(np.isfinite(values[ok])) and np.all(np.isnan(values[~ok])), q
+    alone = general(p[ok], engine="diffrax")
+    for q in Q:
+        np.testing.assert_allclose(getattr(r, q)[ok], getattr(alone, q), rtol=1e-12, err_msg=q)
+
+
+def test_engines_report_the_step_budget_alike():
+    # Below `solve`'s budget check, at the engine: a trajectory that needs more than
+    # `max_steps` (and one whose field is NaN, whose steps are all rejected) stops there
+    # with `max_steps_reached` in both engines; no engine reports `solver_failed` for a
+    # NaN field (diffrax and the fast engine both reject a step with a non-finite error).
+    import diffrax as dfx
+    import equinox as eqx
+
+    rows = jnp.array(
+        [[0.5, 0.5, 0.3, 0.2, 1.0], [1e-3, 0.5, 0.3, 0.2, 1.0], [np.nan, 0.5, 0.3, 0.2, 1.0]]
+    )
+    controller = dfx.PIDController(rtol=1e-13, atol=1e-13)
+    runs = [
+        _general.GeneralRun(_general.Energy(), dfx.Dopri8(), controller, 60),
+        _general.FastGeneralRun(1e-13, 1e-13, 60),
+    ]
+    out = [np.asarray(eqx.filter_jit(lambda run, x: run(x))(run, rows)) for run in runs]
+    col = _general.COLUMNS.index
+    budget = int(ej.Status.max_steps_reached)
+    for o in out:
+        assert o[:, col("code")].tolist() == [0, budget, budget]
+        assert o[:, col("num_steps")].tolist()[1:] == [60, 60]
+    np.testing.assert_allclose(out[0][0], out[1][0], rtol=1e-13)
+
+
+def test_default_tolerance_meets_the_target_from_an_eccentric_apoapsis():
+    # The box's worst start (e0 = 0.8 at apoapsis; accuracy_general.py) at eps = 3e-5,
+    # N = 4,300 revolutions: at uniform 1e-13 (the diffrax engine's default) the radius
+    # is 2.2e-9 off, the angle 1.8e-9 rad (measured); the default law tightens the
+    # tolerance to 4.1e-14 there, and the error falls to 2.8e-10 (radius) and 2.4e-10
+    # rad. Reference: the same engine at 1e-15 (it agrees with diffrax at 1e-15 to
+    # 4e-11 over the box).
+    p = np.array([[3e-5, 0.0, 0.0, 0.8, np.pi], [3e-5, 3.0, 0.0, 0.8, np.pi]])
+    law = np.asarray(_general.tolerance_for_accuracy_general(*p.T, 1e-9, 1e-13))
+    np.testing.assert_allclose(law, 4.095e-14, rtol=1e-3)
+    r = general(p)
+    ref = general(p, rtol=1e-15, atol=1e-15, max_steps=2**26)
+    for q in Q[:5]:
+        np.testing.assert_allclose(getattr(r, q), getattr(ref, q), rtol=1e-9, atol=0, err_msg=q)
+    np.testing.assert_allclose(r.flight_path_angle, ref.flight_path_angle, rtol=0, atol=1e-9)
+
+
+def test_tolerance_law():
+    law = _general.tolerance_for_accuracy_general
+    # From a circle the law tracks the revolutions alone: accuracy / (0.5 N).
+    eps = np.array([1e-5, 1e-3, 1e-1])
+    n = np.asarray(_general.estimated_revolutions_general(eps, 0.0, 0.0, 0.0, 0.0))
+    np.testing.assert_allclose(law(eps, 0.0, 0.0, 0.0, 0.0, 1e-9), 1e-9 / (0.5 * n), rtol=1e-14)
+    # Tighter with eccentricity, never outside [1e-15, ceiling].
+    tol = np.asarray(law(1e-4, 0.0, 0.0, np.array([0.0, 0.4, 0.8]), np.pi, 1e-9))
+    assert np.all(np.diff(tol) < 0)
+    assert float(law(1e-9, 0.0, 0.0, 0.8, np.pi, 1e-9)) == 1e-15
+    assert float(law(1.0, 0.0, 0.0, 0.0, 0.0, 1e-3, 1e-6)) == 1e-6
+    # The default (ceiling 1e-13): the standard sweep's circular starts (eps >= 1.1e-5)
+    # all run at 1e-13, the seed's default.
+    assert float(law(1.1e-5, 0.0, 0.0, 0.0, 0.0, _general.DEFAULT_ACCURACY, 1e-13)) == 1e-13
+
+
 def test_propellant_bound():
     # Isp 1600 s spends 33.9 % at the seed's case: a 30 % tank runs dry first; at
     # a = 0.5 m/s^2 the spiral costs 24.0 % (measured). Both formulations say so;
@@ -342,14 +457,15 @@ def test_grad_equals_jacfwd_and_each_distinct_row_is_solved_once(monkeypatch):
     real = _schedule.run_sorted
 
     def spy(work, run, *args, **kwargs):
-        seen.append((type(run).__name__, isinstance(work, jax.core.Tracer), work.shape))
+        inner = type(run.run).__name__
+        seen.append((type(run).__name__, inner, isinstance(work, jax.core.Tracer), work.shape))
         return real(work, run, *args, **kwargs)
 
     p = jnp.asarray(np.concatenate([GRAD_P, GRAD_P[:1]]))  # a repeated row
     monkeypatch.setattr(_schedule, "run_sorted", spy)
     g = jax.grad(lambda p: _outputs(p)[1].sum())(p)
-    # The rule ran on the concrete rows, each distinct one once.
-    assert seen == [("WithJacobian", False, (2, 5))]
+    # The rule ran on the concrete rows, each distinct one once, through the fast engine.
+    assert seen == [("WithJacobian", "FastGeneralRun", False, (2, 5))]
     jf = jax.jacfwd(lambda p: _outputs(p)[1])(p)
     np.testing.assert_allclose(g, jnp.einsum("nmj->mj", jf), rtol=1e-12)
     np.testing.assert_array_equal(g[0], g[2])

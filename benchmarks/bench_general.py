@@ -1,0 +1,204 @@
+"""The generalised problem's cost: a finite-Isp sweep against the constant-acceleration one,
+and the fast general engine against `diffrax.diffeqsolve`.
+
+The standard sweep's grid (`a` log-spaced over [1e-4, 1e-1] m/s^2, `r0` log-spaced over
+[6.6e6, 4.2e7] m, Earth), every `100 // --grid`-th value of each (`--grid 20`: 400
+pairs, eps 1.1e-5 .. 0.44; `--grid 100`: the whole 10^4-pair sweep), solved in one
+process on one device:
+
+- `constant`: `escape_jax.solve(a, r0)`, the seed's case (arc-length system, fast
+  engine, rtol = atol = 1e-13);
+- `isp`: the same with `exhaust_velocity = Isp g0` (`--isp`, default 3000 s): the
+  generalised Energy system through the fast general engine at its default tolerances;
+- `isp_diffrax`: the same through `diffrax.diffeqsolve` (`engine="diffrax"`, rtol =
+  atol = 1e-13), the integrator of record;
+- `constant_1e-9`, `isp_1e-9`: both with `accuracy=1e-9` (each trajectory's own
+  tolerance from its revolutions), a comparison at matched accuracy;
+- with `--derivatives`: `jax.jvp` of every delta_v with respect to `a`, for `constant`
+  and `isp`.
+
+Times are medians of `--repeats` warm runs, interleaved round by round so that every case
+sees the same machine (a shared one drifts), wall clock and process CPU time both; the
+first (compiling) call is reported apart. Also reported: the total integrator steps and
+the largest relative difference between the fast and diffrax general engines over the
+sweep.
+
+    python benchmarks/bench_general.py [--grid 20] [--repeats 5] [--isp 3000]
+        [--skip isp_diffrax,...] [--derivatives]
+
+Writes benchmarks/results/bench_general.json.
+"""
+
+import argparse
+import json
+import os
+import platform
+import statistics
+import time
+
+import jax
+import numpy as np
+
+import escape_jax as ej
+
+
+MU = 3.986004418e14
+G0 = 9.80665
+HERE = os.path.dirname(os.path.abspath(__file__))
+OUTPUTS = ("path", "radius", "time", "delta_v", "revolutions", "propellant_fraction")
+
+
+def grid(points: int) -> tuple[np.ndarray, np.ndarray]:
+    step = 100 // points
+    a = np.logspace(-4, -1, 100)[::step][:, None]
+    r0 = np.logspace(np.log10(6.6e6), np.log10(4.2e7), 100)[::step][None, :]
+    a, r0 = np.broadcast_arrays(a, r0)
+    return a.ravel(), r0.ravel()
+
+
+def cases(a, r0, c, derivatives):
+    def solve(**kw):
+        def f():
+            r = ej.solve(a, r0, MU, **kw)
+            jax.block_until_ready(r)
+            return r
+
+        return f
+
+    def jvp(**kw):
+        def f():
+            def dv(x):
+                return ej.solve(x, r0, MU, **kw).delta_v
+
+            return jax.block_until_ready(jax.jvp(dv, (a,), (np.ones_like(a),))[1])
+
+        return f
+
+    out = {
+        "constant": solve(),
+        "isp": solve(exhaust_velocity=c),
+        "isp_diffrax": solve(exhaust_velocity=c, engine="diffrax"),
+        "constant_1e-9": solve(accuracy=1e-9),
+        "isp_1e-9": solve(exhaust_velocity=c, accuracy=1e-9),
+    }
+    if derivatives:
+        out["constant_jvp"] = jvp()
+        out["isp_jvp"] = jvp(exhaust_velocity=c)
+    return out
+
+
+def main():
+    parser = argparse.ArgumentParser()
+    parser.add_argument("--grid", type=int, default=20, help="points per axis (divides 100)")
+    parser.add_argument("--repeats", type=int, default=5)
+    parser.add_argument("--isp", type=float, default=3000.0, help="s")
+    parser.add_argument("--skip", default="", help="comma-separated cases to skip")
+    parser.add_argument("--derivatives", action="store_true")
+    args = parser.parse_args()
+    a, r0 = grid(args.grid)
+    c = args.isp * G0
+    eps = a * r0**2 / MU
+    todo = cases(a, r0, c, args.derivatives)
+    for name in filter(None, args.skip.split(",")):
+        todo.pop(name)
+    print(
+        f"{a.size} pairs (grid {args.grid} x {args.grid}), eps {eps.min():.3g} .. "
+        f"{eps.max():.3g}; Isp {args.isp:g} s (kappa = v0/c "
+        f"{np.sqrt(MU / r0).min() / c:.3f} .. {np.sqrt(MU / r0).max() / c:.3f}); "
+        f"{os.cpu_count()} cores; jax {jax.__version__}"
+    )
+
+    first, results = {}, {}
+    for name, f in todo.items():
+        t0 = time.perf_counter()
+        results[name] = f()
+        first[name] = time.perf_counter() - t0
+    wall = {name: [] for name in todo}
+    cpu = {name: [] for name in todo}
+    for _ in range(args.repeats):
+        for name, f in todo.items():
+            t0, c0 = time.perf_counter(), time.process_time()
+            f()
+            wall[name].append(time.perf_counter() - t0)
+            cpu[name].append(time.process_time() - c0)
+
+    report = {}
+    for name in todo:
+        r = results[name]
+        steps = int(np.sum(r.num_steps)) if isinstance(r, ej.EscapeResult) else None
+        report[name] = {
+            "first_s": first[name],
+            "median_wall_s": statistics.median(wall[name]),
+            "median_cpu_s": statistics.median(cpu[name]),
+            "wall_s": wall[name],
+            "cpu_s": cpu[name],
+            "steps": steps,
+        }
+        if isinstance(r, ej.EscapeResult):
+            report[name]["all_ok"] = bool(np.all(np.asarray(r.status) == 0))
+    print(f"\n{'case':<16}{'wall s':>10}{'cpu s':>10}{'first s':>10}{'steps':>12}")
+    for name, info in report.items():
+        steps = "" if info["steps"] is None else f"{info['steps']:,}"
+        print(
+            f"{name:<16}{info['median_wall_s']:>10.3f}{info['median_cpu_s']:>10.3f}"
+            f"{info['first_s']:>10.2f}{steps:>12}"
+        )
+
+    ratios = {}
+    for label, num, den in (
+        ("isp / constant (defaults)", "isp", "constant"),
+        ("isp / constant (accuracy 1e-9)", "isp_1e-9", "constant_1e-9"),
+        ("isp_diffrax / isp (diffrax vs fast general)", "isp_diffrax", "isp"),
+        ("isp_jvp / constant_jvp", "isp_jvp", "constant_jvp"),
+        ("isp_jvp / isp (derivative vs solve)", "isp_jvp", "isp"),
+    ):
+        if num in report and den in report:
+            ratios[label] = {
+                "wall": report[num]["median_wall_s"] / report[den]["median_wall_s"],
+                "cpu": report[num]["median_cpu_s"] / report[den]["median_cpu_s"],
+            }
+    print()
+    for label, r in ratios.items():
+        print(f"{label:<46} {r['wall']:6.2f}x wall, {r['cpu']:6.2f}x cpu")
+    if "isp" in ratios.get("isp / constant (defaults)", {}) or "isp" in report:
+        print("target: isp / constant at most 1.3x")
+
+    agreement = None
+    if "isp" in results and "isp_diffrax" in results:
+        fast, ref = results["isp"], results["isp_diffrax"]
+        agreement = {}
+        for q in OUTPUTS:
+            x, y = np.asarray(getattr(fast, q)), np.asarray(getattr(ref, q))
+            agreement[q] = float(np.max(np.abs(x - y) / np.abs(y)))
+        agreement["flight_path_angle_rad"] = float(
+            np.max(np.abs(np.asarray(fast.flight_path_angle) - np.asarray(ref.flight_path_angle)))
+        )
+        print(
+            "fast vs diffrax general engine, max relative difference: "
+            + ", ".join(f"{q} {v:.1e}" for q, v in agreement.items())
+        )
+
+    out = {
+        "machine": {
+            "platform": platform.platform(),
+            "processor": platform.processor(),
+            "cpu_count": os.cpu_count(),
+            "python": platform.python_version(),
+            "jax": jax.__version__,
+            "devices": [str(d) for d in jax.devices()],
+        },
+        "grid": args.grid,
+        "pairs": int(a.size),
+        "isp_s": args.isp,
+        "repeats": args.repeats,
+        "cases": report,
+        "ratios": ratios,
+        "fast_vs_diffrax_general": agreement,
+    }
+    os.makedirs(f"{HERE}/results", exist_ok=True)
+    with open(f"{HERE}/results/bench_general.json", "w") as f:
+        json.dump(out, f, indent=1)
+
+
+if __name__ == "__main__":
+    main()
