@@ -373,13 +373,45 @@ def sincos(x):
     return sin, cos
 
 
-def _energy_terms(sigma, state, args):
-    # `energy_vector_field`'s operations in its order, with `sincos` for XLA's sine and
-    # cosine, and the subexpressions its tangent reuses: one division for 1/r, one for
-    # 1/v^2 inside the bend term, one reciprocal square root, one exponential and one
-    # sine-cosine pair per evaluation.
+_ROWS = np.array([0, 2, 3])  # r, gamma, w: the state the Energy system depends on
+# From this many lanes on, the field reads its state through a gather (`_rows`).
+_GATHER_LANES = 32
+
+
+def _once(*values):
+    """The values, computed once each where XLA would compute them in every user.
+
+    XLA:CPU emits each row of a stacked result as its own loop and recomputes inside it
+    every cheap operation the row needs (multiplications, additions, and so the whole
+    stage combination of a Runge-Kutta step and the sine's polynomial). A gather is an
+    operation it does not duplicate, so its result is computed once and read by each
+    row: this gather (by the identity) makes the values of the stepper's field about 1.4x
+    cheaper (measured per step on a 128-lane bucket). Exact: it moves values only.
+    """
+    return tuple(jnp.stack(values)[np.arange(len(values))])
+
+
+def _rows(state):
+    """`(r, gamma, w)` of a `[6, B]` state (or its tangent).
+
+    On 32 lanes or more, through a gather (`_once`): the stage combination of the
+    Runge-Kutta step that makes them is then computed once, not once per row of the
+    field (about 1.1x faster per step at 32 to 256 lanes); on fewer lanes the gather's
+    own kernel costs more than it saves (measured 1.5x slower per step at 16 lanes).
+    """
+    if state.shape[-1] >= _GATHER_LANES:
+        return tuple(state[_ROWS])
+    return state[0], state[2], state[3]
+
+
+def _energy_terms(sigma, state, args, tangent: bool = False):
+    # `energy_vector_field`'s equations, with `sincos` for XLA's sine and cosine, and
+    # (`tangent=True`) the subexpressions the tangent reuses: one division for 1/r, one
+    # for r v^2, one reciprocal square root, one exponential and one sine-cosine pair
+    # per evaluation. The primal keeps only what its rows read: each value `_once`
+    # holds is computed and stored whether used or not.
     eps, kappa, energy0, span = args
-    r, _, gamma, w, _, _ = state
+    r, gamma, w = _rows(state)
     energy = energy0 + span * sigma
     inv_r = 1.0 / r
     v2 = 2.0 * (energy + inv_r)
@@ -387,29 +419,29 @@ def _energy_terms(sigma, state, args):
     inv_a = jnp.exp(-kappa * w) / eps
     sin_g, cos_g = sincos(gamma)
     ratio = inv_r / v2
-    g = jnp.stack(
-        [
-            sin_g * inv_a,
-            cos_g * inv_a * inv_r,
-            inv_r * (1.0 - ratio) * cos_g * inv_a,
-            inv_v,
-            inv_a * inv_v,
-            inv_a,
-        ]
-    )
-    return inv_r, inv_v, inv_a, cos_g, sin_g, ratio, g
+    sin_a, cos_a = sin_g * inv_a, cos_g * inv_a
+    if tangent:
+        terms = _once(inv_r, inv_v, inv_a, sin_g, cos_g, ratio, sin_a, cos_a, cos_a * inv_r)
+        inv_r, inv_v, inv_a, sin_g, cos_g, ratio, sin_a, cos_a, turn = terms
+        keep = 1.0 - ratio
+    else:
+        terms = None
+        sin_a, turn, keep, inv_v, inv_a = _once(sin_a, cos_a * inv_r, 1.0 - ratio, inv_v, inv_a)
+    g = jnp.stack([sin_a, turn, turn * keep, inv_v, inv_a * inv_v, inv_a])
+    return terms, g
 
 
 @jax.custom_jvp
 def energy_field_batched(sigma, state, args):
     """`energy_vector_field` for `_fast.integrate`, with a hand-written tangent.
 
-    The same equations and operations (it broadcasts over a struct-of-arrays batch,
-    `state [6, B]` and `args` of `[B]`), but with `sincos` for the sine and cosine of
-    the flight-path angle: the values differ from the diffrax engine's field by an ulp
-    or so. The rule below is its derivative written on its own subexpressions.
+    The same equations (it broadcasts over a struct-of-arrays batch, `state [6, B]` and
+    `args` of `[B]`), written for XLA:CPU's fused loops: `sincos` for the sine and
+    cosine of the flight-path angle, and the shared subexpressions computed once
+    (`_once`). Its values differ from the diffrax engine's field by an ulp or so. The
+    rule below is its derivative written on its own subexpressions.
     """
-    return args[3] * _energy_terms(sigma, state, args)[-1]
+    return args[3] * _energy_terms(sigma, state, args)[1]
 
 
 def _energy_field_batched_jvp(primals, tangents):
@@ -425,27 +457,26 @@ def _energy_field_batched_jvp(primals, tangents):
     deps, dkappa, denergy0, dspan = (
         jnp.zeros_like(x) if isinstance(dx, zero) else dx for x, dx in zip(args, dargs)
     )
-    inv_r, inv_v, inv_a, cos_g, sin_g, ratio, g = _energy_terms(sigma, state, args)
+    terms, g = _energy_terms(sigma, state, args, tangent=True)
+    inv_r, inv_v, inv_a, sin_g, cos_g, ratio, sin_a, cos_a, turn = terms
     w = state[3]
-    dr, dgamma, dw = dstate[0], dstate[2], dstate[3]
+    dr, dgamma, dw = _rows(dstate)
     denergy = denergy0 + dspan * sigma
     if not isinstance(dsigma, zero):
         denergy = denergy + span * dsigma
     inv_v2 = inv_v * inv_v
     dinv_r = -inv_r * inv_r * dr
     dv2 = 2.0 * (denergy + dinv_r)
-    dinv_v = -0.5 * inv_v * inv_v2 * dv2
-    dratio = (dinv_r - ratio * dv2) * inv_v2
     dinv_a = -inv_a * (dkappa * w + kappa * dw + deps / eps)
-    cos_a = cos_g * inv_a
-    dcos_a = cos_g * dinv_a - sin_g * dgamma * inv_a
-    bend = inv_r * (1.0 - ratio)
-    dbend = dinv_r * (1.0 - ratio) - inv_r * dratio
+    dinv_v, dratio, dinv_a, dgamma, dinv_r = _once(
+        -0.5 * inv_v * inv_v2 * dv2, (dinv_r - ratio * dv2) * inv_v2, dinv_a, dgamma, dinv_r
+    )
+    dturn = (cos_g * dinv_a - sin_a * dgamma) * inv_r + cos_a * dinv_r
     dg = jnp.stack(
         [
-            cos_g * dgamma * inv_a + sin_g * dinv_a,
-            dcos_a * inv_r + cos_a * dinv_r,
-            dbend * cos_a + bend * dcos_a,
+            cos_a * dgamma + sin_g * dinv_a,
+            dturn,
+            dturn * (1.0 - ratio) - turn * dratio,
             dinv_v,
             dinv_a * inv_v + inv_a * dinv_v,
             dinv_a,
