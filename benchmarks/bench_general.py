@@ -26,7 +26,7 @@ sweep.
     python benchmarks/bench_general.py [--grid 20] [--repeats 5] [--isp 3000]
         [--skip isp_diffrax,...] [--derivatives]
 
-Writes benchmarks/results/bench_general.json.
+Writes benchmarks/results/bench_general_<grid>.json.
 """
 
 import argparse
@@ -160,7 +160,7 @@ def main():
     print()
     for label, r in ratios.items():
         print(f"{label:<46} {r['wall']:6.2f}x wall, {r['cpu']:6.2f}x cpu")
-    if "isp" in ratios.get("isp / constant (defaults)", {}) or "isp" in report:
+    if "isp / constant (defaults)" in ratios:
         print("target: isp / constant at most 1.3x")
 
     agreement = None
@@ -196,7 +196,7 @@ def main():
         "fast_vs_diffrax_general": agreement,
     }
     os.makedirs(f"{HERE}/results", exist_ok=True)
-    with open(f"{HERE}/results/bench_general.json", "w") as f:
+    with open(f"{HERE}/results/bench_general_{args.grid}.json", "w") as f:
         json.dump(out, f, indent=1)
 
 

@@ -1,7 +1,7 @@
 """Calibration of the fast general engine's tolerance law (`tolerance_for_accuracy_general`).
 
 On the sample of `accuracy_general.py` (`--n` random points, fixed `--seed`, plus the
-box's corners), the fast general engine runs at uniform tolerances from 1e-6 to 1e-14
+box's corners), the fast general engine runs at uniform tolerances from 1e-6 to 1e-15
 and is compared with the Energy formulation through diffrax at rtol = atol = 1e-15 (the
 worst of the relative errors of path, radius, time, delta_v, revolutions and propellant
 fraction, and the absolute error of the flight-path angle, per point). For each
@@ -35,7 +35,7 @@ sys.path.insert(0, HERE)
 from accuracy_general import errors, run, sample  # noqa: E402
 
 
-TOLS = (1e-6, 1e-7, 3e-8, 1e-8, 1e-9, 1e-10, 3e-11, 1e-11, 3e-12, 1e-12, 3e-13, 3e-14, 1e-14)
+TOLS = (1e-6, 1e-7, 3e-8, 1e-8, 1e-9, 1e-10, 3e-11, 1e-11, 3e-12, 1e-12, 3e-13, 3e-14, 1e-14, 1e-15)
 ACCURACIES = (1e-6, 1e-7, 1e-8, 1e-9, 1e-10, 1e-11, 1e-12)
 
 
@@ -97,7 +97,7 @@ def main():
         print(f"{acc:>9.0e} {ratio[i]:>15.2f}  ({at}), N = {revs[i]:,.0f}")
     unreachable = {a: t["unreachable"] for a, t in table.items() if t["unreachable"]}
     if unreachable:
-        print(f"points no tolerance down to 1e-14 brings below the accuracy: {unreachable}")
+        print(f"points no tolerance down to {tols[0]:g} brings below the accuracy: {unreachable}")
     out = {
         "seed": args.seed,
         "n_random": args.n,

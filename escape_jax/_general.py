@@ -21,6 +21,14 @@ Thrust is along the velocity with `a(t) = eps/(1 - eps kappa t)` (mass
 - `CartesianGeneral`: Newton's equations in time with `a = eps/(1 - eps kappa t)`, an
   event at the target energy; delta-v and propellant from `t`. Shares no algebra with
   `Energy` beyond the initial state.
+
+Two engines run them over a batch (`general_engine`): `GeneralRun`, `diffrax.diffeqsolve`
+vmapped (the integrator of record, any formulation), and `FastGeneralRun`, the Energy
+system through `_fast.integrate` (the seed's lean stepper: the same Dopri8 or Vern9
+tableau, diffrax's error norm and controller, per-trajectory steps, on a struct-of-arrays
+batch; `energy_field_batched` is its field, with a hand-written tangent). Both sit below
+one derivative rule (`dimensionless_general`) that takes each trajectory's Jacobian in
+forward mode.
 """
 
 import abc

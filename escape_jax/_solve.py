@@ -371,8 +371,10 @@ def solve(
     - `rtol`, `atol`: tolerances of the default PID controller (dimensionless state).
     - `accuracy`: ask for a relative accuracy of every output instead of a tolerance
       (e.g. `1e-9`): each trajectory gets the tolerance that its revolutions need
-      (`tolerance_for_accuracy`; tighter at small eps, looser at large eps). For the
-      fast engine; not with `rtol`/`atol`.
+      (`tolerance_for_accuracy`; tighter at small eps, looser at large eps; with the
+      parameters below, `escape_jax._general.tolerance_for_accuracy_general`, which
+      also tightens with the eccentricity). For the fast engine with Dopri8; not with
+      `rtol`/`atol`.
     - `controller`: a diffrax step-size controller; overrides `rtol`/`atol`.
     - `max_steps`: the step budget per trajectory. A request whose estimated step count
       (about 16 per revolution, and revolutions grow like `1/(8 pi eps)`) exceeds it is
@@ -413,7 +415,13 @@ def solve(
     All five broadcast with `a` and `r0`. When every one is at its default the seed's
     path runs (the arc-length system, bit for bit as without them); otherwise the
     generalised energy formulation (`escape_jax._general`) does, with `formulation`
-    `ArcLength()` mapped to `Energy()` and `Cartesian()` to `CartesianGeneral()`.
+    `ArcLength()` mapped to `Energy()` and `Cartesian()` to `CartesianGeneral()`. Its
+    engines: `"fast"` (the lean batched stepper on the Energy system, Dopri8 or Vern9,
+    no controller of one's own; `"auto"` picks it then) and `"diffrax"` (the integrator
+    of record). At the default `rtol`/`atol` the fast engine gives each trajectory the
+    tolerance of `tolerance_for_accuracy_general` for a relative accuracy of 1e-9, never
+    looser than 1e-13 (tighter from eccentric orbits at small eps); the diffrax engine
+    runs at rtol = atol = 1e-13 as given.
 
     **Returns:** an `EscapeResult` of the broadcast shape of the inputs.
 

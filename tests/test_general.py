@@ -326,8 +326,8 @@ def test_default_tolerance_meets_the_target_from_an_eccentric_apoapsis():
     # N = 4,300 revolutions: at uniform 1e-13 (the diffrax engine's default) the radius
     # is 2.2e-9 off, the angle 1.8e-9 rad (measured); the default law tightens the
     # tolerance to 4.1e-14 there, and the error falls to 2.8e-10 (radius) and 2.4e-10
-    # rad. Reference: the same engine at 1e-15 (it agrees with diffrax at 1e-15 to
-    # 4e-11 over the box).
+    # rad. Reference: the same engine at 1e-15 (within 6.9e-11 of diffrax at 1e-15 over
+    # the box: benchmarks/calibrate_general.py).
     p = np.array([[3e-5, 0.0, 0.0, 0.8, np.pi], [3e-5, 3.0, 0.0, 0.8, np.pi]])
     law = np.asarray(_general.tolerance_for_accuracy_general(*p.T, 1e-9, 1e-13))
     np.testing.assert_allclose(law, 4.095e-14, rtol=1e-3)
