@@ -318,7 +318,7 @@ def tolerance_for_accuracy_general(eps, kappa, lam, e0, nu0, accuracy, ceiling=1
     `2.9 N tol` at e0 = 0.8, N = 12,900 and 1e-9, `7.9 N tol` at 1e-8. Calibrated on the
     108 points of `benchmarks/accuracy_general.py` (eps in [1e-5, 1], kappa in [0, 3],
     lambda in [0, 1], e0 in [0, 0.8], any nu0) against the Energy formulation through
-    diffrax at rtol = atol = 1e-15, from tolerances 1e-6 to 1e-14
+    diffrax at rtol = atol = 1e-15, from tolerances 1e-6 to 1e-15
     (`benchmarks/calibrate_general.py`).
     """
     revs = estimated_revolutions_general(eps, kappa, lam, e0, nu0)

@@ -89,10 +89,10 @@ def test_fast_engine_agrees_with_diffrax(energy, energy_diffrax):
     # The same method (Dopri8's tableau, diffrax's error norm and I-controller) at the
     # same tolerance: the default law gives the ceiling 1e-13 on the whole sample
     # (eps >= 1e-3; the law is at least 5e-11 there), diffrax's default. Measured:
-    # 3.1e-15 relative at worst, 3.3e-14 rad on the angle; steps differ by up to 7 of
-    # 418: diffrax 0.7.2 tries dt = 0.01 first (its initial-step rule is skipped for its
-    # wrapped terms), the fast engine the Hairer-Norsett-Wanner step, and a step's
-    # acceptance can flip on rounding.
+    # 2.9e-15 relative at worst, 1.3e-14 rad on the angle; steps differ by up to 3 of
+    # 622 (7 of 418 with an earlier form of the field): diffrax 0.7.2 tries dt = 0.01
+    # first (its initial-step rule is skipped for its wrapped terms), the fast engine
+    # the Hairer-Norsett-Wanner step, and a step's acceptance can flip on rounding.
     assert np.all(np.asarray(_general.tolerance_for_accuracy_general(*SAMPLE.T, 1e-9)) > 1e-13)
     assert np.all(np.asarray(energy_diffrax.status) == ej.Status.ok)
     for q in Q:
@@ -324,9 +324,9 @@ def test_engines_report_the_step_budget_alike():
 def test_default_tolerance_meets_the_target_from_an_eccentric_apoapsis():
     # The box's worst start (e0 = 0.8 at apoapsis; accuracy_general.py) at eps = 3e-5,
     # N = 4,300 revolutions: at uniform 1e-13 (the diffrax engine's default) the radius
-    # is 2.2e-9 off, the angle 1.8e-9 rad (measured); the default law tightens the
-    # tolerance to 4.1e-14 there, and the error falls to 2.8e-10 (radius) and 2.4e-10
-    # rad. Reference: the same engine at 1e-15 (within 6.9e-11 of diffrax at 1e-15 over
+    # is 2.1e-9 off, the angle 1.8e-9 rad (measured with this engine); the default law
+    # tightens the tolerance to 4.1e-14 there, and the error falls to 3.1e-10 (radius)
+    # and 2.6e-10 rad. Reference: the same engine at 1e-15 (within 6.9e-11 of diffrax at 1e-15 over
     # the box: benchmarks/calibrate_general.py).
     p = np.array([[3e-5, 0.0, 0.0, 0.8, np.pi], [3e-5, 3.0, 0.0, 0.8, np.pi]])
     law = np.asarray(_general.tolerance_for_accuracy_general(*p.T, 1e-9, 1e-13))
