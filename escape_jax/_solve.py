@@ -371,8 +371,10 @@ def solve(
     - `rtol`, `atol`: tolerances of the default PID controller (dimensionless state).
     - `accuracy`: ask for a relative accuracy of every output instead of a tolerance
       (e.g. `1e-9`): each trajectory gets the tolerance that its revolutions need
-      (`tolerance_for_accuracy`; tighter at small eps, looser at large eps). For the
-      fast engine; not with `rtol`/`atol`.
+      (`tolerance_for_accuracy`; tighter at small eps, looser at large eps; with the
+      parameters below, `escape_jax._general.tolerance_for_accuracy_general`, which
+      also tightens with the eccentricity). For the fast engine with Dopri8; not with
+      `rtol`/`atol`.
     - `controller`: a diffrax step-size controller; overrides `rtol`/`atol`.
     - `max_steps`: the step budget per trajectory. A request whose estimated step count
       (about 16 per revolution, and revolutions grow like `1/(8 pi eps)`) exceeds it is
@@ -413,7 +415,13 @@ def solve(
     All five broadcast with `a` and `r0`. When every one is at its default the seed's
     path runs (the arc-length system, bit for bit as without them); otherwise the
     generalised energy formulation (`escape_jax._general`) does, with `formulation`
-    `ArcLength()` mapped to `Energy()` and `Cartesian()` to `CartesianGeneral()`.
+    `ArcLength()` mapped to `Energy()` and `Cartesian()` to `CartesianGeneral()`. Its
+    engines: `"fast"` (the lean batched stepper on the Energy system, Dopri8 or Vern9,
+    no controller of one's own; `"auto"` picks it then) and `"diffrax"` (the integrator
+    of record). At the default `rtol`/`atol` the fast engine gives each trajectory the
+    tolerance of `tolerance_for_accuracy_general` for a relative accuracy of 1e-9, never
+    looser than 1e-13 (tighter from eccentric orbits at small eps); the diffrax engine
+    runs at rtol = atol = 1e-13 as given.
 
     **Returns:** an `EscapeResult` of the broadcast shape of the inputs.
 
@@ -449,22 +457,13 @@ def solve(
         if isinstance(engine, AbstractEngine) or engine not in ("auto", "diffrax", "fast"):
             raise ValueError(
                 "with exhaust_velocity, v_inf, eccentricity or true_anomaly the engine is "
-                f"the energy formulation's own: use engine='auto', got engine={engine!r}"
+                "the energy formulation's own: use engine='auto', 'fast' or 'diffrax', got "
+                f"engine={engine!r}"
             )
         if progress:
             raise ValueError(
                 "progress= shows the seed's case only; solve without it when giving "
                 "exhaust_velocity, v_inf, eccentricity or true_anomaly"
-            )
-        if accuracy is not None:
-            raise ValueError(
-                "accuracy= is calibrated for the seed's case; use rtol/atol with "
-                "exhaust_velocity, v_inf, eccentricity or true_anomaly"
-            )
-        if engine == "fast":
-            raise ValueError(
-                "engine='fast' integrates the seed's case only; use engine='auto' or "
-                "'diffrax' with exhaust_velocity, v_inf, eccentricity or true_anomaly"
             )
         return solve_general(
             a, r0, mu, exhaust_velocity=exhaust_velocity, v_inf=v_inf,
@@ -472,7 +471,7 @@ def solve(
             max_propellant_fraction=max_propellant_fraction, formulation=formulation,
             solver=solver, rtol=rtol, atol=atol, controller=controller,
             max_steps=max_steps, throw=throw, bucket_size=bucket_size, devices=devices,
-            prior_code=input_code,
+            prior_code=input_code, engine=engine, accuracy=accuracy,
         )  # fmt: skip
     run = _engine(engine, formulation, solver, controller, rtol, atol, max_steps)
     if accuracy is not None:
