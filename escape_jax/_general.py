@@ -46,6 +46,12 @@ from jaxtyping import Array, ArrayLike, Float, Scalar
 
 from . import _x64  # noqa: F401 (switches JAX to 64-bit floats; see _x64)
 from ._defaults import DEFAULT_ATOL, DEFAULT_MAX_STEPS, DEFAULT_RTOL
+from ._multirev import (
+    DEFAULT_MACRO_TOL,
+    estimated_steps_multirev,
+    MACRO_BELOW,
+    multirev_general,
+)
 from ._result import EscapeResult, Status
 
 
@@ -574,6 +580,7 @@ class FastGeneralRun(eqx.Module):
     )
     ceiling: Array = eqx.field(default=1e-6, converter=_as_float64)
     formulation: AbstractGeneralFormulation = Energy()
+    multirev: bool = eqx.field(static=True, default=False)
     width: ClassVar[int] = _WIDTH
 
     def tolerances(self, rows):
@@ -588,7 +595,25 @@ class FastGeneralRun(eqx.Module):
 
     def __call__(self, rows: Float[Array, "bucket 5"]) -> Float[Array, "bucket 9"]:
         rtol, atol = self.tolerances(rows)
-        return fast_general(rows, rtol, atol, self.max_steps, self.method)
+        if not self.multirev:
+            return fast_general(rows, rtol, atol, self.max_steps, self.method)
+        # Macro steps of many revolutions from circular starts (`_multirev`), then the
+        # same Energy system from the energy reached; the macro tolerance is a tenth of
+        # the accuracy, as in the seed's multi-revolution engine.
+        macro_tol = DEFAULT_MACRO_TOL if self.accuracy is None else self.accuracy / 10.0
+        macro_tol = jax.lax.stop_gradient(macro_tol)
+        return multirev_general(
+            rows, rtol, atol, self.max_steps, macro_tol, self.method, field=energy_field_batched
+        )
+
+    def estimated_steps(self, rows) -> Array:
+        """The steps each row is expected to take (checked against `max_steps`)."""
+        cols = [rows[:, i] for i in range(_NP)]
+        steps = estimated_steps_general(*cols, self.formulation)
+        if not self.multirev:
+            return steps
+        macro = (cols[3] == 0.0) & (cols[0] < MACRO_BELOW)
+        return jnp.where(macro, 2.0 * estimated_steps_multirev(cols[0]), steps)
 
     def with_jacobian(self, rows: Float[Array, "bucket 5"]) -> Float[Array, "bucket 54"]:
         # Five tangent directions (one per parameter, the same for every row: each row's
@@ -794,16 +819,19 @@ def general_engine(
     and never looser than the defaults; with `accuracy`, that law for `accuracy`.
     """
     methods = _fast_methods()
-    if engine not in ("auto", "diffrax", "fast"):
-        raise ValueError(f"engine must be 'auto', 'diffrax' or 'fast', got engine={engine!r}")
-    fast_ok = isinstance(formulation, Energy) and type(solver) in methods and controller is None
-    if engine == "fast" and not fast_ok:
+    if engine not in ("auto", "multirev", "diffrax", "fast"):
         raise ValueError(
-            "engine='fast' integrates the Energy system with Dopri8 or Vern9 and the PID "
+            f"engine must be 'auto', 'multirev', 'diffrax' or 'fast', got engine={engine!r}"
+        )
+    fast_ok = isinstance(formulation, Energy) and type(solver) in methods and controller is None
+    if engine in ("fast", "multirev") and not fast_ok:
+        raise ValueError(
+            f"engine={engine!r} integrates the Energy system with Dopri8 or Vern9 and the PID "
             "controller on rtol/atol; use engine='diffrax' for formulation="
             f"{formulation!r}, solver={solver!r}, controller={controller!r}"
         )
-    fast = engine == "fast" or (engine == "auto" and fast_ok)
+    fast = engine in ("fast", "multirev") or (engine == "auto" and fast_ok)
+    multirev = engine == "multirev" or (engine == "auto" and fast_ok)
     defaults = (rtol, atol) == (DEFAULT_RTOL, DEFAULT_ATOL)
     if accuracy is not None:
         if isinstance(accuracy, (str, bytes)) or not 1e-14 <= _as_float(accuracy) < 1e-2:
@@ -824,12 +852,15 @@ def general_engine(
     if fast:
         method = methods[type(solver)]
         if accuracy is not None:
-            return FastGeneralRun(float(rtol), float(atol), max_steps, method, float(accuracy))
+            return FastGeneralRun(
+                float(rtol), float(atol), max_steps, method, float(accuracy), multirev=multirev
+            )
         if defaults and method == "dopri8":
             return FastGeneralRun(
-                float(rtol), float(atol), max_steps, method, DEFAULT_ACCURACY, DEFAULT_RTOL
-            )
-        return FastGeneralRun(float(rtol), float(atol), max_steps, method)
+                float(rtol), float(atol), max_steps, method, DEFAULT_ACCURACY, DEFAULT_RTOL,
+                multirev=multirev,
+            )  # fmt: skip
+        return FastGeneralRun(float(rtol), float(atol), max_steps, method, multirev=multirev)
     if controller is None:
         controller = dfx.PIDController(rtol=rtol, atol=atol)
     return GeneralRun(formulation, solver, controller, max_steps)
@@ -901,7 +932,10 @@ def solve_general(
 
     bad = (input_code != Status.ok).reshape(-1)
     rows = parameters(a, r0, mu, *arrays.values()).reshape(-1, _NP)
-    steps = estimated_steps_general(*(rows[:, i] for i in range(_NP)), form)
+    if isinstance(run, FastGeneralRun):
+        steps = run.estimated_steps(rows)
+    else:
+        steps = estimated_steps_general(*(rows[:, i] for i in range(_NP)), form)
     over = jnp.where(bad, False, steps > max_steps)
     skip = bad | over
     dummy = jnp.array([1.0, 0.0, 0.0, 0.0, 0.0])

@@ -454,11 +454,11 @@ def solve(
     if not at_defaults(
         exhaust_velocity, v_inf, eccentricity, true_anomaly, max_propellant_fraction
     ):
-        if isinstance(engine, AbstractEngine) or engine not in ("auto", "diffrax", "fast"):
+        if isinstance(engine, AbstractEngine) or engine not in ENGINES:
             raise ValueError(
                 "with exhaust_velocity, v_inf, eccentricity or true_anomaly the engine is "
-                "the energy formulation's own: use engine='auto', 'fast' or 'diffrax', got "
-                f"engine={engine!r}"
+                "the energy formulation's own: use engine='auto', 'multirev', 'fast' or "
+                f"'diffrax', got engine={engine!r}"
             )
         if progress:
             raise ValueError(

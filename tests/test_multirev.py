@@ -201,3 +201,55 @@ def test_cli_engine_choice(capsys):
     for q in ("radius", "time", "revolutions"):
         # direct integration's own error at 40,000 revolutions is about 1e-10
         assert out["multirev"]["numeric"][q] == pytest.approx(out["fast"]["numeric"][q], rel=1e-9)
+
+
+# The generalised problem from a circular start: a finite exhaust velocity (kappa =
+# v0/c), a target excess speed (lam = v_inf/v0). Dimensionless: mu = r0 = 1.
+GENERAL = {
+    "a": np.array([1e-6, 1e-6, 5e-6, 1e-5]),
+    "exhaust_velocity": np.array([np.inf, 0.5, 1.0, 1 / 3]),
+    "v_inf": np.array([0.1, 0.0, 0.5, 1.0]),
+}
+
+
+def _general(engine, **kwargs):
+    g = dict(GENERAL)
+    return ej.solve(g.pop("a"), 1.0, 1.0, engine=engine, **g, **kwargs)
+
+
+def test_generalised_problem_agrees_with_direct_integration():
+    m = _general("auto")  # the multi-revolution engine for these circular starts
+    d = _general("fast", **TIGHT)
+    for q in ("radius", "time", "delta_v", "revolutions", "propellant_fraction"):
+        # measured: 8e-11 at most (kappa = 0 has no propellant: both exactly 0)
+        np.testing.assert_allclose(getattr(m, q), getattr(d, q), rtol=1e-9, atol=0, err_msg=q)
+    np.testing.assert_allclose(m.flight_path_angle, d.flight_path_angle, rtol=0, atol=1e-9)
+    assert np.all(np.asarray(m.num_steps) < np.asarray(d.num_steps) / 4)
+
+
+def test_generalised_elliptic_start_is_integrated_directly():
+    # On an eccentric orbit the fixed micro steps would not resolve the periapsis: the
+    # engine integrates such a start directly, exactly as the fast general engine.
+    kw = {"exhaust_velocity": 2.0, "eccentricity": 0.5, "true_anomaly": 1.0}
+    m = ej.solve(np.array([2e-5, 2e-5]), 1.0, 1.0, engine="multirev", **kw)
+    d = ej.solve(np.array([2e-5, 2e-5]), 1.0, 1.0, engine="fast", **kw)
+    for q in ("radius", "time", "delta_v", "revolutions"):
+        np.testing.assert_allclose(getattr(m, q), getattr(d, q), rtol=1e-13, err_msg=q)
+
+
+def test_generalised_derivative_matches_direct_integration():
+    # Against the fast general engine's derivative (validated against differences in
+    # tests/test_general.py), to the tangents' accuracy over 10^4 revolutions.
+    for wrt in ("a", "exhaust_velocity"):
+
+        def f(x, engine):
+            args = {"a": 5e-6, "c": 2.0} | {"a" if wrt == "a" else "c": x}
+            r = ej.solve(
+                args["a"], 1.0, 1.0, exhaust_velocity=args["c"], v_inf=0.3, engine=engine, **TIGHT
+            )
+            return r.delta_v
+
+        x0 = 5e-6 if wrt == "a" else 2.0
+        g_m = float(jax.grad(f)(x0, "multirev"))
+        g_d = float(jax.grad(f)(x0, "fast"))
+        assert g_m == pytest.approx(g_d, rel=1e-5), wrt
