@@ -35,8 +35,11 @@ replaces the energy `E = (q - 1)/(2 r)`: `dgamma/dtheta = q/(q + 1)` then has no
 cancellation of nearly equal terms (written in `E`, it is `1 - 1/(r v^2)`, whose
 rounding is as large as the change of `gamma` over a revolution at small eps). With
 the characteristic velocity `w` and the path `s` added and `a = eps exp(kappa w)`, the
-same field covers a finite exhaust velocity (the rocket equation, as in `_general`);
-the engine runs the seed's case (`kappa = 0`) so far.
+same field covers a finite exhaust velocity (the rocket equation, as in `_general`):
+`multirev_general` runs the generalised problem from circular starts, handing over to
+the energy formulation, which also carries it to a target energy `lam^2/2 > 0`.
+Elliptic starts are integrated directly (the fixed micro steps would not resolve an
+eccentric orbit's periapsis).
 
 Everything is a pure JAX function of eps: `jax.jvp` goes through the while loops and
 scans (the step sizes are not differentiated, as in diffrax), and `_solve`'s custom JVP
