@@ -393,8 +393,9 @@ def _once(*values):
     every cheap operation the row needs (multiplications, additions, and so the whole
     stage combination of a Runge-Kutta step and the sine's polynomial). A gather is an
     operation it does not duplicate, so its result is computed once and read by each
-    row: this gather (by the identity) makes the values of the stepper's field about 1.4x
-    cheaper (measured per step on a 128-lane bucket). Exact: it moves values only.
+    row: this gather (by the identity) makes a step of the Energy system about 1.4x
+    cheaper (measured on a 128-lane bucket: 200 to 143 ns per step and lane). Exact: it
+    moves values only.
     """
     return tuple(jnp.stack(values)[np.arange(len(values))])
 
