@@ -277,7 +277,7 @@ def test_statuses_per_element_in_a_mixed_batch(engine):
             [6.15e-4, 0.4809, 0.0, 0.0, 0.0],  # Isp 1600 s from 7000 km: 33.9 % spent
             [0.05, 0.5, 0.3, 1.2, 0.0],  # hyperbolic start: no escape needed
             [0.05, -1.0, 0.3, 0.2, 0.0],  # negative exhaust velocity
-            [1e-8, 0.5, 0.0, 0.0, 0.0],  # about 6e8 steps: over the default budget
+            [1e-8, 0.5, 0.0, 0.5, 0.0],  # elliptic, integrated directly: over the budget
             [0.01, 1.5, 0.7, 0.5, 4.0],  # fine
         ]
     )
