@@ -417,11 +417,13 @@ def solve(
     generalised energy formulation (`escape_jax._general`) does, with `formulation`
     `ArcLength()` mapped to `Energy()` and `Cartesian()` to `CartesianGeneral()`. Its
     engines: `"fast"` (the lean batched stepper on the Energy system, Dopri8 or Vern9,
-    no controller of one's own; `"auto"` picks it then) and `"diffrax"` (the integrator
-    of record). At the default `rtol`/`atol` the fast engine gives each trajectory the
-    tolerance of `tolerance_for_accuracy_general` for a relative accuracy of 1e-9, never
-    looser than 1e-13 (tighter from eccentric orbits at small eps); the diffrax engine
-    runs at rtol = atol = 1e-13 as given.
+    no controller of one's own), `"multirev"` (the same with the multi-revolution
+    engine's macro steps for circular starts below eps = 5e-5; `"auto"` picks it when
+    the fast stepper can run) and `"diffrax"` (the integrator of record). At the
+    default `rtol`/`atol` the fast engine gives each trajectory the tolerance of
+    `tolerance_for_accuracy_general` for a relative accuracy of 1e-9, never looser than
+    1e-13 (tighter from eccentric orbits at small eps); the diffrax engine runs at
+    rtol = atol = 1e-13 as given.
 
     **Returns:** an `EscapeResult` of the broadcast shape of the inputs.
 
