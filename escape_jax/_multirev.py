@@ -297,12 +297,16 @@ def multirev_solve(
         arc_length_vector_field, sigma0, y0, eps, rtol, atol, max_steps, method
     )
     radius, yy, time, theta = y
+    code, steps = _code_and_steps(y, done, direct_steps, macro)
+    return pack(0.5 / eps, radius, time, theta, yy, steps, code, axis=1)
+
+
+def _code_and_steps(y, done, direct_steps, macro: MacroResult):
+    """The status code of the whole integration, and its steps (micro and direct)."""
     finite = jnp.all(jnp.isfinite(y), axis=0)
     done = done & macro.ok
     code = jnp.where(done & finite, CODE_OK, jnp.where(finite, CODE_MAX_STEPS, CODE_FAILED))
-    micro_steps = macro.evaluations * (MICRO_REVOLUTIONS * MICRO_STEPS)
-    steps = direct_steps + micro_steps
-    return pack(0.5 / eps, radius, time, theta, yy, steps, code, axis=1)
+    return code, direct_steps + macro.evaluations * (MICRO_REVOLUTIONS * MICRO_STEPS)
 
 
 def multirev_general(
@@ -345,10 +349,7 @@ def multirev_general(
     )
     r, theta, gamma, w, t, s = y1
     propellant = -jnp.expm1(-kappa * w)
-    finite = jnp.all(jnp.isfinite(y1), axis=0)
-    done = done & macro.ok
-    code = jnp.where(done & finite, g.CODE_OK, jnp.where(finite, g.CODE_MAX_STEPS, g.CODE_FAILED))
-    code = jnp.where((code == g.CODE_OK) & ~(propellant < 1.0), g.CODE_PROPELLANT, code)
-    steps = direct_steps + macro.evaluations * (MICRO_REVOLUTIONS * MICRO_STEPS)
+    code, steps = _code_and_steps(y1, done, direct_steps, macro)
+    code = jnp.where((code == CODE_OK) & ~(propellant < 1.0), g.CODE_PROPELLANT, code)
     columns = (s, r, t, w, theta / (2.0 * jnp.pi), gamma, propellant, steps, code)
     return jnp.stack([jnp.asarray(c, dtype=jnp.float64) for c in columns], axis=1)
