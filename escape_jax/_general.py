@@ -666,6 +666,8 @@ def dimensionless_general(
 
     def cost_of(p):
         p = jnp.asarray(p)
+        if isinstance(run, FastGeneralRun):
+            return run.estimated_steps(p)
         return estimated_steps_general(*(p[:, i] for i in range(_NP)), run.formulation)
 
     @jax.custom_jvp
@@ -813,7 +815,9 @@ def general_engine(
       record), with `controller` or the PID controller on `rtol`/`atol`;
     - `"fast"`: `FastGeneralRun`, the Energy system through the lean batched stepper,
       for `Energy()` with `Dopri8` or `Vern9` and no controller of one's own;
-    - `"auto"`: `"fast"` where those are the settings, else `"diffrax"`.
+    - `"multirev"`: the same with the multi-revolution engine's macro steps for circular
+      starts below eps = `MACRO_BELOW` (`_multirev.multirev_general`);
+    - `"auto"`: `"multirev"` where those are the settings, else `"diffrax"`.
 
     The fast engine's tolerances: `rtol`/`atol` as given; at their defaults with Dopri8,
     each trajectory's own from `tolerance_for_accuracy_general` for `DEFAULT_ACCURACY`

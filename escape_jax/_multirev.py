@@ -50,7 +50,7 @@ from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
-from jaxtyping import Array, Float
+from jaxtyping import Array, Bool, Float
 
 from . import _x64  # noqa: F401 (switches JAX to 64-bit floats; see _x64)
 from ._fast import _combine, _rms, integrate, METHODS
@@ -61,7 +61,9 @@ MICRO_STEPS = 8
 """Fixed Dopri8 steps per micro revolution. In theta the near-circular spiral is smooth
 and nearly sinusoidal: at eps = 1e-6, 1e-7 and 1e-8 the escape values with 8 steps
 came out within 4e-11 of the long-double reference (with 12 and 16 steps within
-1e-11; with 6 steps, 6e-10)."""
+1e-11; with 6 steps, 6e-10). Their truncation gives the free oscillation a spurious
+rate of about 5e-8 per revolution, which limits the macro steps by stability once they
+span some 1e8 revolutions: below eps of about 1e-11 the cost grows like 1/eps again."""
 
 HANDOVER = 1e-4
 """The local thrust ratio `eps r^2` above which the direct integration takes over."""
@@ -149,7 +151,7 @@ class MacroResult(NamedTuple):
     revolutions: Float[Array, " batch"]  # whole revolutions K flown by macro steps
     macro_steps: Float[Array, " batch"]
     evaluations: Float[Array, " batch"]  # evaluations of dX/dk
-    ok: Float[Array, " batch"]  # within the macro step budget
+    ok: Bool[Array, " batch"]  # within the macro step budget, and finite
 
 
 def _time_scale(state, eps, kappa=None):
@@ -160,7 +162,7 @@ def _time_scale(state, eps, kappa=None):
 
 
 def macro_integrate(
-    eps, tol, max_macro_steps=MAX_MACRO_STEPS, kappa=None, where=None
+    eps, tol, max_macro_steps=MAX_MACRO_STEPS, kappa=None, where=None, start=None
 ) -> MacroResult:
     """The spiral from the circular orbit `r = 1` to the hand-over, in macro steps.
 
@@ -176,12 +178,14 @@ def macro_integrate(
     With `kappa` (`[B]`), the mass flow of a finite exhaust velocity: the state gains
     `w` and `s` and the acceleration is `eps exp(kappa w)`. `where` (`[B]` bool) limits
     the macro steps to those lanes (besides eps below `MACRO_BELOW`); the others keep
-    the start state, with `k = 0`.
+    the start state, with `k = 0`. `start` (`[n, B]`) is the start state, by default
+    the circle `r = 1` with the rest zero: given as functions of the inputs, it carries
+    their tangents (a circular start's derivatives with respect to its eccentricity).
     """
     m = _MACRO
     batch = eps.shape[0]
     n = 4 if kappa is None else 6
-    x0 = jnp.zeros((n, batch)).at[0].set(1.0)  # r = 1 on the circle, the rest zero
+    x0 = jnp.zeros((n, batch)).at[0].set(1.0) if start is None else start
 
     def local_ratio(x):
         a = eps if kappa is None else eps * jnp.exp(kappa * x[4])
@@ -250,7 +254,7 @@ def macro_integrate(
     du0 = jnp.full(batch, _FIRST_STEP)
     init = (0, zeros, du0, x0, jnp.zeros_like(x0), zeros > 1, active0, zeros, zeros)
     _, k, _, x, _, _, active, steps, evals = jax.lax.while_loop(cond, body, init)
-    return MacroResult(x, k, steps, evals, ~active)
+    return MacroResult(x, k, steps, evals, ~active & jnp.all(jnp.isfinite(x), axis=0))
 
 
 def estimated_steps_multirev(eps) -> Array:
@@ -259,15 +263,19 @@ def estimated_steps_multirev(eps) -> Array:
     The macro steps grow with `ln(r_K)`, `r_K = sqrt(HANDOVER / eps)` the radius at the
     hand-over: measured, about 40 evaluations of `dX/dk` per unit of `ln(r_K)` plus 50
     (92 at eps = 1e-5, 222 at 1e-8), each of `MICRO_REVOLUTIONS * MICRO_STEPS` steps;
-    estimated as 100 per unit plus 150. The direct part flies the last
-    `1/(8 pi HANDOVER)` revolutions (about 400) at up to 16 steps each.
+    estimated as 100 per unit plus 150. Below eps of about 1e-11 the macro steps are
+    limited by stability instead (see `MICRO_STEPS`), and the micro steps grow like
+    `1/eps`: measured 81,600 at 1e-12, 268,000 at 3e-13 and 808,000 at 1e-13, estimated
+    as `1e5 * 1e-12 / eps` more. The direct part flies the last `1/(8 pi HANDOVER)`
+    revolutions (about 400) at up to 16 steps each.
     """
     eps = jnp.asarray(eps)
     log_r = 0.5 * jnp.log(jnp.maximum(HANDOVER / eps, 1.0))
     macro = eps < MACRO_BELOW
     evaluations = jnp.where(macro, 100.0 * log_r + 150.0, 0.0)
+    stability = jnp.where(macro, 1e5 * 1e-12 / eps, 0.0)
     direct = 16.0 * (1.0 / (8.0 * jnp.pi * jnp.where(macro, HANDOVER, eps)) + 1.0) + 100.0
-    return evaluations * (MICRO_REVOLUTIONS * MICRO_STEPS) + direct
+    return evaluations * (MICRO_REVOLUTIONS * MICRO_STEPS) + stability + direct
 
 
 def multirev_solve(
@@ -291,7 +299,9 @@ def multirev_solve(
     if callable(rtol):  # tolerances that depend on where the hand-over came
         rtol, atol = rtol(eps, r), atol(eps, r)
     # The arc-length system's sigma = s/S = 2 eps s = 2 E + 1, with E = (q - 1)/(2 r).
-    sigma0 = (r + q - 1.0) / r
+    # A lane whose macro phase failed starts at the end: no direct steps, its status set
+    # from `macro.ok` below.
+    sigma0 = jnp.where(macro.ok, (r + q - 1.0) / r, 1.0)
     y0 = jnp.stack([r, y, t, 2.0 * jnp.pi * macro.revolutions])
     y, done, direct_steps = integrate(
         arc_length_vector_field, sigma0, y0, eps, rtol, atol, max_steps, method
@@ -335,11 +345,18 @@ def multirev_general(
     eps, kappa, lam, e0, nu0 = (rows[:, i] for i in range(rows.shape[1]))
     energy0, gamma0 = g.initial_energy(e0, nu0)
     span = 0.5 * lam * lam - energy0
-    macro = macro_integrate(eps, macro_tol, max_macro_steps, kappa=kappa, where=e0 == 0.0)
+    # The start as functions of the inputs (at e0 = 0: r = 1, y = 0, q = 1 + 2 E0 = 0),
+    # so that the tangents of e0 and nu0 enter the macro phase.
+    zero = jnp.zeros_like(eps)
+    start = jnp.stack([zero + 1.0, jnp.sin(gamma0), zero, 1.0 + 2.0 * energy0, zero, zero])
+    macro = macro_integrate(
+        eps, macro_tol, max_macro_steps, kappa=kappa, where=e0 == 0.0, start=start
+    )
     r, y, t, q, w, s = macro.state
     took = macro.revolutions > 0.0
     energy = (q - 1.0) / (2.0 * r)
     sigma0 = jnp.where(took, (energy - energy0) / span, 0.0)
+    sigma0 = jnp.where(macro.ok, sigma0, 1.0)  # a failed macro phase: no direct steps
     gamma = jnp.where(took, jnp.arcsin(y), gamma0)
     y0 = jnp.stack([r, 2.0 * jnp.pi * macro.revolutions, gamma, w, t, s])
     if callable(rtol):

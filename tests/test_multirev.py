@@ -253,3 +253,23 @@ def test_generalised_derivative_matches_direct_integration():
         g_m = float(jax.grad(f)(x0, "multirev"))
         g_d = float(jax.grad(f)(x0, "fast"))
         assert g_m == pytest.approx(g_d, rel=1e-5), wrt
+
+
+def test_generalised_jacobian_has_every_parameter_at_a_circular_start():
+    # The macro phase starts from the initial state written in the inputs, so that a
+    # circular start's derivatives with respect to e0 (and kappa, lam, eps) are those of
+    # direct integration (the fast general engine, validated against differences in
+    # tests/test_general.py): d(path)/d(e0) is about -0.5/eps here (dE0/de0 = 1/2).
+    from escape_jax._general import FastGeneralRun
+
+    rows = jnp.array([[2e-5, 0.5, 0.3, 0.0, 0.0]])
+    jac = {
+        m: np.asarray(FastGeneralRun(1e-13, 1e-13, 2**24, multirev=m).with_jacobian(rows))
+        for m in (True, False)
+    }
+    width = 9  # outputs: path, radius, time, delta_v, revolutions, angle, propellant, ...
+    for m in jac.values():
+        assert m[0, width + 3 * 5 + 3] != 0.0  # d(delta_v)/d(e0)
+    np.testing.assert_allclose(
+        jac[True][0, width : width + 7 * 5], jac[False][0, width : width + 7 * 5], rtol=2e-5
+    )
