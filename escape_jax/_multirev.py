@@ -359,8 +359,6 @@ def multirev_general(
     sigma0 = jnp.where(macro.ok, sigma0, 1.0)  # a failed macro phase: no direct steps
     gamma = jnp.where(took, jnp.arcsin(y), gamma0)
     y0 = jnp.stack([r, 2.0 * jnp.pi * macro.revolutions, gamma, w, t, s])
-    if callable(rtol):
-        rtol, atol = rtol(rows, r), atol(rows, r)
     y1, done, direct_steps = integrate(
         field, sigma0, y0, (eps, kappa, energy0, span), rtol, atol, max_steps, method
     )
