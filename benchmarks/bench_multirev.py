@@ -35,6 +35,7 @@ import sys
 import time
 
 import numpy as np
+from bench_levers import _median_time  # this folder is on sys.path when run as a script
 
 
 HERE = os.path.dirname(os.path.abspath(__file__))
@@ -42,16 +43,6 @@ RESULTS = os.path.join(HERE, "results")
 MU = 3.986004418e14
 COST_EPS = [1e-3, 1e-4, 1e-5, 1e-6, 1e-7, 1e-8]
 QUANTITIES = ("radius", "time", "revolutions")
-
-
-def _median_time(fn, repeats):
-    fn()  # compile / warm
-    times = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return statistics.median(times)
 
 
 def reference(eps: float) -> dict:
