@@ -603,9 +603,7 @@ class FastGeneralRun(eqx.Module):
         # the accuracy, as in the seed's multi-revolution engine.
         macro_tol = DEFAULT_MACRO_TOL if self.accuracy is None else self.accuracy / 10.0
         macro_tol = jax.lax.stop_gradient(macro_tol)
-        return multirev_general(
-            rows, rtol, atol, self.max_steps, macro_tol, self.method, field=energy_field_batched
-        )
+        return multirev_general(rows, rtol, atol, self.max_steps, macro_tol, self.method)
 
     def estimated_steps(self, rows) -> Array:
         """The steps each row is expected to take (checked against `max_steps`)."""

@@ -86,7 +86,7 @@ With it the escape values at eps = 1e-6 .. 1e-8 came out within 4e-11 of the ref
 MAX_MACRO_STEPS = 4096
 """The budget of macro steps per trajectory (a few hundred is usual)."""
 
-_MACRO = METHODS["dopri8"]
+_DOPRI8 = METHODS["dopri8"]  # the micro steps' tableau and the macro steps' pair
 _SAFETY, _FACTORMIN, _FACTORMAX = 0.9, 0.2, 5.0
 _FIRST_STEP = 0.05  # the first macro step in u (about ln r)
 
@@ -116,7 +116,7 @@ def theta_field(state, eps, kappa=None):
 
 def _revolutions(start, eps, kappa, h):
     """Increments after one and two revolutions from `start`, steps `h` (`[B]`, signed)."""
-    m = METHODS["dopri8"]
+    m = _DOPRI8
 
     def step(carry, i):
         d, one = carry
@@ -149,7 +149,6 @@ def revolution_rate(state, eps, kappa=None):
 class MacroResult(NamedTuple):
     state: Float[Array, "n batch"]
     revolutions: Float[Array, " batch"]  # whole revolutions K flown by macro steps
-    macro_steps: Float[Array, " batch"]
     evaluations: Float[Array, " batch"]  # evaluations of dX/dk
     ok: Bool[Array, " batch"]  # within the macro step budget, and finite
 
@@ -182,7 +181,7 @@ def macro_integrate(
     the circle `r = 1` with the rest zero: given as functions of the inputs, it carries
     their tangents (a circular start's derivatives with respect to its eccentricity).
     """
-    m = _MACRO
+    m = _DOPRI8
     batch = eps.shape[0]
     n = 4 if kappa is None else 6
     x0 = jnp.zeros((n, batch)).at[0].set(1.0) if start is None else start
@@ -197,7 +196,7 @@ def macro_integrate(
     zeros = jnp.zeros(batch)
 
     def cond(carry):
-        it, *_, active, _, _ = carry
+        it, *_, active, _ = carry
         return (it < max_macro_steps) & jnp.any(active)
 
     stages = len(m.a) + 1
@@ -207,7 +206,7 @@ def macro_integrate(
     b_sol, b_err = jnp.asarray(m.b_sol), jnp.asarray(m.b_err)
 
     def body(carry):
-        it, k, du, x, f_first, landing, active, steps, evals = carry
+        it, k, du, x, f_first, landing, active, evals = carry
         # Normal steps: `du` in u, rates F g and g. The landing step: `ceil(k) - k` in k.
         h = jnp.where(landing, jnp.ceil(k) - k, du)
 
@@ -249,12 +248,12 @@ def macro_integrate(
         active = active & ~(accept & landing)
         landing = landing | (accept & (local_ratio(x) >= HANDOVER))
         du = jax.lax.stop_gradient(jnp.where(active & ~landing, du * factor, du))
-        return it + 1, k, du, x, f_first, landing, active, steps + accept, evals
+        return it + 1, k, du, x, f_first, landing, active, evals
 
     du0 = jnp.full(batch, _FIRST_STEP)
-    init = (0, zeros, du0, x0, jnp.zeros_like(x0), zeros > 1, active0, zeros, zeros)
-    _, k, _, x, _, _, active, steps, evals = jax.lax.while_loop(cond, body, init)
-    return MacroResult(x, k, steps, evals, ~active & jnp.all(jnp.isfinite(x), axis=0))
+    init = (0, zeros, du0, x0, jnp.zeros_like(x0), zeros > 1, active0, zeros)
+    _, k, _, x, _, _, active, evals = jax.lax.while_loop(cond, body, init)
+    return MacroResult(x, k, evals, ~active & jnp.all(jnp.isfinite(x), axis=0))
 
 
 def estimated_steps_multirev(eps) -> Array:
@@ -327,13 +326,12 @@ def multirev_general(
     macro_tol: float = DEFAULT_MACRO_TOL,
     method: str = "dopri8",
     max_macro_steps: int = MAX_MACRO_STEPS,
-    field=None,
 ) -> Float[Array, "batch 9"]:
     """The generalised problem (rows of `_general.PARAMS`) with macro steps.
 
     Circular starts (`e0 = 0`) with eps below `MACRO_BELOW` take macro steps with the
     mass flow of `kappa` until the local ratio `a r^2` reaches `HANDOVER`; the energy
-    formulation of `_general` (`field`, default `energy_vector_field`) then goes from
+    formulation of `_general` (its batched field) then goes from
     the energy reached, `E = (q - 1)/(2 r)`, to the target `lam^2/2`, from
     `theta = 2 pi K`. Elliptic starts are integrated directly from the start: on an
     eccentric orbit the fixed micro steps do not resolve the periapsis passes. The
@@ -341,7 +339,6 @@ def multirev_general(
     """
     from . import _general as g
 
-    field = g.energy_vector_field if field is None else field
     eps, kappa, lam, e0, nu0 = (rows[:, i] for i in range(rows.shape[1]))
     energy0, gamma0 = g.initial_energy(e0, nu0)
     span = 0.5 * lam * lam - energy0
@@ -360,7 +357,14 @@ def multirev_general(
     gamma = jnp.where(took, jnp.arcsin(y), gamma0)
     y0 = jnp.stack([r, 2.0 * jnp.pi * macro.revolutions, gamma, w, t, s])
     y1, done, direct_steps = integrate(
-        field, sigma0, y0, (eps, kappa, energy0, span), rtol, atol, max_steps, method
+        g.energy_field_batched,
+        sigma0,
+        y0,
+        (eps, kappa, energy0, span),
+        rtol,
+        atol,
+        max_steps,
+        method,
     )
     r, theta, gamma, w, t, s = y1
     propellant = -jnp.expm1(-kappa * w)
