@@ -390,32 +390,6 @@ def sincos(x):
     return 2.0 * s * c, (c - s) * (c + s)
 
 
-# exp(x) = 2^k exp(r), k = round(x/ln 2), with fdlibm's two-part Cody-Waite constants
-# (k ln2_hi is exact for |k| < 2^11) and the Taylor polynomial of degree 13 on
-# |r| <= ln(2)/2 (truncation 4e-18 relative).
-_LN2_HI, _LN2_LO, _INV_LN2 = 6.93147180369123816490e-01, 1.90821492927058770002e-10, 1 / math.log(2)
-_EXP = tuple(1.0 / math.factorial(i) for i in range(14))
-_ROUND = 1.5 * 2.0**52  # an integer below 2^51 added to it sits in its low bits
-
-
-def _exp(x):
-    """`exp(x)` in float64 arithmetic that XLA vectorises: within 1.2 ulp of the exact
-    value (measured over -700 <= x <= 0, tests/test_general_fast.py); `x` is clipped to
-    [-700, 700] (below, the result stays at about 1e-304 instead of falling to 0).
-
-    XLA:CPU's own `exp` costs 8 ns a lane-step of the Energy system more than this
-    fused, 3 stacked (benchmarks/README.md).
-    """
-    x = jnp.clip(x, -700.0, 700.0)
-    k = jnp.round(x * _INV_LN2)
-    r = (x - k * _LN2_HI) - k * _LN2_LO
-    # 2^k: k + 1023 (in [13, 2033]) lands in the low bits of `k + _ROUND + 1023`,
-    # whence a shift moves it to the exponent field.
-    bits = jax.lax.bitcast_convert_type(k + (_ROUND + 1023.0), jnp.int64)
-    scale = jax.lax.bitcast_convert_type(jnp.left_shift(bits, 52), jnp.float64)
-    return _horner(r, _EXP) * scale
-
-
 # From this many lanes on, the field reads its state through a gather (`_rows`).
 _GATHER_LANES = 32
 
@@ -438,7 +412,7 @@ def _once(*values):
 
 
 def _rows(state):
-    """`(r, gamma, w)` of a state (or its tangent), a tuple of five `[B]` components.
+    """`(r, gamma, x)` of a state (or its tangent), a tuple of five `[B]` components.
 
     Not fused, on 32 lanes or more, through a gather (`_once`): the stage combination
     of the Runge-Kutta step that makes them is then computed once, not once per row of
@@ -452,57 +426,67 @@ def _rows(state):
 
 
 def _energy_terms(sigma, state, args, tangent: bool = False):
-    # `energy_vector_field`'s equations without the time, with `sincos` for XLA's sine
-    # and cosine and `_exp` for its exponential, and (`tangent=True`) the
-    # subexpressions the tangent reuses: one division for 1/r, one for 1/eps, one
-    # reciprocal square root, `1/(r v^2) = (1/r)(1/v)^2`, one exponential and one
-    # sine-cosine pair per evaluation. (Sharing one division between 1/r and 1/v^2,
-    # `z = 1/(r^2 v^2)`, measured no faster fused and 1.3x slower a step stacked, where
-    # XLA recomputes the multiplications that would derive them in every row.) The
-    # primal keeps only what its rows read: each value `_once` holds is computed and
-    # stored whether used or not.
+    # `energy_vector_field`'s equations on the state `(r, theta, gamma, x, s)`, with
+    # `sincos` for XLA's sine and cosine and (`tangent=True`) the subexpressions the
+    # tangent reuses: one division for 1/r, one for 1/a, one reciprocal square root,
+    # `1/(r v^2) = (1/r)(1/v)^2`, one sine-cosine pair and no exponential per
+    # evaluation. (Sharing one division between 1/r and 1/v^2, `z = 1/(r^2 v^2)`,
+    # measured no faster fused and 1.3x slower a step stacked, where XLA recomputes the
+    # multiplications that would derive them in every row.) The primal keeps only what
+    # its rows read: each value `_once` holds is computed and stored whether used or not.
     eps, kappa, energy0, span = args
-    r, gamma, w = _rows(state)
+    r, gamma, x = _rows(state)
     energy = energy0 + span * sigma
     inv_r = 1.0 / r
     v2 = 2.0 * (energy + inv_r)
     inv_v = jax.lax.rsqrt(v2)
-    inv_a = _exp(-kappa * w) / eps
+    grow = 1.0 + kappa * x  # m0/m
+    inv_a = 1.0 / (eps * grow)
     sin_g, cos_g = sincos(gamma)
     ratio = inv_r * inv_v * inv_v
     sin_a, cos_a = sin_g * inv_a, cos_g * inv_a
     if tangent:
-        terms = _once(inv_r, inv_v, inv_a, sin_g, cos_g, ratio, sin_a, cos_a, cos_a * inv_r)
-        inv_r, inv_v, inv_a, sin_g, cos_g, ratio, sin_a, cos_a, turn = terms
+        terms = _once(inv_r, inv_v, inv_a, sin_g, cos_g, ratio, sin_a, cos_a, cos_a * inv_r, grow)
+        inv_r, inv_v, inv_a, sin_g, cos_g, ratio, sin_a, cos_a, turn, grow = terms
         keep = 1.0 - ratio
     else:
         terms = None
-        sin_a, turn, keep, inv_v, inv_a = _once(sin_a, cos_a * inv_r, 1.0 - ratio, inv_v, inv_a)
-    g = (sin_a, turn, turn * keep, inv_v, inv_a)
+        sin_a, turn, keep, inv_v, inv_a, grow = _once(
+            sin_a, cos_a * inv_r, 1.0 - ratio, inv_v, inv_a, grow
+        )
+    g = (sin_a, turn, turn * keep, grow * inv_v, inv_a)
     return terms, g
 
 
 @jax.custom_jvp
 def energy_field_batched(sigma, state, args):
-    """`energy_vector_field` for `_fast.integrate`, without the time, with a
-    hand-written tangent.
+    """`energy_vector_field` for `_fast.integrate`, on a state without the exponential
+    and the time, with a hand-written tangent.
 
-    The state is `(r, theta, gamma, w, s)`: the time is not integrated, it is
-    `time_from_delta_v(w)` exactly (the rocket equation). The same equations otherwise
-    (broadcast over a struct-of-arrays batch, `state` a tuple of five `[B]` components
-    and `args` of `[B]`), written for XLA:CPU's fused loops: `sincos` and `_exp`, which
-    it vectorises, for the sine, cosine and exponential, and the shared subexpressions
-    computed once (`_once`). Its values differ from the diffrax engine's field by an
-    ulp or so. The rule below is its derivative written on its own subexpressions.
+    The state is `(r, theta, gamma, x, s)` with `x = (m0/m - 1)/kappa =
+    (exp(kappa w) - 1)/kappa` in place of the delta-v `w` (`x = w` at `kappa = 0`):
+    then `1/a = 1/(eps (1 + kappa x))` is a division, not an exponential, and
+    `dx/dE = (1 + kappa x)/v`. The delta-v, the time and the propellant fraction are
+    functions of `x` at the end (`from_growth`), each as well conditioned as `x`
+    itself: a relative error in `x` is at most the same relative error in `w`. (The
+    time as the state, `T = eps t`, needs no exponential either, but `w =
+    -log(1 - kappa T)/kappa` amplifies its errors by `1/(1 - kappa T)` near the
+    propellant's exhaustion: 6e5x at kappa = 100 in a measurement.) The same equations
+    otherwise (broadcast over a struct-of-arrays batch, `state` a tuple of five `[B]`
+    components and `args` of `[B]`), written for XLA:CPU's fused loops: `sincos`, which
+    it vectorises, for the sine and cosine, and the shared subexpressions computed once
+    (`_once`). Its values differ from the diffrax engine's field by an ulp or so. The
+    rule below is its derivative written on its own subexpressions.
     """
     return tuple(args[3] * gi for gi in _energy_terms(sigma, state, args)[1])
 
 
 def _energy_field_batched_jvp(primals, tangents):
-    # The traced derivative of the field takes further divisions (for 1/r, 1/v^2 and
-    # the reciprocal root) and is evaluated once per parameter direction in a forward-
-    # mode solve; this one takes none beyond the primal's (`deps/eps` is constant along
-    # the trajectory, so XLA computes it once, outside the loop).
+    # The traced derivative of the field takes further divisions (for 1/r, 1/a, 1/v^2
+    # and the reciprocal root) and is evaluated once per parameter direction in a
+    # forward-mode solve; this one takes none beyond the primal's (`deps/eps` is
+    # constant along the trajectory, so XLA computes it once, outside the loop; `1/grow`
+    # is `eps/a`).
     sigma, state, args = primals
     dsigma, dstate, dargs = tangents
     zero = jax.custom_derivatives.SymbolicZero
@@ -514,25 +498,26 @@ def _energy_field_batched_jvp(primals, tangents):
         jnp.zeros_like(x) if isinstance(dx, zero) else dx for x, dx in zip(args, dargs)
     )
     terms, g = _energy_terms(sigma, state, args, tangent=True)
-    inv_r, inv_v, inv_a, sin_g, cos_g, ratio, sin_a, cos_a, turn = terms
-    w = state[3]
-    dr, dgamma, dw = _rows(dstate)
+    inv_r, inv_v, inv_a, sin_g, cos_g, ratio, sin_a, cos_a, turn, grow = terms
+    x = state[3]
+    dr, dgamma, dx = _rows(dstate)
     denergy = denergy0 + dspan * sigma
     if not isinstance(dsigma, zero):
         denergy = denergy + span * dsigma
     inv_v2 = inv_v * inv_v
     dinv_r = -inv_r * inv_r * dr
     dv2 = 2.0 * (denergy + dinv_r)
-    dinv_a = -inv_a * (dkappa * w + kappa * dw + deps / eps)
-    dinv_v, dratio, dinv_a, dgamma, dinv_r = _once(
-        -0.5 * inv_v * inv_v2 * dv2, (dinv_r - ratio * dv2) * inv_v2, dinv_a, dgamma, dinv_r
+    dgrow = dkappa * x + kappa * dx
+    dinv_a = -inv_a * (deps / eps + eps * inv_a * dgrow)
+    dinv_v, dratio, dinv_a, dgamma, dinv_r, dgrow = _once(
+        -0.5 * inv_v * inv_v2 * dv2, (dinv_r - ratio * dv2) * inv_v2, dinv_a, dgamma, dinv_r, dgrow
     )
     dturn = (cos_g * dinv_a - sin_a * dgamma) * inv_r + cos_a * dinv_r
     dg = (
         cos_a * dgamma + sin_g * dinv_a,
         dturn,
         dturn * (1.0 - ratio) - turn * dratio,
-        dinv_v,
+        dgrow * inv_v + grow * dinv_v,
         dinv_a,
     )
     return tuple(span * gi for gi in g), tuple(dspan * gi + span * dgi for gi, dgi in zip(g, dg))
@@ -541,25 +526,40 @@ def _energy_field_batched_jvp(primals, tangents):
 energy_field_batched.defjvp(_energy_field_batched_jvp, symbolic_zeros=True)
 
 
-# Below this `kappa w`, the series of `time_from_delta_v`: its first omitted term is
-# `x^6/5040`, 2e-22 relative at the switch, and its derivative's `x^5/840`.
+# Below this `kappa x` (or `kappa w`), the series of `delta_v_from_growth` and
+# `growth_from_delta_v`: their first omitted terms are `z^6/7` and `z^6/5040`, 1.4e-19
+# and 2e-22 relative at the switch, and their derivatives' `6 z^5/7` and `z^5/840`.
 _SERIES_BELOW = 1e-3
 
 
-def time_from_delta_v(w, eps, kappa):
-    """The time at delta-v `w`, `t = (1 - exp(-kappa w))/(eps kappa)` (`w/eps` at
-    `kappa = 0`): the rocket equation, `dw/dt = a = eps exp(kappa w)`.
+def _series(z, coeffs, exact):
+    small = z < _SERIES_BELOW
+    safe = jnp.where(small, 1.0, z)
+    return jnp.where(small, _horner(z, coeffs), exact(safe))
 
-    Written as `(w/eps) phi(kappa w)` with `phi(x) = -expm1(-x)/x`, and below
-    `x = 1e-3` its Taylor series: accurate to an ulp or two for every `kappa >= 0`, with
-    its derivatives (at `kappa = 0`, `dt/dkappa = -w^2/(2 eps)`).
+
+def from_growth(x, eps, kappa):
+    """`(delta_v, time, propellant_fraction)` at the state `x = (exp(kappa w) - 1)/kappa`
+    of `energy_field_batched`: `w = log(1 + kappa x)/kappa` (`x` at `kappa = 0`), `t =
+    x/(eps (1 + kappa x))` and `1 - m/m0 = kappa x/(1 + kappa x)`: the rocket equation,
+    `dw/dt = a = eps m0/m`, `m/m0 = exp(-kappa w) = 1 - eps kappa t`.
+
+    The delta-v is `x psi(kappa x)`, `psi(z) = log1p(z)/z`, and below `z = 1e-3` its
+    Taylor series: accurate to an ulp or two for every `kappa >= 0`, with its
+    derivatives (at `kappa = 0`, `dw/dkappa = -x^2/2`).
     """
-    x = kappa * w
-    small = x < _SERIES_BELOW
-    safe = jnp.where(small, 1.0, x)
-    series = 1.0 + x * (-1 / 2 + x * (1 / 6 + x * (-1 / 24 + x * (1 / 120 - x / 720))))
-    phi = jnp.where(small, series, -jnp.expm1(-safe) / safe)
-    return w / eps * phi
+    z = kappa * x
+    grow = 1.0 + z
+    psi = _series(z, tuple((-1.0) ** i / (i + 1) for i in range(6)), lambda z: jnp.log1p(z) / z)
+    return x * psi, x / (eps * grow), z / grow
+
+
+def growth_from_delta_v(w, kappa):
+    """`x = (exp(kappa w) - 1)/kappa` (`w` at `kappa = 0`), the inverse of
+    `from_growth`'s delta-v: `w phi(kappa w)`, `phi(z) = expm1(z)/z`, and its Taylor
+    series below `z = 1e-3`."""
+    coeffs = tuple(1.0 / math.factorial(i + 1) for i in range(6))
+    return w * _series(kappa * w, coeffs, lambda z: jnp.expm1(z) / z)
 
 
 def fast_general(
@@ -569,7 +569,8 @@ def fast_general(
 
     The outputs and codes of `Energy.outputs`, in the order of `COLUMNS`; `rtol`, `atol`
     scalars or one per row. The state is `energy_field_batched`'s, five components
-    (the time from the delta-v, at the end): the error norm is over those five.
+    (the delta-v, the time and the propellant from its `x` at the end): the error norm
+    is over those five.
     """
     from ._fast import integrate
 
@@ -584,15 +585,14 @@ def fast_general(
 
 
 def fast_general_outputs(rows, y, done, steps) -> Float[Array, "batch 9"]:
-    """The `COLUMNS` of final states `(r, theta, gamma, w, s)` of `energy_field_batched`,
+    """The `COLUMNS` of final states `(r, theta, gamma, x, s)` of `energy_field_batched`,
     `done` whether each got there and `steps` its steps."""
     eps, kappa = rows[:, 0], rows[:, 1]
-    r, theta, gamma, w, s = y
-    propellant = -jnp.expm1(-kappa * w)
+    r, theta, gamma, x, s = y
+    w, t, propellant = from_growth(x, eps, kappa)
     finite = jnp.all(jnp.isfinite(jnp.stack(y)), axis=0)
     code = jnp.where(done & finite, CODE_OK, jnp.where(finite, CODE_MAX_STEPS, CODE_FAILED))
     code = jnp.where((code == CODE_OK) & ~(propellant < 1.0), CODE_PROPELLANT, code)
-    t = time_from_delta_v(w, eps, kappa)
     return _pack(s, r, t, w, theta, gamma, propellant, steps, code, axis=1)
 
 

@@ -375,9 +375,9 @@ def multirev_general(
     sigma0 = jnp.where(took, (energy - energy0) / span, 0.0)
     sigma0 = jnp.where(macro.ok, sigma0, 1.0)  # a failed macro phase: no direct steps
     gamma = jnp.where(took, jnp.arcsin(y), gamma0)
-    # The direct state (r, theta, gamma, w, s): the macro phase's time is left behind,
-    # the direct one's is that of the delta-v at the end (the rocket equation).
-    y0 = (r, 2.0 * jnp.pi * macro.revolutions, gamma, w, s)
+    # The direct state (r, theta, gamma, x, s): the macro phase's time is left behind,
+    # the direct one's is that of `x` at the end (the rocket equation).
+    y0 = (r, 2.0 * jnp.pi * macro.revolutions, gamma, g.growth_from_delta_v(w, kappa), s)
     y1, done, direct_steps = integrate(
         g.energy_field_batched,
         sigma0,

@@ -1,11 +1,9 @@
-"""The fast general engine's own pieces: its vectorised exponential, sine and cosine, the
-time from the delta-v, and the hand-written tangent of its field.
+"""The fast general engine's own pieces: its vectorised sine and cosine, the delta-v, time
+and propellant from its mass-growth state, and the hand-written tangent of its field.
 
 The engine as a whole (against diffrax, the Cartesian run, differences and the accuracy
 law) is tested in tests/test_general.py.
 """
-
-import math
 
 import jax
 import jax.numpy as jnp
@@ -21,23 +19,6 @@ def _ulps(x, ref):
     return np.abs(np.longdouble(x) - ref) / np.spacing(np.abs(ref64))
 
 
-def test_exp_is_within_an_ulp_or_so():
-    # Measured over [-700, 0] (3e6 points): 1.14 ulp at worst op by op, 0.87 compiled.
-    rng = np.random.default_rng(0)
-    x = -np.concatenate(
-        [np.linspace(0.0, 50.0, 200_001), rng.uniform(0, 700, 100_000), np.logspace(-16, 1, 2_001)]
-    )
-    ref = np.exp(np.longdouble(x))
-    for f in (_general._exp, jax.jit(_general._exp)):
-        y = np.asarray(f(jnp.asarray(x)))
-        assert np.max(_ulps(y, ref)) <= 1.2
-    assert float(jax.jit(_general._exp)(0.0)) == 1.0  # kappa = 0: a = eps exactly
-    # Clipped below at -700, never 0 or a wrapped exponent; finite above.
-    low = np.asarray(jax.jit(_general._exp)(jnp.array([-700.0, -745.0, -1e4, -np.inf])))
-    np.testing.assert_allclose(low, np.exp(-700.0), rtol=1e-15)
-    assert np.isnan(float(jax.jit(_general._exp)(np.nan)))
-
-
 def test_sincos_of_a_flight_path_angle():
     # Measured: the sine within 1.9 ulp, the cosine 2.5 ulp for |x| <= 1 (e0 = 0.8 gives
     # |gamma| <= 0.93); the cosine 3.9 ulp at |x| <= 1.2, where it is small.
@@ -51,40 +32,52 @@ def test_sincos_of_a_flight_path_angle():
     assert np.all(s[x == 0.0] == 0.0) and np.all(c[x == 0.0] == 1.0)
 
 
-@pytest.mark.parametrize("kappa", [0.0, 1e-300, 1e-15, 1e-10, 1e-6, 9.99e-4, 1e-3, 0.1, 3.0])
-def test_time_from_delta_v(kappa):
-    # t = (1 - exp(-kappa w))/(eps kappa), w/eps at kappa = 0; reference in long double
-    # (expm1 is accurate there too). Measured: within 2.4e-16 relative.
-    w = np.array([0.0, 1e-8, 0.3, 1.0, 2.0, 6.0])
+KAPPAS = [0.0, 1e-300, 1e-15, 1e-10, 1e-6, 9.99e-4, 1e-3, 0.1, 3.0]
+
+
+@pytest.mark.parametrize("kappa", KAPPAS)
+def test_from_growth(kappa):
+    # x = (exp(kappa w) - 1)/kappa: w = log1p(kappa x)/kappa, t = x/(eps (1 + kappa x)),
+    # propellant kappa x/(1 + kappa x); at kappa = 0, w = x, t = x/eps, 0. References in
+    # long double (log1p is accurate there too). Measured: within 2.3e-16 relative.
+    x = np.array([0.0, 1e-8, 0.3, 1.0, 2.0, 6.0, 134.0])
     eps = 1e-3
-    t = np.asarray(jax.jit(_general.time_from_delta_v)(w, eps, kappa))
-    x = np.longdouble(kappa) * np.longdouble(w)
-    if kappa == 0.0:
-        ref = np.longdouble(w) / eps
-    else:
-        ref = -np.expm1(-x) / (np.longdouble(eps) * np.longdouble(kappa))
-    np.testing.assert_allclose(t, ref.astype(np.float64), rtol=5e-16, atol=0)
+    w, t, pf = (np.asarray(v) for v in jax.jit(_general.from_growth)(x, eps, kappa))
+    xl, kl = np.longdouble(x), np.longdouble(kappa)
+    z = kl * xl
+    ref_w = xl if kappa == 0.0 else np.log1p(z) / kl
+    # (At kappa = 1e-300 the propellant fraction 1e-308 is subnormal: XLA flushes it to 0.)
+    for got, want in ((w, ref_w), (t, xl / (np.longdouble(eps) * (1 + z))), (pf, z / (1 + z))):
+        np.testing.assert_allclose(got, want.astype(np.float64), rtol=5e-16, atol=1e-307)
+    # The inverse: growth_from_delta_v(w) gives x back (the macro phase's hand-off).
+    back = np.asarray(jax.jit(_general.growth_from_delta_v)(w, kappa))
+    np.testing.assert_allclose(back, x, rtol=2e-15, atol=0)
 
 
-def test_time_from_delta_v_derivatives():
-    # dt/dkappa = (w/eps) w phi'(kappa w), phi(x) = (1 - e^-x)/x; at kappa = 0 it is
-    # -w^2/(2 eps). dt/dw = exp(-kappa w)/eps (= 1/a), dt/deps = -t/eps, everywhere.
-    w, eps = 1.7, 2e-3
-    f = jax.jit(jax.grad(_general.time_from_delta_v, argnums=(0, 1, 2)))
-    for kappa in (0.0, 1e-12, 5e-4 / w, 2e-3 / w, 0.5):
-        dw, deps, dkappa = (float(v) for v in f(w, eps, kappa))
-        x = np.longdouble(kappa * w)
-        # phi'(x) = sum_n (-1)^n n x^(n-1)/(n+1)!, in long double
-        dphi = sum(
-            (-1) ** n * n * x ** (n - 1) / np.longdouble(math.factorial(n + 1))
-            for n in range(1, 40)
-        )
-        dphi = float(dphi)
-        x = float(x)
-        assert dkappa == pytest.approx(w / eps * w * dphi, rel=1e-13)
-        assert dw == pytest.approx(np.exp(-x) / eps, rel=1e-14)
-        t = float(_general.time_from_delta_v(w, eps, kappa))
-        assert deps == pytest.approx(-t / eps, rel=1e-14)
+def test_from_growth_derivatives():
+    # dw/dkappa = x^2 psi'(kappa x), psi(z) = log1p(z)/z, -x^2/2 at kappa = 0; dw/dx =
+    # 1/(1 + kappa x); dt/deps = -t/eps; and the inverse's dx/dw = exp(kappa w).
+    x, eps = 1.7, 2e-3
+    f = jax.jit(jax.jacfwd(_general.from_growth, argnums=(0, 1, 2)))
+    g = jax.jit(jax.grad(_general.growth_from_delta_v, argnums=(0, 1)))
+    for kappa in (0.0, 1e-12, 5e-4 / x, 2e-3 / x, 0.5):
+        (dw_dx, dw_deps, dw_dkappa), (_, dt_deps, _), _ = f(x, eps, kappa)
+        z = np.longdouble(kappa * x)
+        # psi'(z) = 1/(z (1 + z)) - log1p(z)/z^2, in long double; its series
+        # sum_n (-1)^n n z^(n-1)/(n+1) where that cancels.
+        if z < 0.01:
+            dpsi = sum((-1) ** n * n * z ** (n - 1) / np.longdouble(n + 1) for n in range(1, 30))
+        else:
+            dpsi = 1 / (z * (1 + z)) - np.log1p(z) / (z * z)
+        dpsi = float(dpsi)
+        assert float(dw_dkappa) == pytest.approx(x * x * dpsi, rel=1e-13)
+        assert float(dw_dx) == pytest.approx(1.0 / (1.0 + kappa * x), rel=1e-14)
+        assert float(dw_deps) == 0.0
+        t = float(_general.from_growth(x, eps, kappa)[1])
+        assert float(dt_deps) == pytest.approx(-t / eps, rel=1e-14)
+        w = float(_general.from_growth(x, eps, kappa)[0])
+        dx_dw, _ = g(w, kappa)
+        assert float(dx_dw) == pytest.approx(np.exp(kappa * w), rel=1e-14)
 
 
 def _field_inputs(batch, seed=0):
@@ -130,12 +123,15 @@ def test_field_tangent_is_the_derivative_of_the_field(batch):
 
 
 def test_field_agrees_with_the_diffrax_engines_field():
-    # energy_vector_field (six components, the time included) and the fast field (five)
-    # on the same states. Measured: within 9.4e-16 relative.
+    # energy_vector_field (six components: the delta-v w and the time included) and the
+    # fast field (five, with x = (exp(kappa w) - 1)/kappa for w) on the same states:
+    # dx/dsigma = exp(kappa w) dw/dsigma. Measured: within 1.3e-15 relative.
     sigma, state, args, _ = _field_inputs(16, seed=1)
     r, theta, gamma, w, s = state
     six = jnp.stack([r, theta, gamma, w, jnp.zeros_like(r), s])
     ref = jax.vmap(_general.energy_vector_field, in_axes=(0, 1, 0))(sigma, six, args).T
-    fast = jax.jit(_general.energy_field_batched)(sigma, state, args)
-    for got, want in zip(fast, (ref[0], ref[1], ref[2], ref[3], ref[5])):
+    x = _general.growth_from_delta_v(w, args[1])
+    fast = jax.jit(_general.energy_field_batched)(sigma, (r, theta, gamma, x, s), args)
+    dx = ref[3] * jnp.exp(args[1] * w)
+    for got, want in zip(fast, (ref[0], ref[1], ref[2], dx, ref[5])):
         np.testing.assert_allclose(got, want, rtol=4e-15, atol=0)
