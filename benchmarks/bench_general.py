@@ -19,7 +19,8 @@ process on one device:
 
 Times are medians of `--repeats` warm runs, interleaved round by round so that every case
 sees the same machine (a shared one drifts), wall clock and process CPU time both; the
-first (compiling) call is reported apart. Also reported: the total integrator steps and
+first (compiling) call is reported apart; each ratio also as the median of its ratios
+within a round. Also reported: the total integrator steps and
 the largest relative difference between the fast and diffrax general engines over the
 sweep.
 
@@ -231,13 +232,21 @@ def main():
         ("isp_jvp / isp (derivative vs solve)", "isp_jvp", "isp"),
     ):
         if num in report and den in report:
+            # Also the median of the ratios within a round: the two cases ran back to
+            # back there, so a machine that drifts between rounds moves it less.
             ratios[label] = {
                 "wall": report[num]["median_wall_s"] / report[den]["median_wall_s"],
                 "cpu": report[num]["median_cpu_s"] / report[den]["median_cpu_s"],
+                "wall_per_round": statistics.median(
+                    x / y for x, y in zip(wall[num], wall[den], strict=True)
+                ),
             }
     print()
     for label, r in ratios.items():
-        print(f"{label:<46} {r['wall']:6.2f}x wall, {r['cpu']:6.2f}x cpu")
+        print(
+            f"{label:<46} {r['wall']:6.2f}x wall, {r['cpu']:6.2f}x cpu, "
+            f"{r['wall_per_round']:6.2f}x per round"
+        )
     if "isp / constant (defaults)" in ratios:
         print("target: isp / constant at most 1.3x")
 

@@ -26,8 +26,9 @@ Two engines run them over a batch (`general_engine`): `GeneralRun`, `diffrax.dif
 vmapped (the integrator of record, any formulation), and `FastGeneralRun`, the Energy
 system through `_fast.integrate` (the seed's lean stepper: the same Dopri8 or Vern9
 tableau, diffrax's error norm and controller, per-trajectory steps, on a struct-of-arrays
-batch; `energy_field_batched` is its field, with a hand-written tangent, on the state
-without the time, which the rocket equation gives from the delta-v). Both sit below
+batch; `energy_field_batched` is its field, with a hand-written tangent, on a state
+without the time and with `x = (exp(kappa w) - 1)/kappa` for the delta-v, whence the
+rocket equation gives the delta-v, the time and the propellant). Both sit below
 one derivative rule (`dimensionless_general`) that takes each trajectory's Jacobian in
 forward mode.
 """
@@ -631,9 +632,10 @@ class FastGeneralRun(eqx.Module):
 
     The method of `GeneralRun` with `Energy()`, `Dopri8` (or `Vern9`) and the PID
     controller on `rtol`/`atol`, with the struct-of-arrays state and per-trajectory
-    step sizes of the seed's fast engine; the state is Energy's without the time
-    (`energy_field_batched`: five components, so the error norm is over those five; the
-    time comes from the delta-v, `time_from_delta_v`). With `accuracy` set, each
+    step sizes of the seed's fast engine; the state is Energy's without the time and
+    with `x = (exp(kappa w) - 1)/kappa` for the delta-v `w` (`energy_field_batched`:
+    five components, so the error norm is over those five; the delta-v, the time and
+    the propellant come from `x`, `from_growth`). With `accuracy` set, each
     trajectory gets its own tolerance from `tolerance_for_accuracy_general` (at most
     `ceiling`). The tolerances are arrays, not compile-time constants: one compiled
     bucket serves every tolerance and accuracy.

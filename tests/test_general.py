@@ -116,6 +116,20 @@ def test_rocket_equation_holds(energy, cartesian):
         np.testing.assert_allclose(dv, -np.log1p(-pf) / kappa[m], rtol=1e-9)
 
 
+def test_delta_v_near_propellant_exhaustion():
+    # Low exhaust velocities (kappa = v0/c 10 to 30) that burn all but 3e-5 to 8e-11 of
+    # the mass: the fast engine's state x = (m0/m - 1)/kappa keeps the delta-v as
+    # accurate as diffrax's integrated delta-v (through T = eps t, delta_v = -log(1 -
+    # kappa T)/kappa would lose up to a factor m0/m, 1e10 here). Measured: within 3.4e-14
+    # of diffrax at its default 1e-13, every output.
+    p = [(1e-2, 30.0, 1.0, 0.0, 0.0), (1e-3, 10.0, 1.0, 0.5, 1.0), (3e-3, 20.0, 0.5, 0.3, 2.0)]
+    fast, ref = general(p), general(p, engine="diffrax")
+    assert np.all(1.0 - np.asarray(ref.propellant_fraction) < 1e-4)
+    for q in Q:
+        x, y = np.asarray(getattr(fast, q)), np.asarray(getattr(ref, q))
+        np.testing.assert_allclose(x, y, rtol=1e-12, atol=0, err_msg=q)
+
+
 def test_step_estimate_bounds_the_measured_steps(energy):
     # The scheduler sorts by this estimate and the budget check refuses by it: it must
     # not fall below what the integrator takes (measured: at most 0.84 of it here).
