@@ -472,7 +472,8 @@ def energy_field_batched(sigma, state, args):
     itself: a relative error in `x` is at most the same relative error in `w`. (The
     time as the state, `T = eps t`, needs no exponential either, but `w =
     -log(1 - kappa T)/kappa` amplifies its errors by `1/(1 - kappa T)` near the
-    propellant's exhaustion: 6e5x at kappa = 100 in a measurement.) The same equations
+    propellant's exhaustion: at kappa 3 to 100, 4e-7 off where `w` and `x` give 7e-13,
+    benchmarks/README.md.) The same equations
     otherwise (broadcast over a struct-of-arrays batch, `state` a tuple of five `[B]`
     components and `args` of `[B]`), written for XLA:CPU's fused loops: `sincos`, which
     it vectorises, for the sine and cosine, and the shared subexpressions computed once
@@ -527,7 +528,7 @@ def _energy_field_batched_jvp(primals, tangents):
 energy_field_batched.defjvp(_energy_field_batched_jvp, symbolic_zeros=True)
 
 
-# Below this `kappa x` (or `kappa w`), the series of `delta_v_from_growth` and
+# Below this `kappa x` (or `kappa w`), the series of `from_growth`'s delta-v and of
 # `growth_from_delta_v`: their first omitted terms are `z^6/7` and `z^6/5040`, 1.4e-19
 # and 2e-22 relative at the switch, and their derivatives' `6 z^5/7` and `z^5/840`.
 _SERIES_BELOW = 1e-3
