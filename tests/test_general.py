@@ -607,7 +607,6 @@ def test_cli_table_and_errors(capsys):
 
 def test_rows_are_deduplicated_and_sorted_by_estimated_cost(monkeypatch):
     from escape_jax import _schedule
-
     from escape_jax._defaults import DEFAULT_BUCKET_SIZE_GENERAL
 
     seen = []

@@ -5,6 +5,8 @@ The engine as a whole (against diffrax, the Cartesian run, differences and the a
 law) is tested in tests/test_general.py.
 """
 
+import math
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -32,10 +34,7 @@ def test_sincos_of_a_flight_path_angle():
     assert np.all(s[x == 0.0] == 0.0) and np.all(c[x == 0.0] == 1.0)
 
 
-KAPPAS = [0.0, 1e-300, 1e-15, 1e-10, 1e-6, 9.99e-4, 1e-3, 0.1, 3.0]
-
-
-@pytest.mark.parametrize("kappa", KAPPAS)
+@pytest.mark.parametrize("kappa", [0.0, 1e-300, 1e-15, 1e-10, 1e-6, 9.99e-4, 1e-3, 0.1, 3.0])
 def test_from_growth(kappa):
     # x = (exp(kappa w) - 1)/kappa: w = log1p(kappa x)/kappa, t = x/(eps (1 + kappa x)),
     # propellant kappa x/(1 + kappa x); at kappa = 0, w = x, t = x/eps, 0. References in
@@ -76,8 +75,16 @@ def test_from_growth_derivatives():
         t = float(_general.from_growth(x, eps, kappa)[1])
         assert float(dt_deps) == pytest.approx(-t / eps, rel=1e-14)
         w = float(_general.from_growth(x, eps, kappa)[0])
-        dx_dw, _ = g(w, kappa)
+        dx_dw, dx_dkappa = g(w, kappa)
         assert float(dx_dw) == pytest.approx(np.exp(kappa * w), rel=1e-14)
+        # dx/dkappa = w^2 phi'(kappa w), phi(z) = expm1(z)/z: w^2/2 at kappa = 0.
+        z = np.longdouble(kappa) * np.longdouble(w)
+        if z < 0.01:
+            terms = (n * z ** (n - 1) / np.longdouble(math.factorial(n + 1)) for n in range(1, 30))
+            dphi = sum(terms)
+        else:
+            dphi = (z * np.exp(z) - np.expm1(z)) / (z * z)
+        assert float(dx_dkappa) == pytest.approx(w * w * float(dphi), rel=1e-13)
 
 
 def _field_inputs(batch, seed=0):
