@@ -22,14 +22,15 @@ The two process settings are opt-out and never override what the user configured
   minimum compile time for an entry to be written drops from JAX's 1 s to 0: every
   compilation of the process is cached, the small ones too.
 
-`fused_compilation` is not a process setting: it adds XLA:CPU's multi-output fusion to
-the compile options of escape_jax's own eager bucket solves, and to nothing else (opt-out
-`ESCAPE_JAX_NO_FUSION=1`).
+`fused_compilation` is not a process setting: it adds XLA:CPU's multi-output fusion and
+512-bit vectors to the compile options of escape_jax's own eager bucket solves, and to
+nothing else (opt-out `ESCAPE_JAX_NO_FUSION=1`).
 """
 
 import contextlib
 import contextvars
 import functools
+import inspect
 import logging
 import os
 import sys
@@ -95,6 +96,12 @@ FUSED_OPTIONS = {
     "xla_cpu_use_multi_output_fusion": "true",
     "xla_cpu_small_while_loop_byte_threshold": "1000000000",
 }
+# And, through JAX's own per-compilation overrides, vectors of 512 bits where the CPU has
+# them (XLA:CPU prefers 256 by default; a hint, so a CPU without AVX-512 keeps its own):
+# the generalised problem's fast engine, whose stages carry more live values, then takes
+# 1.15-1.2x fewer nanoseconds a lane-step; the seed's engine is unchanged
+# (benchmarks/README.md).
+FUSED_OVERRIDES = {"xla_cpu_prefer_vector_width": "512"}
 _FUSED = contextvars.ContextVar("escape_jax_fused", default=False)
 
 
@@ -133,6 +140,8 @@ def _install_compile_options_hook() -> bool:
         from jax._src.lib import xla_client
 
         original = compiler.get_compile_options
+        signature = inspect.signature(original)
+        signature.bind(1, 1, env_options_overrides=FUSED_OVERRIDES)
         probe = xla_client.CompileOptions()
         xla_client.CompileOptions.ParseFromString(probe.SerializeAsString() + _FUSED_PROTO)
     except Exception:  # noqa: BLE001 (any failure: go without)
@@ -141,11 +150,14 @@ def _install_compile_options_hook() -> bool:
 
     @functools.wraps(original)
     def get_compile_options(*args, **kwargs):
-        options = original(*args, **kwargs)
-        if _FUSED.get():
-            serialized = options.SerializeAsString() + _FUSED_PROTO
-            options = xla_client.CompileOptions.ParseFromString(serialized)
-        return options
+        if not _FUSED.get():
+            return original(*args, **kwargs)
+        bound = signature.bind(*args, **kwargs)
+        own = bound.arguments.get("env_options_overrides") or {}
+        bound.arguments["env_options_overrides"] = {**FUSED_OVERRIDES, **own}
+        options = original(*bound.args, **bound.kwargs)
+        serialized = options.SerializeAsString() + _FUSED_PROTO
+        return xla_client.CompileOptions.ParseFromString(serialized)
 
     compiler.get_compile_options = get_compile_options
     return True

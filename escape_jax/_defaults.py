@@ -16,11 +16,6 @@ MIN_TOL = 1e-16
 # stages in cache (measured on the standard sweep: 64 -> 1.03 s, 128 -> 0.87 s,
 # 256 -> 1.10 s on two cores); a GPU wants thousands of lanes to fill it.
 DEFAULT_BUCKET_SIZE = {"cpu": 128, "gpu": 4096, "tpu": 4096}
-# The same for the generalised problem's fast engine, whose five-component state (three
-# of them read by its field) keeps more in cache a stage: on a CPU core 64 lanes (the
-# standard sweep at Isp 3000 s, the median of the ratios within a round against 128, in
-# five processes: 0.92, 0.97, 0.98, 0.88, 0.98; the seed's engine at 64: 0.99-1.04).
-DEFAULT_BUCKET_SIZE_GENERAL = {"cpu": 64, "gpu": 4096, "tpu": 4096}
 
 # escape_jax.Sweep: pairs per checkpoint.
 DEFAULT_CHUNK_SIZE = 2048

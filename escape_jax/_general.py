@@ -980,7 +980,7 @@ def solve_general(
     `prior_code` is its `as_inputs` code of `a, r0, mu` (which knows masked elements).
     `engine` and `accuracy` as in `general_engine`.
     """
-    from ._defaults import DEFAULT_BUCKET_SIZE, DEFAULT_BUCKET_SIZE_GENERAL
+    from ._defaults import DEFAULT_BUCKET_SIZE
     from ._solve import EscapeSolveError
 
     a, r0, mu, arrays, input_code = general_inputs(
@@ -994,6 +994,8 @@ def solve_general(
     raise_now = throw if throw is not None else shape == ()
     if devices is None:
         devices = jax.local_devices()
+    if bucket_size is None:
+        bucket_size = DEFAULT_BUCKET_SIZE.get(devices[0].platform, 1024)
     max_pf = arrays.pop("max_propellant_fraction")
     # The Cartesian run stops at the largest propellant bound of the batch; each element
     # is then checked against its own (the fraction only grows along a trajectory).
@@ -1005,10 +1007,6 @@ def solve_general(
         bound = float(np.max(bounds)) if bounds.size else 1.0
     form = general_formulation(Energy() if formulation is None else formulation, bound)
     run = general_engine(engine, form, solver, controller, rtol, atol, max_steps, accuracy)
-    if bucket_size is None:
-        fast = isinstance(run, FastGeneralRun)
-        table = DEFAULT_BUCKET_SIZE_GENERAL if fast else DEFAULT_BUCKET_SIZE
-        bucket_size = table.get(devices[0].platform, 1024)
 
     bad = (input_code != Status.ok).reshape(-1)
     rows = parameters(a, r0, mu, *arrays.values()).reshape(-1, _NP)

@@ -437,7 +437,7 @@ def solve(
     - `throw`: `True` raises on any invalid input or failed element; `False` reports a
       per-element `status` instead; `None` (default) raises for scalar input only.
     - `bucket_size`: trajectories per compiled batch and device, sorted by eps
-      (default: 128 on CPU, 64 for the generalised problem's fast engine; 4096 on GPU).
+      (default: 128 on CPU, 4096 on GPU).
     - `engine`: `"diffrax"` runs `diffrax.diffeqsolve` (the integrator of record);
       `"fast"` runs a lean batched stepper with the solver's tableau and diffrax's error
       control, several times faster on batches, for the arc-length system with
@@ -504,7 +504,9 @@ def solve(
             )
     if devices is None:
         devices = jax.local_devices()
-    if bucket_size is not None and not (isinstance(bucket_size, int) and bucket_size > 0):
+    if bucket_size is None:
+        bucket_size = DEFAULT_BUCKET_SIZE.get(devices[0].platform, 1024)
+    if not (isinstance(bucket_size, int) and bucket_size > 0):
         raise ValueError(f"bucket_size must be a positive integer, got bucket_size={bucket_size!r}")
     if not at_defaults(
         exhaust_velocity, v_inf, eccentricity, true_anomaly, max_propellant_fraction
@@ -528,8 +530,6 @@ def solve(
             max_steps=max_steps, throw=throw, bucket_size=bucket_size, devices=devices,
             prior_code=input_code, engine=engine, accuracy=accuracy,
         )  # fmt: skip
-    if bucket_size is None:
-        bucket_size = DEFAULT_BUCKET_SIZE.get(devices[0].platform, 1024)
     run = _engine(engine, formulation, solver, controller, rtol, atol, max_steps)
     if accuracy is not None:
         run = _with_accuracy(run, accuracy, rtol, atol)

@@ -203,6 +203,22 @@ def test_fused_compilation_sets_the_option_for_its_own_compilations_only():
     np.testing.assert_allclose(a, b, rtol=1e-13, atol=0)
 
 
+def test_fused_compilation_asks_for_wide_vectors_and_keeps_a_users_overrides():
+    # 512-bit vectors go in through JAX's own per-compilation overrides, inside the
+    # context only; a compilation's own `compiler_options=` win over them.
+    from jax._src import compiler
+
+    with _config.fused_compilation():
+        ours = compiler.get_compile_options(1, 1)
+        theirs = compiler.get_compile_options(
+            1, 1, env_options_overrides={"xla_cpu_prefer_vector_width": "256"}
+        )
+    outside = compiler.get_compile_options(1, 1)
+    assert list(ours.env_option_overrides) == [("xla_cpu_prefer_vector_width", "512")]
+    assert list(theirs.env_option_overrides) == [("xla_cpu_prefer_vector_width", "256")]
+    assert list(outside.env_option_overrides) == []
+
+
 def test_solve_is_fused_eagerly_and_plain_inside_a_users_jit():
     import escape_jax as ej
     from escape_jax import _schedule

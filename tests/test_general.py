@@ -607,15 +607,12 @@ def test_cli_table_and_errors(capsys):
 
 def test_rows_are_deduplicated_and_sorted_by_estimated_cost(monkeypatch):
     from escape_jax import _schedule
-    from escape_jax._defaults import DEFAULT_BUCKET_SIZE_GENERAL
 
     seen = []
     real = _schedule.run_sorted
 
     def spy(work, run, bucket_size, devices, key=None):
         seen.append((np.asarray(work), key))
-        # The fast general engine's own default bucket (its five-component stages).
-        assert bucket_size == DEFAULT_BUCKET_SIZE_GENERAL[devices[0].platform]
         return real(work, run, bucket_size, devices, key)
 
     monkeypatch.setattr(_schedule, "run_sorted", spy)
