@@ -473,12 +473,12 @@ def energy_field_batched(sigma, state, args):
     time as the state, `T = eps t`, needs no exponential either, but `w =
     -log(1 - kappa T)/kappa` amplifies its errors by `1/(1 - kappa T)` near the
     propellant's exhaustion: at kappa 3 to 100, 4e-7 off where `w` and `x` give 7e-13,
-    benchmarks/README.md.) The same equations
-    otherwise (broadcast over a struct-of-arrays batch, `state` a tuple of five `[B]`
-    components and `args` of `[B]`), written for XLA:CPU's fused loops: `sincos`, which
-    it vectorises, for the sine and cosine, and the shared subexpressions computed once
-    (`_once`). Its values differ from the diffrax engine's field by an ulp or so. The
-    rule below is its derivative written on its own subexpressions.
+    benchmarks/README.md.) The same equations otherwise (broadcast over a
+    struct-of-arrays batch, `state` a tuple of five `[B]` components and `args` of
+    `[B]`), written for XLA:CPU's fused loops: `sincos`, which it vectorises, for the
+    sine and cosine, and the shared subexpressions computed once (`_once`). Its values
+    differ from the diffrax engine's field by an ulp or so. The rule below is its
+    derivative written on its own subexpressions.
     """
     return tuple(args[3] * gi for gi in _energy_terms(sigma, state, args)[1])
 
@@ -532,6 +532,9 @@ energy_field_batched.defjvp(_energy_field_batched_jvp, symbolic_zeros=True)
 # `growth_from_delta_v`: their first omitted terms are `z^6/7` and `z^6/5040`, 1.4e-19
 # and 2e-22 relative at the switch, and their derivatives' `6 z^5/7` and `z^5/840`.
 _SERIES_BELOW = 1e-3
+# Taylor coefficients of psi(z) = log1p(z)/z and phi(z) = expm1(z)/z, through z^5.
+_PSI = tuple((-1.0) ** i / (i + 1) for i in range(6))
+_PHI = tuple(1.0 / math.factorial(i + 1) for i in range(6))
 
 
 def _series(z, coeffs, exact):
@@ -552,7 +555,7 @@ def from_growth(x, eps, kappa):
     """
     z = kappa * x
     grow = 1.0 + z
-    psi = _series(z, tuple((-1.0) ** i / (i + 1) for i in range(6)), lambda z: jnp.log1p(z) / z)
+    psi = _series(z, _PSI, lambda z: jnp.log1p(z) / z)
     return x * psi, x / (eps * grow), z / grow
 
 
@@ -560,8 +563,7 @@ def growth_from_delta_v(w, kappa):
     """`x = (exp(kappa w) - 1)/kappa` (`w` at `kappa = 0`), the inverse of
     `from_growth`'s delta-v: `w phi(kappa w)`, `phi(z) = expm1(z)/z`, and its Taylor
     series below `z = 1e-3`."""
-    coeffs = tuple(1.0 / math.factorial(i + 1) for i in range(6))
-    return w * _series(kappa * w, coeffs, lambda z: jnp.expm1(z) / z)
+    return w * _series(kappa * w, _PHI, lambda z: jnp.expm1(z) / z)
 
 
 def fast_general(

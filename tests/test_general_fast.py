@@ -72,9 +72,8 @@ def test_from_growth_derivatives():
         assert float(dw_dkappa) == pytest.approx(x * x * dpsi, rel=1e-13)
         assert float(dw_dx) == pytest.approx(1.0 / (1.0 + kappa * x), rel=1e-14)
         assert float(dw_deps) == 0.0
-        t = float(_general.from_growth(x, eps, kappa)[1])
+        w, t, _ = (float(v) for v in _general.from_growth(x, eps, kappa))
         assert float(dt_deps) == pytest.approx(-t / eps, rel=1e-14)
-        w = float(_general.from_growth(x, eps, kappa)[0])
         dx_dw, dx_dkappa = g(w, kappa)
         assert float(dx_dw) == pytest.approx(np.exp(kappa * w), rel=1e-14)
         # dx/dkappa = w^2 phi'(kappa w), phi(z) = expm1(z)/z: w^2/2 at kappa = 0.
