@@ -24,7 +24,7 @@ import time
 import numpy as np
 
 import escape_jax as ej
-from escape_jax._reference import scipy_escape
+from escape_jax._physics.reference import scipy_escape
 
 
 def errors(test: ej.EscapeResult, ref: dict[str, np.ndarray]) -> dict[str, np.ndarray]:

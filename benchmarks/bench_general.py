@@ -103,9 +103,9 @@ def lane_step(repeats: int) -> None:
     """Nanoseconds per step and lane of one 128-lane bucket, seed and Energy systems."""
     import jax.numpy as jnp
 
-    from escape_jax._config import fused_compilation
-    from escape_jax._fast import fast_solve
-    from escape_jax._general import fast_general
+    from escape_jax._core.config import fused_compilation
+    from escape_jax._engines.rk import fast_solve
+    from escape_jax._physics.general import fast_general
 
     lanes, tol, max_steps = 128, 1e-13, 10**6
     rng = np.random.default_rng(0)

@@ -424,7 +424,7 @@ def worker_plain_vmap(eps, tol, repeats):
 
 
 def worker_scipy(eps, tol, repeats, sample=20, seed=0):
-    from escape_jax._reference import scipy_escape
+    from escape_jax._physics.reference import scipy_escape
 
     idx = np.random.default_rng(seed).choice(len(eps), size=min(sample, len(eps)), replace=False)
     values = np.full((len(eps), 3), np.nan)

@@ -27,7 +27,7 @@ import time
 import numpy as np
 
 import escape_jax as ej
-from escape_jax import _general
+from escape_jax._physics import general as _general
 
 
 HERE = os.path.dirname(os.path.abspath(__file__))

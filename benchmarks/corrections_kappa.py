@@ -21,7 +21,7 @@ import jax
 import numpy as np
 
 import escape_jax as ej
-from escape_jax._fit_model import exact, sample_pairs
+from escape_jax._workflows.fit_model import exact, sample_pairs
 
 
 QUANTITIES = ("path", "radius", "time", "delta_v", "revolutions")

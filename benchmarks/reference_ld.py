@@ -1,6 +1,6 @@
 """An independent high-precision reference for small eps: heyoka in extended precision.
 
-The seed's arc-length system (the same equations as `escape_jax._reference`, written
+The seed's arc-length system (the same equations as `escape_jax._physics.reference`, written
 for heyoka's Taylor integrator) in 80-bit long double (`numpy.longdouble`, 64-bit
 mantissa, 1.1e-19 unit roundoff), integrated to the exact escape path `S = 1/(2 eps)`
 at two tolerances. The two runs' agreement bounds the reference's own error; below

@@ -4,7 +4,7 @@
 process, and every result is float64. `import escape_jax` does it at once if JAX is
 loaded already; otherwise it sets the environment variable JAX_ENABLE_X64=1 (unless you
 set JAX_ENABLE_X64 yourself), which JAX reads when it is first imported, and the first
-use of a name that needs JAX switches it on as well (escape_jax._x64, once per process).
+use of a name that needs JAX switches it on as well (escape_jax._core.x64, once per process).
 There is no opting out: escape_jax results cannot be computed in float32. With
 JAX_ENABLE_X64=0 in the environment, or x64 switched off with `jax.config.update` once
 escape_jax is in use, `solve` refuses to run, with a RuntimeError.
@@ -25,135 +25,103 @@ import os
 import sys
 from typing import TYPE_CHECKING
 
-from ._config import tune_xla as _tune_xla
+from ._core.config import tune_xla as _tune_xla
 
 
 _tune_xla()  # before anything creates a JAX backend: XLA reads XLA_FLAGS once
 if "jax" in sys.modules:
-    from . import _x64  # noqa: F401 (switches JAX to 64-bit floats now)
+    from ._core import x64 as _x64  # noqa: F401 (switches JAX to 64-bit floats now)
 else:
     os.environ.setdefault("JAX_ENABLE_X64", "1")  # read by JAX when it is imported
 
 # Each public name and the private module that defines it.
 _MODULES = {
-    "battin": "_battin",
-    "EPS_BATTIN_MAX": "_battin",
-    "BODIES": "_bodies",
-    "body_mu": "_bodies",
-    "body_radius": "_bodies",
-    "MU_EARTH": "_bodies",
-    "RADII": "_bodies",
-    "Applicability": "_boundary",
-    "applicability": "_boundary",
-    "applicability_table": "_boundary",
-    "Crossing": "_boundary",
-    "compare": "_compare",
-    "Comparison": "_compare",
-    "DEFAULT_MAX_STEPS": "_defaults",
-    "design": "_design",
-    "DesignResult": "_design",
-    "corrected": "_fit",
-    "Corrections": "_fit",
-    "default_corrections": "_fit",
-    "fit_corrections": "_fit",
-    "FitResult": "_fit",
-    "default_kappa_corrections": "_fit_kappa",
-    "fit_kappa_corrections": "_fit_kappa",
-    "KappaCorrections": "_fit_kappa",
-    "KappaFitResult": "_fit_kappa",
-    "fit_model": "_fit_model",
-    "ModelFit": "_fit_model",
-    "as_si": "_inputs",
-    "SI_UNITS": "_fields",
-    "AbstractFormulation": "_model",
-    "ArcLength": "_model",
-    "Cartesian": "_model",
-    "EscapeResult": "_result",
-    "FIELDS": "_result",
-    "QUANTITIES": "_result",
-    "relative_error": "_result",
-    "Status": "_result",
-    "sensitivities": "_sensitivity",
-    "Sensitivities": "_sensitivity",
+    "battin": "_physics.battin",
+    "EPS_BATTIN_MAX": "_physics.battin",
+    "BODIES": "_core.bodies",
+    "body_mu": "_core.bodies",
+    "body_radius": "_core.bodies",
+    "MU_EARTH": "_core.bodies",
+    "RADII": "_core.bodies",
+    "Applicability": "_workflows.boundary",
+    "applicability": "_workflows.boundary",
+    "applicability_table": "_workflows.boundary",
+    "Crossing": "_workflows.boundary",
+    "compare": "_workflows.compare",
+    "Comparison": "_workflows.compare",
+    "DEFAULT_MAX_STEPS": "_core.defaults",
+    "design": "_workflows.design",
+    "DesignResult": "_workflows.design",
+    "corrected": "_workflows.fit",
+    "Corrections": "_workflows.fit",
+    "default_corrections": "_workflows.fit",
+    "fit_corrections": "_workflows.fit",
+    "FitResult": "_workflows.fit",
+    "default_kappa_corrections": "_workflows.fit_kappa",
+    "fit_kappa_corrections": "_workflows.fit_kappa",
+    "KappaCorrections": "_workflows.fit_kappa",
+    "KappaFitResult": "_workflows.fit_kappa",
+    "fit_model": "_workflows.fit_model",
+    "ModelFit": "_workflows.fit_model",
+    "as_si": "_core.inputs",
+    "SI_UNITS": "_core.fields",
+    "AbstractFormulation": "_physics.seed",
+    "ArcLength": "_physics.seed",
+    "Cartesian": "_physics.seed",
+    "EscapeResult": "_core.result",
+    "FIELDS": "_core.result",
+    "QUANTITIES": "_core.result",
+    "relative_error": "_core.result",
+    "Status": "_core.result",
+    "sensitivities": "_workflows.sensitivity",
+    "Sensitivities": "_workflows.sensitivity",
     "AbstractEngine": "_solve",
     "EscapeSolveError": "_solve",
     "estimated_revolutions": "_solve",
     "estimated_steps": "_solve",
     "solve": "_solve",
     "tolerance_for_accuracy": "_solve",
-    "run_sweep": "_sweep",
-    "Sweep": "_sweep",
-    "trajectory": "_trajectory",
-    "Vern9": "_tableaus",
+    "run_sweep": "_workflows.sweep",
+    "Sweep": "_workflows.sweep",
+    "trajectory": "_workflows.trajectory",
+    "Vern9": "_physics.tableaus",
 }
 
 if TYPE_CHECKING:  # what the lazy names are, for type checkers and documentation tools
-    from ._battin import (
-        battin as battin,
-        EPS_BATTIN_MAX as EPS_BATTIN_MAX,
-    )
-    from ._bodies import (
+    from ._core.bodies import (
         BODIES as BODIES,
         body_mu as body_mu,
         body_radius as body_radius,
         MU_EARTH as MU_EARTH,
         RADII as RADII,
     )
-    from ._boundary import (
-        Applicability as Applicability,
-        applicability as applicability,
-        applicability_table as applicability_table,
-        Crossing as Crossing,
-    )
-    from ._compare import (
-        compare as compare,
-        Comparison as Comparison,
-    )
-    from ._defaults import (
+    from ._core.defaults import (
         DEFAULT_MAX_STEPS as DEFAULT_MAX_STEPS,
     )
-    from ._design import (
-        design as design,
-        DesignResult as DesignResult,
-    )
-    from ._fields import (
+    from ._core.fields import (
         SI_UNITS as SI_UNITS,
     )
-    from ._fit import (
-        corrected as corrected,
-        Corrections as Corrections,
-        default_corrections as default_corrections,
-        fit_corrections as fit_corrections,
-        FitResult as FitResult,
-    )
-    from ._fit_kappa import (
-        default_kappa_corrections as default_kappa_corrections,
-        fit_kappa_corrections as fit_kappa_corrections,
-        KappaCorrections as KappaCorrections,
-        KappaFitResult as KappaFitResult,
-    )
-    from ._fit_model import (
-        fit_model as fit_model,
-        ModelFit as ModelFit,
-    )
-    from ._inputs import (
+    from ._core.inputs import (
         as_si as as_si,
     )
-    from ._model import (
-        AbstractFormulation as AbstractFormulation,
-        ArcLength as ArcLength,
-        Cartesian as Cartesian,
-    )
-    from ._result import (
+    from ._core.result import (
         EscapeResult as EscapeResult,
         FIELDS as FIELDS,
         QUANTITIES as QUANTITIES,
         relative_error as relative_error,
         Status as Status,
     )
-    from ._sensitivity import (
-        Sensitivities as Sensitivities,
-        sensitivities as sensitivities,
+    from ._physics.battin import (
+        battin as battin,
+        EPS_BATTIN_MAX as EPS_BATTIN_MAX,
+    )
+    from ._physics.seed import (
+        AbstractFormulation as AbstractFormulation,
+        ArcLength as ArcLength,
+        Cartesian as Cartesian,
+    )
+    from ._physics.tableaus import (
+        Vern9 as Vern9,
     )
     from ._solve import (
         AbstractEngine as AbstractEngine,
@@ -163,14 +131,46 @@ if TYPE_CHECKING:  # what the lazy names are, for type checkers and documentatio
         solve as solve,
         tolerance_for_accuracy as tolerance_for_accuracy,
     )
-    from ._sweep import (
+    from ._workflows.boundary import (
+        Applicability as Applicability,
+        applicability as applicability,
+        applicability_table as applicability_table,
+        Crossing as Crossing,
+    )
+    from ._workflows.compare import (
+        compare as compare,
+        Comparison as Comparison,
+    )
+    from ._workflows.design import (
+        design as design,
+        DesignResult as DesignResult,
+    )
+    from ._workflows.fit import (
+        corrected as corrected,
+        Corrections as Corrections,
+        default_corrections as default_corrections,
+        fit_corrections as fit_corrections,
+        FitResult as FitResult,
+    )
+    from ._workflows.fit_kappa import (
+        default_kappa_corrections as default_kappa_corrections,
+        fit_kappa_corrections as fit_kappa_corrections,
+        KappaCorrections as KappaCorrections,
+        KappaFitResult as KappaFitResult,
+    )
+    from ._workflows.fit_model import (
+        fit_model as fit_model,
+        ModelFit as ModelFit,
+    )
+    from ._workflows.sensitivity import (
+        Sensitivities as Sensitivities,
+        sensitivities as sensitivities,
+    )
+    from ._workflows.sweep import (
         run_sweep as run_sweep,
         Sweep as Sweep,
     )
-    from ._tableaus import (
-        Vern9 as Vern9,
-    )
-    from ._trajectory import (
+    from ._workflows.trajectory import (
         trajectory as trajectory,
     )
 

@@ -12,24 +12,29 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, ArrayLike, Float
 
-from . import _x64  # noqa: F401 (switches JAX to 64-bit floats; see _x64)
-from ._bodies import MU_EARTH
-from ._defaults import (
+from ._core import x64 as _x64  # noqa: F401 (switches JAX to 64-bit floats; see _x64)
+from ._core.bodies import MU_EARTH
+from ._core.defaults import (
     DEFAULT_ATOL as DEFAULT_ATOL,
     DEFAULT_BUCKET_SIZE as DEFAULT_BUCKET_SIZE,
     DEFAULT_MAX_STEPS as DEFAULT_MAX_STEPS,
     DEFAULT_RTOL as DEFAULT_RTOL,
     MIN_TOL as MIN_TOL,
 )
-from ._fast import fast_solve
-from ._general import at_defaults, solve_general
-from ._inputs import as_inputs, eps_of
-from ._model import AbstractFormulation, ArcLength, COLUMNS
-from ._multirev import DEFAULT_MACRO_TOL, estimated_steps_multirev, MACRO_BELOW, multirev_solve
-from ._progress import progress_bar
-from ._result import EscapeResult, Status
-from ._schedule import run_sorted
-from ._tableaus import Vern9
+from ._core.inputs import as_inputs, eps_of
+from ._core.result import EscapeResult, Status
+from ._engines.multirev import (
+    DEFAULT_MACRO_TOL,
+    estimated_steps_multirev,
+    MACRO_BELOW,
+    multirev_solve,
+)
+from ._engines.rk import fast_solve
+from ._engines.schedule import run_sorted
+from ._io.progress import progress_bar
+from ._physics.general import at_defaults, solve_general
+from ._physics.seed import AbstractFormulation, ArcLength, COLUMNS
+from ._physics.tableaus import Vern9
 
 
 _COL = {name: i for i, name in enumerate(COLUMNS)}
@@ -57,7 +62,7 @@ class AbstractEngine(eqx.Module):
     - `width`, a class variable: the number of columns it returns per trajectory;
     - `__call__(eps)`: for a 1-D array of eps (one bucket, already sorted and padded by
       the scheduler), a `[len(eps), width]` array whose rows are the dimensionless
-      results in the order of `escape_jax._model.COLUMNS` (path, radius, time,
+      results in the order of `escape_jax._physics.seed.COLUMNS` (path, radius, time,
       revolutions, flight-path angle, steps taken, status code). It must be a pure JAX
       function of `eps`, differentiable in forward mode (`jax.jvp`): `solve` puts one
       derivative rule above the scheduler that calls the engine on the tangent too.
@@ -66,7 +71,7 @@ class AbstractEngine(eqx.Module):
     instance of a subclass (an engine of one's own). `estimated_steps` may be overridden
     to say what the engine's step budget check should expect. `fusable` says whether
     its buckets may be compiled with XLA:CPU's multi-output fusion
-    (`escape_jax._config.fused_compilation`); only the engines written for it are.
+    (`escape_jax._core.config.fused_compilation`); only the engines written for it are.
     """
 
     width: eqx.AbstractClassVar[int]
@@ -427,7 +432,7 @@ def solve(
     - `accuracy`: ask for a relative accuracy of every output instead of a tolerance
       (e.g. `1e-9`): each trajectory gets the tolerance that its revolutions need
       (`tolerance_for_accuracy`; tighter at small eps, looser at large eps; with the
-      parameters below, `escape_jax._general.tolerance_for_accuracy_general`, which
+      parameters below, `escape_jax._physics.general.tolerance_for_accuracy_general`, which
       also tightens with the eccentricity). For the fast engine with Dopri8; not with
       `rtol`/`atol`.
     - `controller`: a diffrax step-size controller; overrides `rtol`/`atol`.
@@ -469,7 +474,7 @@ def solve(
 
     All five broadcast with `a` and `r0`. When every one is at its default the seed's
     path runs (the arc-length system, bit for bit as without them); otherwise the
-    generalised energy formulation (`escape_jax._general`) does, with `formulation`
+    generalised energy formulation (`escape_jax._physics.general`) does, with `formulation`
     `ArcLength()` mapped to `Energy()` and `Cartesian()` to `CartesianGeneral()`. Its
     engines: `"fast"` (the lean batched stepper on the Energy system, Dopri8 or Vern9,
     no controller of one's own), `"multirev"` (the same with the multi-revolution

@@ -7,8 +7,8 @@ into the given Axes if any, and returns the matplotlib Figure.
 import matplotlib.pyplot as plt
 import numpy as np
 
-from ._fields import field
-from ._result import EscapeResult, QUANTITIES, relative_error
+from ._core.fields import field
+from ._core.result import EscapeResult, QUANTITIES, relative_error
 
 
 # Units the figures show each quantity in, and the factor from SI (labels: `_fields`).

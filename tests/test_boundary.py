@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 import escape_jax as ej
-from escape_jax._boundary import relative_errors
+from escape_jax._workflows.boundary import relative_errors
 from escape_jax.cli import main
 
 

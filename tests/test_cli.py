@@ -111,7 +111,7 @@ def _defaults_of(fn) -> dict:
 
 
 def test_option_defaults_are_the_library_defaults():
-    from escape_jax._study import run_study
+    from escape_jax._workflows.study import run_study
     from escape_jax.cli import build_parser
 
     def parsed(*argv):
@@ -150,7 +150,7 @@ def test_version(capsys):
 
 
 def test_boundary_reads_its_input_before_searching(capsys, monkeypatch):
-    import escape_jax._boundary as boundary
+    import escape_jax._workflows.boundary as boundary
 
     def must_not_run(*args, **kwargs):
         raise AssertionError("the search ran before --r0 was read")

@@ -15,8 +15,8 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from escape_jax import _config
-from escape_jax._config import XLA_CPU_OPTION
+from escape_jax._core import config as _config
+from escape_jax._core.config import XLA_CPU_OPTION
 
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -182,7 +182,7 @@ def _fused_kernels(compiled) -> int:
 def test_fused_compilation_sets_the_option_for_its_own_compilations_only():
     # Multi-output fusion goes in through the serialized compile options, for what is
     # compiled inside `fused_compilation` alone; `fused()` tells the trace.
-    from escape_jax._fast import fast_solve
+    from escape_jax._engines.rk import fast_solve
 
     def f(eps):
         return fast_solve(eps, 1e-10, 1e-10, 10_000)

@@ -100,7 +100,7 @@ class _Cubic:
 
 
 def test_several_roots_give_the_smallest_and_the_flag():
-    from escape_jax._design import _search
+    from escape_jax._workflows.design import _search
 
     problem = _Cubic([0.0, 0.25, 10.0])
     k = np.arange(3)

@@ -111,7 +111,7 @@ import jax
 jax.config.update("jax_cpu_collectives_implementation", "gloo")
 jax.distributed.initialize(sys.argv[1], int(sys.argv[2]), int(sys.argv[3]))
 import numpy as np
-from escape_jax._sweep import run_sweep, Sweep
+from escape_jax._workflows.sweep import run_sweep, Sweep
 outs = sys.argv[4:]
 sweep = Sweep.from_grid(np.geomspace(1e-3, 1e-1, 4), np.array([1.0, 1.5, 2.0]), 1.0, chunk_size=4)
 table = run_sweep(sweep, outs[jax.process_index()], resume=True, progress=False)
@@ -123,8 +123,8 @@ def test_processes_interrupted_at_different_chunks_resume_together(tmp_path, mon
     # Process 0 stopped after one of three chunks, process 1 after two: on resume both
     # must solve the same chunks (each `solve` is split between them), so process 1
     # redoes the chunk that process 0 lacks.
-    import escape_jax._sweep as sw
-    from escape_jax._sweep import run_sweep, Sweep
+    import escape_jax._workflows.sweep as sw
+    from escape_jax._workflows.sweep import run_sweep, Sweep
 
     grid = np.geomspace(1e-3, 1e-1, 4), np.array([1.0, 1.5, 2.0])
     sweep = Sweep.from_grid(*grid, 1.0, chunk_size=4)

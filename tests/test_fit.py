@@ -8,7 +8,7 @@ import optax
 import pytest
 
 import escape_jax as ej
-from escape_jax._fit import sample_eps, worst_errors
+from escape_jax._workflows.fit import sample_eps, worst_errors
 from escape_jax.cli import main
 
 

@@ -1,7 +1,7 @@
 """`fit_model`: a user's JAX model fitted to the exact solution with optax.
 
 The reference constant is c1 = lim (1 - delta_v/v0)/eps^(1/4) = 0.8081 +/- 0.0006 (the
-asymptotic series of the exact solution, `escape_jax._fit.asymptotic_constants`).
+asymptotic series of the exact solution, `escape_jax._workflows.fit.asymptotic_constants`).
 """
 
 import jax.numpy as jnp
@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 import escape_jax as ej
-from escape_jax._fit_model import exact, is_linear
+from escape_jax._workflows.fit_model import exact, is_linear
 
 
 C1 = 0.8081

@@ -1,6 +1,6 @@
 """The generalised spiral: mass flow, target excess speed, elliptic starts.
 
-The energy formulation (`escape_jax._general.Energy`, through the fast general engine by
+The energy formulation (`escape_jax._physics.general.Energy`, through the fast general engine by
 default) against the independent Cartesian integration in time (`CartesianGeneral`,
 Newton's equations with `a = eps/(1 - eps kappa t)` and an event at the target energy)
 and against `diffrax.diffeqsolve` (the integrator of record), limits derived by hand, the
@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 
 import escape_jax as ej
-from escape_jax import _general
+from escape_jax._physics import general as _general
 
 
 Q = ("path", "radius", "time", "delta_v", "revolutions", "propellant_fraction")
@@ -502,7 +502,7 @@ def test_closed_forms_are_not_applicable_away_from_the_seed():
     assert np.isfinite(float(r.radius[0])) and np.all(np.isnan(np.asarray(r.radius)[1:]))
     assert float(r.propellant_fraction[0]) == 0.0
     # The corrected forms cover a finite exhaust velocity from a circular start too
-    # (kappa = 0.5 here; escape_jax._fit_kappa), not v_inf > 0 or an elliptic start.
+    # (kappa = 0.5 here; escape_jax._workflows.fit_kappa), not v_inf > 0 or an elliptic start.
     r = ej.corrected(0.01, 1.0, 1.0, **kw)
     assert np.asarray(r.status).tolist() == [0, 0, 6, 6]
     assert np.all(np.isfinite(np.asarray(r.radius)[:2])) and np.all(np.isnan(r.radius[2:]))

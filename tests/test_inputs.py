@@ -174,7 +174,7 @@ def test_boundary_takes_quantities():
 
 
 def test_sweeps_take_quantities_and_masks(tmp_path):
-    from escape_jax._sweep import run_sweep, Sweep
+    from escape_jax._workflows.sweep import run_sweep, Sweep
 
     a, r0 = np.array([4e-3, 5e-3]), np.array([7e6, 8e6])
     si = Sweep.from_grid(a, r0, ej.MU_EARTH)

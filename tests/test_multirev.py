@@ -17,8 +17,8 @@ import numpy as np
 import pytest
 
 import escape_jax as ej
-from escape_jax._fast import fast_solve
-from escape_jax._multirev import MACRO_BELOW, macro_integrate, multirev_solve
+from escape_jax._engines.multirev import MACRO_BELOW, macro_integrate, multirev_solve
+from escape_jax._engines.rk import fast_solve
 
 
 TIGHT = {"rtol": 1e-14, "atol": 1e-14}
@@ -260,7 +260,7 @@ def test_generalised_jacobian_has_every_parameter_at_a_circular_start():
     # circular start's derivatives with respect to e0 (and kappa, lam, eps) are those of
     # direct integration (the fast general engine, validated against differences in
     # tests/test_general.py): d(path)/d(e0) is about -0.5/eps here (dE0/de0 = 1/2).
-    from escape_jax._general import FastGeneralRun
+    from escape_jax._physics.general import FastGeneralRun
 
     rows = jnp.array([[2e-5, 0.5, 0.3, 0.0, 0.0]])
     jac = {

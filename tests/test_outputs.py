@@ -10,8 +10,8 @@ import pytest
 import xarray as xr
 
 import escape_jax as ej
-from escape_jax._fields import field, FIELD_TABLE, header_name, SCHEMA_VERSION
-from escape_jax._sweep import run_sweep, Sweep
+from escape_jax._core.fields import field, FIELD_TABLE, header_name, SCHEMA_VERSION
+from escape_jax._workflows.sweep import run_sweep, Sweep
 from escape_jax.cli import main
 
 

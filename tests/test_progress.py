@@ -5,7 +5,7 @@ import logging
 import numpy as np
 
 import escape_jax as ej
-from escape_jax._sweep import run_sweep, Sweep
+from escape_jax._workflows.sweep import run_sweep, Sweep
 
 
 def test_applicability_and_fit_show_progress(capsys):

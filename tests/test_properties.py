@@ -24,13 +24,13 @@ import pytest
 from hypothesis import event, given, HealthCheck, settings, strategies as st
 
 import escape_jax as ej
-from escape_jax._fields import header_name
+from escape_jax._core.fields import header_name
 from escape_jax.cli import main
 
 
 UREG = pint.UnitRegistry()
 # A batch and a scalar solve of the same eps agree to a few units in the last place, not
-# bit for bit: with the XLA:CPU loop option (escape_jax._config) a lane's rounding can
+# bit for bit: with the XLA:CPU loop option (escape_jax._core.config) a lane's rounding can
 # depend on its bucket's other lanes (measured: 6 ulps at eps = 0.016 beside 0.009; equal
 # with ESCAPE_JAX_NO_XLA_TUNING=1). Anything a scheduling mistake could do is far larger.
 ULPS = 1e-13

@@ -11,7 +11,7 @@ from helpers import assert_close, dimensionless
 from hypothesis import given, strategies as st
 
 import escape_jax as ej
-from escape_jax._reference import scipy_escape
+from escape_jax._physics.reference import scipy_escape
 
 
 # One batch, solved once and shared: compiled functions are reused across tests.

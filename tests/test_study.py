@@ -13,7 +13,7 @@ import pytest  # noqa: E402
 
 import escape_jax as ej  # noqa: E402
 from escape_jax import plots  # noqa: E402
-from escape_jax._study import run_study  # noqa: E402
+from escape_jax._workflows.study import run_study  # noqa: E402
 from escape_jax.cli import main  # noqa: E402
 
 
@@ -65,7 +65,7 @@ def test_plot_functions_return_figures_and_take_axes():
 
 
 def test_cli_figures_svg(tmp_path, monkeypatch, capsys):
-    import escape_jax._study as st
+    import escape_jax._workflows.study as st
 
     real = st.run_study
     monkeypatch.setattr(st, "run_study", lambda out, **kw: real(out, **{**kw, **SMALL}))
@@ -79,7 +79,7 @@ def read_table(path):
     """An escape_jax CSV as {name: float array} (headers carry units; empty cells NaN)."""
     import csv
 
-    from escape_jax._fields import header_name
+    from escape_jax._core.fields import header_name
 
     with open(path, newline="") as f:
         rows = list(csv.DictReader(f))

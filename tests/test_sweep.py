@@ -13,8 +13,8 @@ import pytest
 import xarray as xr
 
 import escape_jax as ej
-from escape_jax._fields import header_name
-from escape_jax._sweep import run_sweep, Sweep, SweepExistsError, SweepWarning
+from escape_jax._core.fields import header_name
+from escape_jax._workflows.sweep import run_sweep, Sweep, SweepExistsError, SweepWarning
 from escape_jax.cli import main
 
 
@@ -77,7 +77,7 @@ def test_pairs_with_bad_element_keep_the_others(tmp_path):
 
 
 def test_interrupt_keeps_chunks_and_resume_finishes(tmp_path, monkeypatch):
-    import escape_jax._sweep as sw
+    import escape_jax._workflows.sweep as sw
 
     out = tmp_path / "i.csv"
     calls = {"n": 0}
@@ -187,7 +187,7 @@ def test_cli_sweep_pairs_csv_and_errors(tmp_path, capsys):
 
 def interrupted(monkeypatch, sweep, out, chunks, **kwargs):
     """Run `sweep` into `out` and stop it (Ctrl-C) after `chunks` chunks are saved."""
-    import escape_jax._sweep as sw
+    import escape_jax._workflows.sweep as sw
 
     real, calls = sw.solve, []
 
@@ -204,7 +204,7 @@ def interrupted(monkeypatch, sweep, out, chunks, **kwargs):
 
 
 def forbid_solving(monkeypatch):
-    import escape_jax._sweep as sw
+    import escape_jax._workflows.sweep as sw
 
     def must_not_run(*args, **kwargs):
         raise AssertionError("solve ran before the sweep's settings were checked")
@@ -286,7 +286,7 @@ def test_resume_refuses_other_settings_naming_them(tmp_path, capsys, monkeypatch
 def test_chunks_carry_checksums_and_a_damaged_one_is_solved_again(tmp_path, monkeypatch):
     import hashlib
 
-    import escape_jax._sweep as sw
+    import escape_jax._workflows.sweep as sw
 
     out = tmp_path / "c.csv"
     interrupted(monkeypatch, small_grid(), out, 2)
@@ -309,8 +309,8 @@ def test_chunks_carry_checksums_and_a_damaged_one_is_solved_again(tmp_path, monk
 def test_lock_refuses_a_second_writer_and_is_released_on_every_exit(tmp_path, capsys, monkeypatch):
     from filelock import FileLock
 
-    import escape_jax._sweep as sw
-    from escape_jax._sweep import SweepLockedError
+    import escape_jax._workflows.sweep as sw
+    from escape_jax._workflows.sweep import SweepLockedError
 
     out = tmp_path / "l.csv"
     lock = tmp_path / "l.csv.lock"
@@ -468,7 +468,7 @@ def test_cli_exits_3_when_pairs_fail_and_says_why(tmp_path, capsys):
 def test_a_signal_surfacing_inside_c_code_still_counts_as_an_interrupt(tmp_path, monkeypatch):
     # SIGTERM's exception can come out of C code as a SystemError caused by it (seen
     # when the signal landed in NumPy's dtype hashing): still an interrupt, exit 130.
-    import escape_jax._sweep as sw
+    import escape_jax._workflows.sweep as sw
 
     def hit(*args, **kwargs):
         try:

@@ -21,8 +21,8 @@ import numpy as np
 import pytest
 import xarray as xr
 
-import escape_jax._sweep as sw
-from escape_jax._sweep import run_sweep, Sweep, SweepWarning
+import escape_jax._workflows.sweep as sw
+from escape_jax._workflows.sweep import run_sweep, Sweep, SweepWarning
 from escape_jax.cli import main
 
 

@@ -9,8 +9,8 @@ import pytest
 import xarray as xr
 
 import escape_jax as ej
-from escape_jax._fields import header_name
-from escape_jax._sweep import run_sweep, Sweep
+from escape_jax._core.fields import header_name
+from escape_jax._workflows.sweep import run_sweep, Sweep
 from escape_jax.cli import main
 
 
@@ -57,7 +57,7 @@ def test_cli_isp_sweep_equals_solve_bit_for_bit(tmp_path, capsys):
         assert "exhaust_velocity=15690.64" in ds.attrs["history"]
 
     # A partial sweep with --isp 1600s is refused with another --isp, naming it.
-    import escape_jax._sweep as sw
+    import escape_jax._workflows.sweep as sw
 
     real, calls = sw.solve, []
 
@@ -121,7 +121,7 @@ def test_sweep_v_inf_and_elliptic_start_equal_solve(tmp_path):
 def test_cli_defaults_are_the_library_defaults():
     import inspect
 
-    from escape_jax._study import run_study
+    from escape_jax._workflows.study import run_study
     from escape_jax.cli import _problem_args, build_parser
 
     fields = ej.Sweep.__dataclass_fields__

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 import escape_jax as ej
-from escape_jax._tableaus import VERN9_TABLEAU
+from escape_jax._physics.tableaus import VERN9_TABLEAU
 
 
 def _graft(tree):

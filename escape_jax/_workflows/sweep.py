@@ -33,14 +33,14 @@ import jax.numpy as jnp
 import numpy as np
 from filelock import FileLock, Timeout
 
-from . import _x64  # noqa: F401 (switches JAX to 64-bit floats; see _x64)
-from ._compare import compare
-from ._defaults import DEFAULT_ATOL, DEFAULT_CHUNK_SIZE, DEFAULT_MAX_STEPS, DEFAULT_RTOL
-from ._inputs import as_si
-from ._io import atomic_write, check_output, dataset, write_csv
-from ._progress import logger, progress_bar
-from ._result import EscapeResult, OUTPUTS
-from ._solve import estimated_steps, solve
+from .._core import x64 as _x64  # noqa: F401 (switches JAX to 64-bit floats; see _x64)
+from .._core.defaults import DEFAULT_ATOL, DEFAULT_CHUNK_SIZE, DEFAULT_MAX_STEPS, DEFAULT_RTOL
+from .._core.inputs import as_si
+from .._core.result import EscapeResult, OUTPUTS
+from .._io.files import atomic_write, check_output, dataset, write_csv
+from .._io.progress import logger, progress_bar
+from .._solve import estimated_steps, solve
+from .compare import compare
 
 
 class SweepExistsError(RuntimeError):
@@ -138,7 +138,7 @@ class Sweep:
         `eccentricity`, `true_anomaly`, `rtol`, `atol`, `chunk_size`, `max_steps` (the
         default if not given) and every option in `solve_kwargs`.
         """
-        from . import __version__
+        from .. import __version__
 
         pairs = hashlib.sha256()
         for x in (self.a, self.r0):

@@ -5,12 +5,12 @@ import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
 
-from . import _x64  # noqa: F401 (switches JAX to 64-bit floats; see _x64)
-from ._bodies import MU_EARTH
-from ._defaults import DEFAULT_ATOL, DEFAULT_MAX_STEPS, DEFAULT_RTOL
-from ._inputs import as_inputs, eps_of
-from ._model import ArcLength
-from ._solve import estimated_revolutions
+from .._core import x64 as _x64  # noqa: F401 (switches JAX to 64-bit floats; see _x64)
+from .._core.bodies import MU_EARTH
+from .._core.defaults import DEFAULT_ATOL, DEFAULT_MAX_STEPS, DEFAULT_RTOL
+from .._core.inputs import as_inputs, eps_of
+from .._physics.seed import ArcLength
+from .._solve import estimated_revolutions
 
 
 @eqx.filter_jit

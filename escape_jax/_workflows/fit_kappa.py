@@ -48,8 +48,8 @@ import numpy as np
 import optax
 from jaxtyping import Array, ArrayLike, Float
 
-from . import _x64  # noqa: F401 (switches JAX to 64-bit floats; see _x64)
-from ._defaults import (
+from .._core import x64 as _x64  # noqa: F401 (switches JAX to 64-bit floats; see _x64)
+from .._core.defaults import (
     DEFAULT_KAPPA_FIT_DEGREE,
     DEFAULT_KAPPA_FIT_EPS_RANGE,
     DEFAULT_KAPPA_FIT_HOLDOUT,
@@ -62,7 +62,7 @@ from ._defaults import (
     DEFAULT_KAPPA_FIT_SEED,
     DEFAULT_KAPPA_FIT_STEPS,
 )
-from ._progress import logger
+from .._io.progress import logger
 
 
 KAPPA_FITTED = ("radius", "delta_v", "revolutions", "path")
@@ -230,7 +230,7 @@ def default_kappa_corrections() -> KappaCorrections:
     file named by $ESCAPE_JAX_KAPPA_CORRECTIONS if set, else of the user data file
     `corrections_kappa.json` if there is one (both written by `escape-jax fit --kappa
     --write-default`), else the shipped ones (read-only). As `default_corrections`."""
-    from ._fit import _default_file
+    from .fit import _default_file
 
     return _default_file(KAPPA_ENV, KAPPA_CORRECTIONS_FILE, shipped_kappa_corrections, _parse)
 
@@ -309,7 +309,7 @@ def fit_kappa_corrections(
 
     **Returns:** a `KappaFitResult`.
     """
-    from ._fit_model import _range, exact, fit_model, sample_pairs
+    from .fit_model import _range, exact, fit_model, sample_pairs
 
     for name, value, least in (
         ("degree", degree, 0),

@@ -16,10 +16,10 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, ArrayLike, Float, Int
 
-from . import _x64  # switches JAX to 64-bit floats (see _x64)
-from ._bodies import BODIES, RADII
-from ._fields import SI_UNITS
-from ._result import Status
+from . import x64 as _x64  # switches JAX to 64-bit floats (see _x64)
+from .bodies import BODIES, RADII
+from .fields import SI_UNITS
+from .result import Status
 
 
 _NAMES = ("a", "r0", "mu")

@@ -11,7 +11,7 @@ import os
 
 import jax
 
-from ._config import enable_compilation_cache
+from .config import enable_compilation_cache
 
 
 # The values JAX itself reads as false (jax._src.config.bool_env).

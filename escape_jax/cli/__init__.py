@@ -8,8 +8,9 @@ import sys
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from . import __version__, _defaults as defaults
-from ._units import (
+from .. import __version__
+from .._core import defaults
+from .._io.units import (
     ACCELERATION_UNITS,
     ANGLE_UNITS,
     FORCE_UNITS,
@@ -30,7 +31,7 @@ _DAY = 86400.0
 
 def _label(name: str) -> str:
     """A table's row label: the field's short label, e.g. `radius at escape`."""
-    from ._fields import field
+    from .._core.fields import field
 
     return field(name).label
 
@@ -66,7 +67,7 @@ def _pct(x) -> str:
 
 
 def _mu_from_args(args) -> tuple[float, str]:
-    from ._bodies import body_mu
+    from .._core.bodies import body_mu
 
     if args.mu is not None:
         return parse_quantity(args.mu, MU_UNITS, "mu"), "mu given"
@@ -168,11 +169,11 @@ def _thrust_args(args) -> dict:
 
 
 def _cmd_solve(args) -> int:
-    from ._battin import EPS_BATTIN_MAX
-    from ._compare import compare
-    from ._fields import document, FIELDS, OUTPUTS, QUANTITIES
-    from ._fit import default_corrections
-    from ._model import ArcLength, Cartesian
+    from .._core.fields import document, FIELDS, OUTPUTS, QUANTITIES
+    from .._physics.battin import EPS_BATTIN_MAX
+    from .._physics.seed import ArcLength, Cartesian
+    from .._workflows.compare import compare
+    from .._workflows.fit import default_corrections
 
     given = _thrust_args(args)
     a = given.pop("a")
@@ -200,7 +201,7 @@ def _cmd_solve(args) -> int:
     battin_valid = eps < EPS_BATTIN_MAX and seed_case
     elasticities = None
     if getattr(args, "sensitivities", False):
-        from ._sensitivity import sensitivities
+        from .._workflows.sensitivity import sensitivities
 
         elasticities = sensitivities(
             a, r0, mu, rtol=args.rtol, atol=args.atol, max_steps=args.max_steps,
@@ -261,7 +262,7 @@ def _cmd_solve(args) -> int:
         given["exhaust_velocity"] != math.inf and given["v_inf"] == 0 and given["eccentricity"] == 0
     )
     if with_mass:
-        from ._fit_kappa import default_kappa_corrections
+        from .._workflows.fit_kappa import default_kappa_corrections
 
         k = default_kappa_corrections()
         (lo, hi), (klo, khi) = k.eps_range, k.kappa_range
@@ -387,7 +388,7 @@ def _read_pairs(path: str):
 def _pairs_header(row: list[str], where: str) -> tuple[list[str], dict[str, str]]:
     """The column names, and the unit given in brackets for a column (`r0 [km]`, as
     escape_jax writes its CSV headers): the unit of that column's bare numbers."""
-    from ._fields import header_name
+    from .._core.fields import header_name
 
     parsed = [header_name(name) for name in row]
     names = [name for name, _ in parsed]
@@ -407,7 +408,7 @@ def _failures(status: "np.ndarray") -> dict[str, int]:
     """Pairs without a result, counted by status name, the most frequent first."""
     import numpy as np
 
-    from ._result import Status
+    from .._core.result import Status
 
     codes, counts = np.unique(status[status != 0], return_counts=True)
     ranked = sorted(zip(counts.tolist(), codes.tolist()), key=lambda x: (-x[0], x[1]))
@@ -505,9 +506,9 @@ def _cmd_sweep(args) -> int:
 
     import numpy as np
 
-    from ._fields import document
-    from ._result import Status
-    from ._sweep import run_sweep, Sweep
+    from .._core.fields import document
+    from .._core.result import Status
+    from .._workflows.sweep import run_sweep, Sweep
 
     if args.coordinator:
         import jax
@@ -617,9 +618,9 @@ def _add_boundary_parser(sub) -> None:
 
 
 def _cmd_boundary(args) -> int:
-    from ._battin import EPS_BATTIN_MAX
-    from ._boundary import applicability
-    from ._fields import document
+    from .._core.fields import document
+    from .._physics.battin import EPS_BATTIN_MAX
+    from .._workflows.boundary import applicability
 
     eps_range = (args.eps_min, args.eps_max if args.eps_max is not None else EPS_BATTIN_MAX)
     mu, body = _mu_from_args(args)  # read before the search, so bad input fails at once
@@ -688,7 +689,7 @@ def _add_figures_parser(sub) -> None:
 
 
 def _cmd_figures(args) -> int:
-    from ._study import run_study
+    from .._workflows.study import run_study
 
     summary = run_study(args.out, fmt=args.format, tables=False, progress=not args.no_progress)
     figures = [f for f in summary["files"] if f.endswith(f".{args.format}")]
@@ -724,7 +725,7 @@ def _add_study_parser(sub) -> None:
 
 
 def _cmd_study(args) -> int:
-    from ._study import run_study
+    from .._workflows.study import run_study
 
     summary = run_study(
         args.out,
@@ -896,9 +897,9 @@ _KAPPA_FIT_DEFAULTS = {
 def _cmd_fit(args) -> int:
     import optax
 
-    from ._fields import document
-    from ._fit import fit_corrections, save_user_corrections, user_corrections_path
-    from ._io import atomic_write, check_output
+    from .._core.fields import document
+    from .._io.files import atomic_write, check_output
+    from .._workflows.fit import fit_corrections, save_user_corrections, user_corrections_path
 
     kappa = args.kappa
     if kappa:  # the options left at their defaults take the kappa fit's
@@ -914,7 +915,7 @@ def _cmd_fit(args) -> int:
     names = ["eps_min", "eps_max", "degree", "ripple_degree", "samples", "holdout"]
     names += ["optimizer", "steps", "seed"]
     if kappa:
-        from ._fit_kappa import fit_kappa_corrections
+        from .._workflows.fit_kappa import fit_kappa_corrections
 
         res = fit_kappa_corrections(
             (args.eps_min, args.eps_max),
@@ -1066,7 +1067,7 @@ def _design_target(quantity: str, text: str) -> float:
 
 
 def _cmd_design(args) -> int:
-    from ._fields import document, OUTPUTS, Status
+    from .._core.fields import document, OUTPUTS, Status
 
     solve_for = args.solve_for.replace("-", "_")
     target = _design_target(args.quantity, args.target)
@@ -1133,7 +1134,7 @@ def _solve_settings_design(args) -> dict:
 
 
 def _run_design(args, solve_for, target, a, r0, mu, c, extra):
-    from ._design import design
+    from .._workflows.design import design
 
     return design(
         args.quantity, target, solve_for=solve_for, a=a, r0=r0, mu=mu, exhaust_velocity=c,
@@ -1149,8 +1150,8 @@ def _add_bodies_parser(sub) -> None:
 
 
 def _cmd_bodies(args) -> int:
-    from ._bodies import BODIES, RADII
-    from ._fields import document
+    from .._core.bodies import BODIES, RADII
+    from .._core.fields import document
 
     if args.json:
         bodies = {name: {"mu": mu, "radius": RADII[name]} for name, mu in BODIES.items()}
@@ -1240,7 +1241,7 @@ def main(argv: list[str] | None = None) -> int:
     default_show = warnings.showwarning
 
     def show(message, category, *rest, **kwargs):
-        from ._sweep import SweepWarning
+        from .._workflows.sweep import SweepWarning
 
         if not issubclass(category, SweepWarning):
             return default_show(message, category, *rest, **kwargs)

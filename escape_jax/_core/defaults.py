@@ -24,7 +24,7 @@ DEFAULT_CHUNK_SIZE = 2048
 # upper end is Battin's limit 1/sqrt(20), escape_jax.EPS_BATTIN_MAX).
 DEFAULT_EPS_MIN = 1e-8
 
-# The study (escape_jax._study.run_study, `escape-jax study`).
+# The study (escape_jax._workflows.study.run_study, `escape-jax study`).
 DEFAULT_STUDY_A_POINTS = 120
 DEFAULT_STUDY_GRID_POINTS = 40
 DEFAULT_STUDY_REAL_POINTS = 40  # thrust values of the real spacecraft stage

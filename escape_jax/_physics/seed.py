@@ -25,8 +25,8 @@ import jax.numpy as jnp
 import optimistix as optx
 from jaxtyping import Array, Float, Scalar
 
-from . import _x64  # noqa: F401 (switches JAX to 64-bit floats; see _x64)
-from ._result import Status
+from .._core import x64 as _x64  # noqa: F401 (switches JAX to 64-bit floats; see _x64)
+from .._core.result import Status
 
 
 # Columns of the kernel's output: dimensionless results, then bookkeeping.

@@ -29,11 +29,11 @@ import numpy as np
 import optax
 from jax.flatten_util import ravel_pytree
 
-from . import _x64  # noqa: F401 (switches JAX to 64-bit floats; see _x64)
-from ._fit import optimiser_step, sample_eps
-from ._progress import logger, progress_bar
-from ._result import FIELDS
-from ._solve import solve
+from .._core import x64 as _x64  # noqa: F401 (switches JAX to 64-bit floats; see _x64)
+from .._core.result import FIELDS
+from .._io.progress import logger, progress_bar
+from .._solve import solve
+from .fit import optimiser_step, sample_eps
 
 
 MODEL_QUANTITIES = FIELDS

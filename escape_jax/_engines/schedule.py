@@ -20,8 +20,8 @@ import numpy as np
 from jax.sharding import Mesh, PartitionSpec
 from jaxtyping import Array, Float
 
-from . import _x64  # noqa: F401 (switches JAX to 64-bit floats; see _x64)
-from ._config import fused_compilation
+from .._core import x64 as _x64  # noqa: F401 (switches JAX to 64-bit floats; see _x64)
+from .._core.config import fused_compilation
 
 
 @eqx.filter_jit

@@ -22,7 +22,7 @@ Each of the three stages is a call of `escape_jax.fit_model` (whose cache solves
 eps once).
 
 For a finite exhaust velocity, `corrected` uses the forms over `(eps, kappa = v0/c)`
-of `escape_jax._fit_kappa` (`KappaCorrections`, fitted the same way over two inputs).
+of `escape_jax._workflows.fit_kappa` (`KappaCorrections`, fitted the same way over two inputs).
 """
 
 import errno
@@ -43,9 +43,9 @@ import numpy as np
 import optax
 from jaxtyping import Array, ArrayLike, Float
 
-from . import _x64  # noqa: F401 (switches JAX to 64-bit floats; see _x64)
-from ._bodies import MU_EARTH
-from ._defaults import (
+from .._core import x64 as _x64  # noqa: F401 (switches JAX to 64-bit floats; see _x64)
+from .._core.bodies import MU_EARTH
+from .._core.defaults import (
     DEFAULT_FIT_DEGREE,
     DEFAULT_FIT_HOLDOUT,
     DEFAULT_FIT_RANGE,
@@ -54,10 +54,10 @@ from ._defaults import (
     DEFAULT_FIT_SEED,
     DEFAULT_FIT_STEPS,
 )
-from ._inputs import as_inputs, eps_of
-from ._io import atomic_write, check_output
-from ._progress import logger
-from ._result import closed_form_result, EscapeResult, QUANTITIES, Status
+from .._core.inputs import as_inputs, eps_of
+from .._core.result import closed_form_result, EscapeResult, QUANTITIES, Status
+from .._io.files import atomic_write, check_output
+from .._io.progress import logger
 
 
 FITTED = ("radius", "delta_v", "revolutions")
@@ -112,7 +112,7 @@ class Corrections(eqx.Module):
 
 
 if TYPE_CHECKING:
-    from ._fit_kappa import KappaCorrections
+    from .fit_kappa import KappaCorrections
 
 
 CORRECTIONS_ENV = "ESCAPE_JAX_CORRECTIONS"
@@ -138,7 +138,7 @@ def user_corrections_path(kappa: bool = False) -> Path:
     else `corrections_kappa.json` in the same folder.
     """
     if kappa:
-        from ._fit_kappa import KAPPA_CORRECTIONS_FILE, KAPPA_ENV
+        from .fit_kappa import KAPPA_CORRECTIONS_FILE, KAPPA_ENV
 
         return _user_path(KAPPA_ENV, KAPPA_CORRECTIONS_FILE)
     return _user_path(CORRECTIONS_ENV, "corrections.json")
@@ -152,7 +152,7 @@ def save_user_corrections(payload: dict, kappa: bool = False) -> Path:
     new coefficients, never part of a file.
     """
     if kappa:
-        from ._fit_kappa import KappaCorrections
+        from .fit_kappa import KappaCorrections
 
         KappaCorrections.from_json(payload["coefficients"])  # refuse what could not be read
     else:
@@ -253,8 +253,8 @@ def corrected(
     applicable there. A non-positive or NaN `exhaust_velocity` is invalid input (a
     `ValueError` for scalar input).
     """
-    from ._general import seed_case
-    from ._inputs import as_float_array, as_si
+    from .._core.inputs import as_float_array, as_si
+    from .._physics.general import seed_case
 
     c = default_corrections() if corrections is None else corrections
     a, r0, mu, code = as_inputs(a, r0, mu, throw=None)
@@ -273,7 +273,7 @@ def corrected(
     if concrete and bool(np.all(np.asarray(ev) == np.inf)):  # constant acceleration
         return closed_form_result(a, r0, mu, code, valid, c.dimensionless, fallback)
 
-    from ._fit_kappa import default_kappa_corrections, kappa_of
+    from .fit_kappa import default_kappa_corrections, kappa_of
 
     bad = ~(ev > 0)
     if concrete and eps.shape == () and bool(bad):
@@ -426,7 +426,7 @@ def fit_corrections(
         raise ValueError(
             f"eps_range must be (lo, hi) with 0 < lo < hi, got eps_range={eps_range!r}"
         )
-    from ._fit_model import exact, fit_model
+    from .fit_model import exact, fit_model
 
     t0 = time.perf_counter()
     eps_range = (float(lo), float(hi))

@@ -46,16 +46,16 @@ import numpy as np
 import optimistix as optx
 from jaxtyping import Array, ArrayLike, Float, Scalar
 
-from . import _x64  # noqa: F401 (switches JAX to 64-bit floats; see _x64)
-from ._config import fused
-from ._defaults import DEFAULT_ATOL, DEFAULT_MAX_STEPS, DEFAULT_RTOL
-from ._multirev import (
+from .._core import x64 as _x64  # noqa: F401 (switches JAX to 64-bit floats; see _x64)
+from .._core.config import fused
+from .._core.defaults import DEFAULT_ATOL, DEFAULT_MAX_STEPS, DEFAULT_RTOL
+from .._core.result import EscapeResult, Status
+from .._engines.multirev import (
     DEFAULT_MACRO_TOL,
     estimated_steps_multirev,
     MACRO_BELOW,
     multirev_general,
 )
-from ._result import EscapeResult, Status
 
 
 PARAMS = ("eps", "kappa", "lam", "e0", "nu0")
@@ -576,7 +576,7 @@ def fast_general(
     (the delta-v, the time and the propellant from its `x` at the end): the error norm
     is over those five.
     """
-    from ._fast import integrate
+    from .._engines.rk import integrate
 
     eps, kappa, lam, e0, nu0 = (rows[:, i] for i in range(_NP))
     energy0, gamma0 = initial_energy(e0, nu0)
@@ -717,7 +717,7 @@ class WithJacobian(eqx.Module):
 
 def _solve_rows(rows, run, bucket_size, devices, cost_of):
     """Every row of `rows` through `run`, deduplicated and in buckets sorted by cost."""
-    from ._schedule import run_sorted
+    from .._engines.schedule import run_sorted
 
     if isinstance(rows, jax.core.Tracer):  # jit, vmap: sort by cost, keep every row
         order = jnp.argsort(-cost_of(rows))
@@ -773,7 +773,7 @@ def _concrete_all(x, value) -> bool:
 
 def at_defaults(exhaust_velocity, v_inf, eccentricity, true_anomaly, max_propellant_fraction):
     """Whether every new parameter is at its default (concrete and equal everywhere)."""
-    from ._inputs import as_si
+    from .._core.inputs import as_si
 
     return (
         _concrete_all(as_si("exhaust_velocity", exhaust_velocity), np.inf)
@@ -796,7 +796,7 @@ _CHECKS = {
 
 def general_inputs(a, r0, mu, exhaust_velocity, v_inf, eccentricity, true_anomaly, max_pf, throw):
     """SI arrays of one broadcast shape, and a `Status` code per element."""
-    from ._inputs import _where, as_float_array, as_inputs, as_si
+    from .._core.inputs import _where, as_float_array, as_inputs, as_si
 
     a, r0, mu, code = as_inputs(a, r0, mu, throw=throw)
     values = {
@@ -855,7 +855,7 @@ def parameters(a, r0, mu, exhaust_velocity, v_inf, eccentricity, true_anomaly):
 
 def general_formulation(formulation, max_propellant_fraction: float = 1.0):
     """The general formulation for `formulation` (the seed's ones map to theirs)."""
-    from ._model import ArcLength, Cartesian
+    from .seed import ArcLength, Cartesian
 
     if isinstance(formulation, AbstractGeneralFormulation):
         return formulation
@@ -871,7 +871,7 @@ def general_formulation(formulation, max_propellant_fraction: float = 1.0):
 
 # The diffrax solvers the fast engine runs, by their names in `_fast.METHODS`.
 def _fast_methods():
-    from ._tableaus import Vern9
+    from .tableaus import Vern9
 
     return {dfx.Dopri8: "dopri8", Vern9: "vern9"}
 
@@ -982,8 +982,8 @@ def solve_general(
     `prior_code` is its `as_inputs` code of `a, r0, mu` (which knows masked elements).
     `engine` and `accuracy` as in `general_engine`.
     """
-    from ._defaults import DEFAULT_BUCKET_SIZE
-    from ._solve import EscapeSolveError
+    from .._core.defaults import DEFAULT_BUCKET_SIZE
+    from .._solve import EscapeSolveError
 
     a, r0, mu, arrays, input_code = general_inputs(
         a, r0, mu, exhaust_velocity, v_inf, eccentricity, true_anomaly,
@@ -1074,7 +1074,7 @@ def seed_case(a, r0, mu, code, exhaust_velocity, v_inf, eccentricity, true_anoma
     a circular orbit to zero energy only: elsewhere they are not applicable. The true
     anomaly does not matter on a circle.
     """
-    from ._inputs import as_float_array, as_si
+    from .._core.inputs import as_float_array, as_si
 
     names = ("exhaust_velocity", "v_inf", "eccentricity", "true_anomaly")
     values = (exhaust_velocity, v_inf, eccentricity, true_anomaly)

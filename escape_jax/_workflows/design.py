@@ -33,11 +33,11 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from . import _x64  # noqa: F401 (switches JAX to 64-bit floats; see _x64)
-from ._bodies import MU_EARTH
-from ._inputs import as_si
-from ._result import EscapeResult, Status
-from ._solve import solve
+from .._core import x64 as _x64  # noqa: F401 (switches JAX to 64-bit floats; see _x64)
+from .._core.bodies import MU_EARTH
+from .._core.inputs import as_si
+from .._core.result import EscapeResult, Status
+from .._solve import solve
 
 
 DESIGN_QUANTITIES = ("time", "delta_v", "revolutions", "radius", "path", "propellant_fraction")

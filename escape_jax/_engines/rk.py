@@ -26,9 +26,9 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
-from . import _x64  # noqa: F401 (switches JAX to 64-bit floats; see _x64)
-from ._config import fused
-from ._model import (
+from .._core import x64 as _x64  # noqa: F401 (switches JAX to 64-bit floats; see _x64)
+from .._core.config import fused
+from .._physics.seed import (
     arc_length_parts,
     arc_length_vector_field,
     CODE_FAILED,
@@ -36,7 +36,7 @@ from ._model import (
     CODE_OK,
     pack,
 )
-from ._tableaus import Vern9
+from .._physics.tableaus import Vern9
 
 
 class _Method(NamedTuple):

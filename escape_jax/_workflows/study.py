@@ -22,22 +22,22 @@ from pathlib import Path
 
 import numpy as np
 
-from ._battin import battin, EPS_BATTIN_MAX
-from ._bodies import BODIES, MU_EARTH
-from ._boundary import Applicability, applicability_table, CHOICES
-from ._compare import compare, Comparison
-from ._defaults import (
+from .._core.bodies import BODIES, MU_EARTH
+from .._core.defaults import (
     DEFAULT_EPS_MIN,
     DEFAULT_STUDY_A_POINTS,
     DEFAULT_STUDY_GRID_POINTS,
     DEFAULT_STUDY_REAL_POINTS,
 )
-from ._fields import document, FIELDS, OUTPUTS, QUANTITIES
-from ._fit import corrected
-from ._io import write_csv
-from ._progress import logger, progress_bar
-from ._solve import DEFAULT_ATOL, DEFAULT_MAX_STEPS, DEFAULT_RTOL, solve
-from ._trajectory import trajectory
+from .._core.fields import document, FIELDS, OUTPUTS, QUANTITIES
+from .._io.files import write_csv
+from .._io.progress import logger, progress_bar
+from .._physics.battin import battin, EPS_BATTIN_MAX
+from .._solve import DEFAULT_ATOL, DEFAULT_MAX_STEPS, DEFAULT_RTOL, solve
+from .boundary import Applicability, applicability_table, CHOICES
+from .compare import compare, Comparison
+from .fit import corrected
+from .trajectory import trajectory
 
 
 SEED_A, SEED_R0 = 0.005, 7.0e6
@@ -155,7 +155,7 @@ def figures(
     """Every figure of the study, written to `out`; returns the file names."""
     import matplotlib.pyplot as plt
 
-    from . import plots
+    from .. import plots
 
     files = []
 

@@ -5,8 +5,8 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float, Int
 
-from . import _x64  # noqa: F401 (switches JAX to 64-bit floats; see _x64)
-from ._fields import FIELDS, OUTPUTS, QUANTITIES, Status, units  # noqa: F401 (re-exported)
+from . import x64 as _x64  # noqa: F401 (switches JAX to 64-bit floats; see _x64)
+from .fields import FIELDS, OUTPUTS, QUANTITIES, Status, units  # noqa: F401 (re-exported)
 
 
 class EscapeResult(eqx.Module):
@@ -70,7 +70,7 @@ class EscapeResult(eqx.Module):
         `flag_values`/`flag_meanings`) and `num_steps`; units in each variable's
         `units` attribute (pint-xarray's `.pint.quantify()` reads them).
         """
-        from ._io import dataset
+        from .._io.files import dataset
 
         dims = tuple(f"dim_{i}" for i in range(len(self.shape))) if dims is None else tuple(dims)
         if len(dims) != len(self.shape):

@@ -12,13 +12,13 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, ArrayLike
 
-from ._battin import battin
-from ._bodies import MU_EARTH
-from ._fields import OUTPUTS, QUANTITIES
-from ._fit import corrected
-from ._inputs import as_si
-from ._result import EscapeResult, relative_error
-from ._solve import solve
+from .._core.bodies import MU_EARTH
+from .._core.fields import OUTPUTS, QUANTITIES
+from .._core.inputs import as_si
+from .._core.result import EscapeResult, relative_error
+from .._physics.battin import battin
+from .._solve import solve
+from .fit import corrected
 
 
 class Comparison(eqx.Module):
@@ -68,7 +68,7 @@ class Comparison(eqx.Module):
         As `EscapeResult.to_xarray`; the inputs `a`, `r0`, `mu` become variables unless
         `coords` gives them.
         """
-        from ._io import dataset
+        from .._io.files import dataset
 
         shape = jnp.shape(self.numeric.eps)
         dims = tuple(f"dim_{i}" for i in range(len(shape))) if dims is None else tuple(dims)

@@ -15,13 +15,13 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from . import _x64  # noqa: F401 (switches JAX to 64-bit floats; see _x64)
-from ._battin import EPS_BATTIN_MAX
-from ._compare import compare
-from ._defaults import DEFAULT_EPS_MIN
-from ._inputs import as_si
-from ._progress import logger, progress_bar
-from ._result import QUANTITIES
+from .._core import x64 as _x64  # noqa: F401 (switches JAX to 64-bit floats; see _x64)
+from .._core.defaults import DEFAULT_EPS_MIN
+from .._core.inputs import as_si
+from .._core.result import QUANTITIES
+from .._io.progress import logger, progress_bar
+from .._physics.battin import EPS_BATTIN_MAX
+from .compare import compare
 
 
 CHOICES = (*QUANTITIES, "all")

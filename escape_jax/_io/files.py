@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ._fields import CONVENTIONS, field, FIELD_TABLE, history, Status, status_attrs
+from .._core.fields import CONVENTIONS, field, FIELD_TABLE, history, Status, status_attrs
 
 
 def with_status_names(columns: dict) -> dict:

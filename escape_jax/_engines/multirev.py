@@ -53,10 +53,10 @@ import jax
 import jax.numpy as jnp
 from jaxtyping import Array, Bool, Float
 
-from . import _x64  # noqa: F401 (switches JAX to 64-bit floats; see _x64)
-from ._config import fused
-from ._fast import _combine, _rms, integrate, METHODS
-from ._model import arc_length_parts, CODE_FAILED, CODE_MAX_STEPS, CODE_OK, pack
+from .._core import x64 as _x64  # noqa: F401 (switches JAX to 64-bit floats; see _x64)
+from .._core.config import fused
+from .._physics.seed import arc_length_parts, CODE_FAILED, CODE_MAX_STEPS, CODE_OK, pack
+from .rk import _combine, _rms, integrate, METHODS
 
 
 MICRO_STEPS = 8
@@ -357,7 +357,7 @@ def multirev_general(
     eccentric orbit the fixed micro steps do not resolve the periapsis passes. The
     outputs are those of `_general.fast_general`, in the order of `_general.COLUMNS`.
     """
-    from . import _general as g
+    from .._physics import general as g
 
     eps, kappa, lam, e0, nu0 = (rows[:, i] for i in range(rows.shape[1]))
     energy0, gamma0 = g.initial_energy(e0, nu0)
