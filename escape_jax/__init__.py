@@ -65,9 +65,11 @@ _MODULES = {
     "ModelFit": "_workflows.fit_model",
     "as_si": "_core.inputs",
     "SI_UNITS": "_core.fields",
-    "AbstractFormulation": "_physics.seed",
-    "ArcLength": "_physics.seed",
-    "Cartesian": "_physics.seed",
+    "AbstractFormulation": "_physics.formulation",
+    "ArcLength": "_physics.arclength",
+    "Cartesian": "_physics.cartesian",
+    "Energy": "_physics.energy",
+    "Problem": "_core.problem",
     "EscapeResult": "_core.result",
     "FIELDS": "_core.result",
     "QUANTITIES": "_core.result",
@@ -75,12 +77,12 @@ _MODULES = {
     "Status": "_core.result",
     "sensitivities": "_workflows.sensitivity",
     "Sensitivities": "_workflows.sensitivity",
-    "AbstractEngine": "_solve",
-    "EscapeSolveError": "_solve",
-    "estimated_revolutions": "_solve",
-    "estimated_steps": "_solve",
+    "AbstractEngine": "_engines.base",
+    "EscapeSolveError": "_core.result",
+    "estimated_revolutions": "_physics.estimates",
+    "estimated_steps": "_physics.estimates",
     "solve": "_solve",
-    "tolerance_for_accuracy": "_solve",
+    "tolerance_for_accuracy": "_physics.estimates",
     "run_sweep": "_workflows.sweep",
     "Sweep": "_workflows.sweep",
     "trajectory": "_workflows.trajectory",
@@ -104,33 +106,33 @@ if TYPE_CHECKING:  # what the lazy names are, for type checkers and documentatio
     from ._core.inputs import (
         as_si as as_si,
     )
+    from ._core.problem import Problem as Problem
     from ._core.result import (
         EscapeResult as EscapeResult,
+        EscapeSolveError as EscapeSolveError,
         FIELDS as FIELDS,
         QUANTITIES as QUANTITIES,
         relative_error as relative_error,
         Status as Status,
     )
+    from ._engines.base import AbstractEngine as AbstractEngine
+    from ._physics.arclength import ArcLength as ArcLength
     from ._physics.battin import (
         battin as battin,
         EPS_BATTIN_MAX as EPS_BATTIN_MAX,
     )
-    from ._physics.seed import (
-        AbstractFormulation as AbstractFormulation,
-        ArcLength as ArcLength,
-        Cartesian as Cartesian,
+    from ._physics.cartesian import Cartesian as Cartesian
+    from ._physics.energy import Energy as Energy
+    from ._physics.estimates import (
+        estimated_revolutions as estimated_revolutions,
+        estimated_steps as estimated_steps,
+        tolerance_for_accuracy as tolerance_for_accuracy,
     )
+    from ._physics.formulation import AbstractFormulation as AbstractFormulation
     from ._physics.tableaus import (
         Vern9 as Vern9,
     )
-    from ._solve import (
-        AbstractEngine as AbstractEngine,
-        EscapeSolveError as EscapeSolveError,
-        estimated_revolutions as estimated_revolutions,
-        estimated_steps as estimated_steps,
-        solve as solve,
-        tolerance_for_accuracy as tolerance_for_accuracy,
-    )
+    from ._solve import solve as solve
     from ._workflows.boundary import (
         Applicability as Applicability,
         applicability as applicability,

@@ -1,16 +1,15 @@
-"""`solve`: validation, eps, scheduling of batches, the diffrax call, rescaling to SI."""
+"""`solve`, the one front door: validate once, build the problem, pick the engine, solve
+every distinct trajectory through the one derivative rule, rescale to SI."""
 
-import abc
 import math
 from collections.abc import Sequence
-from typing import ClassVar
 
 import diffrax as dfx
 import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
-from jaxtyping import Array, ArrayLike, Float
+from jaxtyping import ArrayLike
 
 from ._core import x64 as _x64  # noqa: F401 (switches JAX to 64-bit floats; see _x64)
 from ._core.bodies import MU_EARTH
@@ -21,298 +20,101 @@ from ._core.defaults import (
     DEFAULT_RTOL as DEFAULT_RTOL,
     MIN_TOL as MIN_TOL,
 )
-from ._core.inputs import as_inputs, eps_of
-from ._core.result import EscapeResult, Status
-from ._engines.multirev import (
-    DEFAULT_MACRO_TOL,
-    estimated_steps_multirev,
-    MACRO_BELOW,
-    multirev_solve,
-)
-from ._engines.rk import fast_solve
-from ._engines.schedule import run_sorted
-from ._io.progress import progress_bar
-from ._physics.general import at_defaults, solve_general
-from ._physics.seed import AbstractFormulation, ArcLength, COLUMNS
+from ._core.inputs import all_inputs
+from ._core.problem import Problem
+from ._core.result import EscapeResult, EscapeSolveError, Status
+from ._engines.base import AbstractEngine
+from ._engines.derivative import dimensionless, OnRows
+from ._engines.diffrax import DiffraxEngine
+from ._engines.fast import FastEngine
+from ._engines.multirev import MultirevEngine
+from ._physics.arclength import ArcLength
+from ._physics.cartesian import Cartesian
+from ._physics.energy import Energy
+from ._physics.estimates import problem_revolutions, problem_steps
+from ._physics.formulation import AbstractFormulation, COL
 from ._physics.tableaus import Vern9
 
 
-_COL = {name: i for i, name in enumerate(COLUMNS)}
-
-
-class EscapeSolveError(RuntimeError):
-    """An integration did not reach escape; no result is returned for it."""
-
-
-def estimated_revolutions(eps: ArrayLike) -> Array:
-    """Revolutions to escape, from the exact solution's asymptote `1/(8 pi eps)`."""
-    return 1.0 / (8.0 * jnp.pi * jnp.asarray(eps)) + 1.0
-
-
-def estimated_steps(eps: ArrayLike, formulation: AbstractFormulation = ArcLength()) -> Array:
-    """A conservative estimate of the integrator steps at the default tolerances."""
-    return formulation.steps_per_revolution * estimated_revolutions(eps) + 100.0
-
-
-class AbstractEngine(eqx.Module):
-    """How a bucket of dimensionless trajectories is integrated: the engine interface.
-
-    An engine is an equinox Module (a pytree, so it passes through `jax.jit`) with
-
-    - `width`, a class variable: the number of columns it returns per trajectory;
-    - `__call__(eps)`: for a 1-D array of eps (one bucket, already sorted and padded by
-      the scheduler), a `[len(eps), width]` array whose rows are the dimensionless
-      results in the order of `escape_jax._physics.seed.COLUMNS` (path, radius, time,
-      revolutions, flight-path angle, steps taken, status code). It must be a pure JAX
-      function of `eps`, differentiable in forward mode (`jax.jvp`): `solve` puts one
-      derivative rule above the scheduler that calls the engine on the tangent too.
-
-    `solve(..., engine=...)` takes `"auto"`, `"multirev"`, `"fast"`, `"diffrax"` or an
-    instance of a subclass (an engine of one's own). `estimated_steps` may be overridden
-    to say what the engine's step budget check should expect. `fusable` says whether
-    its buckets may be compiled with XLA:CPU's multi-output fusion
-    (`escape_jax._core.config.fused_compilation`); only the engines written for it are.
-    """
-
-    width: eqx.AbstractClassVar[int]
-    fusable: ClassVar[bool] = False
-
-    @abc.abstractmethod
-    def __call__(self, eps: Float[Array, " bucket"]) -> Float[Array, "bucket width"]:
-        """The dimensionless results of a bucket of eps, a row per trajectory."""
-
-    def estimated_steps(self, eps: ArrayLike, formulation: AbstractFormulation) -> Array:
-        """The steps a trajectory of `eps` is expected to take (checked against
-        `max_steps` before solving); by default the formulation's estimate. Written in
-        `jax.numpy`: `solve` traces it inside a compiled function."""
-        return estimated_steps(eps, formulation)
-
-    def for_group(self, eps: np.ndarray) -> "AbstractEngine":
-        """The engine to run a group of concrete, sorted `eps` with (the scheduler asks
-        before each group); by default itself."""
-        return self
-
-
-class _DiffraxRun(AbstractEngine):
-    """The integrator of record: `diffrax.diffeqsolve` vmapped over a bucket."""
-
-    formulation: AbstractFormulation
-    solver: dfx.AbstractSolver
-    controller: dfx.AbstractStepSizeController
-    max_steps: int = eqx.field(static=True)
-    width: ClassVar[int] = len(COLUMNS)
-
-    def __call__(self, eps: Float[Array, " bucket"]) -> Float[Array, "bucket 7"]:
-        return jax.vmap(
-            lambda e: self.formulation.solve_one(e, self.solver, self.controller, self.max_steps)
-        )(eps)
-
-
-def tolerance_for_accuracy(eps: ArrayLike, accuracy: float, revolutions=None) -> Array:
-    """The tolerance (rtol = atol) at which a trajectory of `eps` meets `accuracy`.
-
-    The global error of the fast engine grows with the revolutions flown. Calibrated
-    against solves at rtol = atol = 1e-15 over eps from 1e-5 to 1e3 (the worst relative
-    error of path, radius, time, delta-v and revolutions, and the absolute error of the
-    flight-path angle), the error is below `tol * (0.5 (1 + N) + eps / 1000)` with
-    `N = 1/(8 pi eps)` the revolutions (measured: about `0.075 N` at eps = 1e-5, `0.2 N`
-    near eps = 1e-3; the `eps / 1000` term covers the large-thrust end, where the tiny
-    angle and revolution count lose relative digits). The worst error over that range
-    came out at 0.43-0.52 of the accuracy asked for, from 1e-10 to 1e-6. The tolerance
-    is clipped to [1e-15, 1e-6], so below eps of about 1e-8 the accuracy is what
-    float64 and 1e-15 allow.
-
-    `revolutions` (default `1/(8 pi eps)`, from the start) are those the integration
-    flies: the multi-revolution engine integrates directly only the last few hundred.
-    """
-    eps = jnp.asarray(eps)
-    if revolutions is None:
-        revolutions = 1.0 / (8.0 * jnp.pi * eps)
-    return jnp.clip(accuracy / (0.5 * (1.0 + revolutions) + eps / 1000.0), 1e-15, 1e-6)
-
-
-class _FastRun(AbstractEngine):
-    """The lean batched stepper of `_fast.py` (arc-length system, PID on rtol/atol).
-
-    With `accuracy` set, each trajectory gets its own tolerance from
-    `tolerance_for_accuracy` instead of `rtol`/`atol`.
-    """
-
-    rtol: float = eqx.field(static=True)
-    atol: float = eqx.field(static=True)
-    max_steps: int = eqx.field(static=True)
-    method: str = eqx.field(static=True, default="dopri8")
-    accuracy: float | None = eqx.field(static=True, default=None)
-    width: ClassVar[int] = len(COLUMNS)
-    fusable: ClassVar[bool] = True
-
-    def __call__(self, eps: Float[Array, " bucket"]) -> Float[Array, "bucket 7"]:
-        if self.accuracy is None:
-            return fast_solve(eps, self.rtol, self.atol, self.max_steps, self.method)
-        tol = jax.lax.stop_gradient(tolerance_for_accuracy(eps, self.accuracy))
-        return fast_solve(eps, tol, tol, self.max_steps, self.method)
-
-
-class _MultirevRun(AbstractEngine):
-    """The multi-revolution engine of `_multirev.py`: macro steps of many revolutions
-    while `eps r^2 < HANDOVER`, then the fast stepper to escape.
-
-    `rtol`/`atol` (or, with `accuracy`, the tolerance law on the revolutions left at the
-    hand-over) govern the direct part; `macro_tol` the macro steps (`accuracy / 10`
-    with `accuracy`). A trajectory with `eps >= MACRO_BELOW` (5e-5) takes no macro step and gets
-    exactly the fast engine's result.
-    """
-
-    rtol: float = eqx.field(static=True)
-    atol: float = eqx.field(static=True)
-    max_steps: int = eqx.field(static=True)
-    method: str = eqx.field(static=True, default="dopri8")
-    accuracy: float | None = eqx.field(static=True, default=None)
-    macro_tol: float = eqx.field(static=True, default=DEFAULT_MACRO_TOL)
-    width: ClassVar[int] = len(COLUMNS)
-    fusable: ClassVar[bool] = True
-
-    def __call__(self, eps: Float[Array, " bucket"]) -> Float[Array, "bucket 7"]:
-        if self.accuracy is None:
-            return multirev_solve(
-                eps, self.rtol, self.atol, self.max_steps, self.macro_tol, self.method
-            )
-        accuracy = self.accuracy
-
-        def tol(eps, radius):  # the law on the revolutions left after the hand-over
-            left = 1.0 / (8.0 * jnp.pi * eps * radius * radius)
-            return jax.lax.stop_gradient(tolerance_for_accuracy(eps, accuracy, left))
-
-        return multirev_solve(eps, tol, tol, self.max_steps, accuracy / 10.0, self.method)
-
-    def estimated_steps(self, eps, formulation):
-        return estimated_steps_multirev(eps)
-
-    def for_group(self, eps):
-        # No macro step in the group: the fast engine gives the same results, and is a
-        # smaller function to trace and compile.
-        return self.direct() if eps.size and eps.min() >= MACRO_BELOW else self
-
-    def direct(self) -> _FastRun:
-        """The fast engine that gives the same results where no macro step is taken."""
-        return _FastRun(self.rtol, self.atol, self.max_steps, self.method, self.accuracy)
-
-
-class _WithTangent(AbstractEngine):
-    """An engine's outputs and their derivatives with respect to eps, side by side.
-
-    Every output of a trajectory depends on its one scalar eps, so forward mode is the
-    cheap derivative: one tangent solve alongside the primal gives d(output)/d(eps) for
-    the whole bucket.
-    """
-
-    run: AbstractEngine
-    width: ClassVar[int] = 2 * len(COLUMNS)
-
-    @property
-    def fusable(self) -> bool:
-        return self.run.fusable
-
-    def for_group(self, eps):
-        return _WithTangent(self.run.for_group(eps))
-
-    def __call__(self, eps: Float[Array, " bucket"]) -> Float[Array, "bucket 14"]:
-        out, dout_deps = jax.jvp(self.run, (eps,), (jnp.ones_like(eps),))
-        return jnp.concatenate([out, dout_deps], axis=1)
-
-
-def _solve_all(work, run, bucket_size, devices, progress=False):
-    """Every element of `work` through `run`, in sorted buckets."""
-    if isinstance(work, jax.core.Tracer):  # jit, vmap: sort, keep every element
-        order = jnp.argsort(work)
-        return run_sorted(work[order], run, bucket_size, devices)[jnp.argsort(order)]
-    # Concrete: each distinct eps once, and the scheduler cuts groups by eps spread. The
-    # eps stay a NumPy array: under reverse mode this runs inside JAX's partial
-    # evaluation, where `jnp.asarray` of a constant would hand the scheduler a tracer.
-    unique, inverse = np.unique(np.asarray(work), return_inverse=True)
-    desc = "solve" if run.width == len(COLUMNS) else "solve with derivatives"
-    with progress_bar(progress, total=unique.size, desc=desc, unit=" eps") as bar:
-        on_group = bar.update if progress else None
-        out = run_sorted(unique, run, bucket_size, devices, on_group=on_group)
-    return jnp.asarray(out[inverse.reshape(-1)])
-
-
-def _dimensionless(work, run, bucket_size, devices, progress=False) -> Float[Array, "n 7"]:
-    """The dimensionless outputs of every eps in `work`, with their derivative rule.
-
-    The rule sits here, above the scheduler, rather than on each bucket: under `jax.jvp`
-    or `jax.grad` of an eager call its primal eps are concrete, so the tangent solve is
-    deduplicated and cut into buckets by eps spread just as the solve is. The rule is
-    linear in the tangent, so JAX transposes it for reverse mode.
-    """
-
-    @jax.custom_jvp
-    def outputs(w):
-        return _solve_all(w, run, bucket_size, devices, progress)
-
-    @outputs.defjvp
-    def outputs_jvp(primals, tangents):
-        (w,), (dw,) = primals, tangents
-        both = _solve_all(w, _WithTangent(run), bucket_size, devices, progress)
-        k = run.width
-        return both[:, :k], both[:, k:] * dw[:, None]
-
-    return outputs(work)
-
-
-# The diffrax solvers the fast engine runs, and their names in `_fast.METHODS`. Dopri8
+# The diffrax solvers the fast engines run, and their names in `rk.METHODS`. Dopri8
 # stays the default at every tolerance: Vern9 takes up to 13% fewer steps at rtol 1e-14
 # and 1e-15 but 16 field evaluations a step to Dopri8's 13, and was 1.2-1.3x slower at
 # matched accuracy on the CPU (benchmarks/bench_order.py, benchmarks/README.md).
 _FAST_METHODS = {dfx.Dopri8: "dopri8", Vern9: "vern9"}
 
-
 ENGINES = ("auto", "multirev", "fast", "diffrax")
 """The engines `solve(..., engine=...)` takes by name."""
 
+DEFAULT_ACCURACY = 1e-9
+"""The accuracy the fast engines' default tolerances are set for away from the seed's
+case (every output relative, the flight-path angle in rad;
+`benchmarks/accuracy_general.py`)."""
 
-def _engine(engine, formulation, solver, controller, rtol, atol, max_steps) -> AbstractEngine:
+# The SI arguments behind each parameter of the problem beyond eps.
+_ARGUMENT = {
+    "kappa": "exhaust_velocity",
+    "lam": "v_inf",
+    "e0": "eccentricity",
+    "nu0": "true_anomaly",
+}
+
+
+def _engine(engine, problem, formulation, solver, controller, rtol, atol, max_steps, accuracy):
+    """The engine of a solve (see `solve`'s `engine`)."""
+    if accuracy is not None:
+        if isinstance(accuracy, (str, bytes)) or not 1e-14 <= _as_float(accuracy) < 1e-2:
+            raise ValueError(
+                f"accuracy must be a relative accuracy between 1e-14 and 1e-2, got "
+                f"accuracy={accuracy!r}"
+            )
+        if (rtol, atol) != (DEFAULT_RTOL, DEFAULT_ATOL):
+            raise ValueError(
+                f"give accuracy or rtol/atol, not both (got accuracy={accuracy!r}, "
+                f"rtol={rtol!r}, atol={atol!r})"
+            )
     if isinstance(engine, AbstractEngine):
+        if accuracy is not None:
+            raise ValueError(_NOT_CALIBRATED)
         return engine
-    fast_ok = (
-        isinstance(formulation, ArcLength) and type(solver) in _FAST_METHODS and controller is None
-    )
     if engine not in ENGINES:
         raise ValueError(
             f"engine must be one of {', '.join(map(repr, ENGINES))}, got engine={engine!r}"
         )
+    form = formulation.for_problem(problem)
+    fast_ok = (
+        isinstance(form, (ArcLength, Energy))
+        and type(solver) in _FAST_METHODS
+        and controller is None
+    )
     if engine in ("fast", "multirev") and not fast_ok:
         raise ValueError(
-            f"engine={engine!r} integrates the arc-length system with Dopri8 or Vern9 and the "
-            "PID controller on rtol/atol; use engine='diffrax' for formulation="
-            f"{formulation!r}, solver={solver!r}, controller={controller!r}"
+            f"engine={engine!r} integrates the arc-length system (the energy system away "
+            "from the seed's case) with Dopri8 or Vern9 and the PID controller on "
+            f"rtol/atol; use engine='diffrax' for formulation={formulation!r}, "
+            f"solver={solver!r}, controller={controller!r}"
         )
-    if engine == "fast":
-        return _FastRun(float(rtol), float(atol), max_steps, _FAST_METHODS[type(solver)])
-    if engine == "multirev" or (engine == "auto" and fast_ok):
-        return _MultirevRun(float(rtol), float(atol), max_steps, _FAST_METHODS[type(solver)])
-    if controller is None:
-        controller = dfx.PIDController(rtol=rtol, atol=atol)
-    return _DiffraxRun(formulation, solver, controller, max_steps)
+    if engine == "diffrax" or not fast_ok:
+        if accuracy is not None:
+            raise ValueError(_NOT_CALIBRATED)
+        if controller is None:
+            controller = dfx.PIDController(rtol=rtol, atol=atol)
+        return DiffraxEngine(form, solver, controller, max_steps)
+    method = _FAST_METHODS[type(solver)]
+    if accuracy is not None and method != "dopri8":
+        raise ValueError(_NOT_CALIBRATED)
+    cls = FastEngine if engine == "fast" else MultirevEngine
+    if accuracy is not None:
+        return cls(float(rtol), float(atol), max_steps, method, float(accuracy))
+    defaults = (rtol, atol) == (DEFAULT_RTOL, DEFAULT_ATOL)
+    if not problem.is_seed and defaults and method == "dopri8":
+        return cls(float(rtol), float(atol), max_steps, method, DEFAULT_ACCURACY, DEFAULT_RTOL)
+    return cls(float(rtol), float(atol), max_steps, method)
 
 
-def _with_accuracy(run, accuracy, rtol, atol) -> AbstractEngine:
-    if isinstance(accuracy, (str, bytes)) or not 1e-14 <= _as_float(accuracy) < 1e-2:
-        raise ValueError(
-            f"accuracy must be a relative accuracy between 1e-14 and 1e-2, got "
-            f"accuracy={accuracy!r}"
-        )
-    if (rtol, atol) != (DEFAULT_RTOL, DEFAULT_ATOL):
-        raise ValueError(
-            f"give accuracy or rtol/atol, not both (got accuracy={accuracy!r}, "
-            f"rtol={rtol!r}, atol={atol!r})"
-        )
-    if not isinstance(run, (_FastRun, _MultirevRun)) or run.method != "dopri8":
-        raise ValueError(
-            "accuracy= is calibrated for the fast and multi-revolution engines (arc-length "
-            "system, Dopri8, no controller of one's own); use rtol/atol with other settings"
-        )
-    return type(run)(run.rtol, run.atol, run.max_steps, run.method, float(accuracy))
+_NOT_CALIBRATED = (
+    "accuracy= is calibrated for the fast and multi-revolution engines (arc-length or "
+    "energy system, Dopri8, no controller of one's own); use rtol/atol with other settings"
+)
 
 
 def _as_float(x) -> float:
@@ -322,20 +124,48 @@ def _as_float(x) -> float:
         return math.nan
 
 
-def _budget_message(eps: float, run: AbstractEngine, formulation, max_steps: int) -> str:
-    revs = float(estimated_revolutions(eps))
-    steps = float(run.estimated_steps(eps, formulation))
+def _check_settings(rtol, atol, max_steps) -> None:
+    if not (isinstance(max_steps, int) and max_steps > 0):
+        raise ValueError(f"max_steps must be a positive integer, got max_steps={max_steps!r}")
+    for name, tol in (("rtol", rtol), ("atol", atol)):
+        if isinstance(tol, (str, bytes)) or not 0 < _as_float(tol) < 1:
+            raise ValueError(
+                f"{name} must be a number between 0 and 1 (exclusive; the state starts at "
+                f"zero in three components, so atol=0 leaves no error scale), got {name}={tol!r}"
+            )
+        if _as_float(tol) < MIN_TOL:
+            raise ValueError(
+                f"{name}={tol!r} is below what float64 can resolve: each step's error cannot "
+                f"fall below about 1e-16 of the state, so the integrator would spend its whole "
+                f"step budget; use {name} >= {MIN_TOL:g}"
+            )
+
+
+def _describe(problem: Problem, i: int) -> str:
+    """`eps=0.001` (and the other active parameters) of element `i`."""
+    return ", ".join(f"{n}={float(getattr(problem, n)[i]):.6g}" for n in problem.active)
+
+
+def _element(problem: Problem, i: int) -> Problem:
+    return jax.tree.map(lambda x: x[i : i + 1], problem)
+
+
+def _budget_message(problem: Problem, i: int, run: AbstractEngine, max_steps: int) -> str:
+    one = _element(problem, i)
+    revs = float(problem_revolutions(one)[0])
+    steps = float(run.estimated_steps(one)[0])
     return (
-        f"eps={eps:.6g} needs about {revs:,.0f} revolutions, roughly {steps:,.0f} "
+        f"{_describe(problem, i)} needs about {revs:,.0f} revolutions, roughly {steps:,.0f} "
         f"integrator steps, over the step budget max_steps={max_steps:,}. Pass "
         f"max_steps={2 ** math.ceil(math.log2(steps)):,} (CLI: --max-steps) to raise it; "
         "run time grows like 1/eps."
     )
 
 
-def _failure_message(eps: float, status: Status, formulation, max_steps: int) -> str:
-    message = f"no result for eps={eps:.6g}: {status.message}"
-    expected = float(estimated_steps(eps, formulation))
+def _failure_message(problem, i, status: Status, formulation, max_steps: int) -> str:
+    message = f"no result for {_describe(problem, i)}: {status.message}"
+    one = _element(problem, i)
+    expected = float(problem_steps(one, formulation.for_problem(one))[0])
     if status == Status.max_steps_reached and expected < max_steps / 4:
         message += (
             f". About {expected:,.0f} steps were expected at the default tolerances and the "
@@ -348,44 +178,80 @@ def _failure_message(eps: float, status: Status, formulation, max_steps: int) ->
 # The array work around the bucket solves, each one compiled function: as eager
 # operations it took about 50 dispatches a call (about 5 ms for one trajectory) and 90
 # small compilations on a first call.
+@jax.jit
+def _problem(a, r0, mu, given) -> Problem:
+    """The dimensionless problem of SI inputs (flattened), its active parameters those
+    `given`."""
+    eps = (a * r0**2 / mu).reshape(-1)
+    v0 = jnp.sqrt(mu / r0)
+    values = {
+        "kappa": lambda: v0 / given["exhaust_velocity"],
+        "lam": lambda: given["v_inf"] / v0,
+        "e0": lambda: given["eccentricity"],
+        "nu0": lambda: given["true_anomaly"],
+    }
+    active = {n: f().reshape(-1) for n, f in values.items() if _ARGUMENT[n] in given}
+    return Problem(eps=eps, **active)
+
+
 @eqx.filter_jit
-def _prepare(a, r0, mu, bad, run, formulation, max_steps):
-    eps = eps_of(a, r0, mu)
-    flat_eps = eps.reshape(-1)
-    over = jnp.where(bad, False, run.estimated_steps(eps, formulation) > max_steps)
-    over = over.reshape(-1)
-    work = jnp.where(bad.reshape(-1) | over, 1.0, flat_eps)  # solved cheaply, then discarded
-    return eps, flat_eps, over, work
+def _prepare(problem, bad, run, max_steps):
+    flat_bad = bad.reshape(-1)
+    over = jnp.where(flat_bad, False, run.estimated_steps(problem) > max_steps)
+    skip = flat_bad | over  # solved cheaply (eps = 1, the defaults), then discarded
+    if problem.is_seed:
+        return over, jnp.where(skip, 1.0, problem.eps)
+    dummy = jnp.array([1.0] + [0.0] * (len(problem.active) - 1))
+    return over, jnp.where(skip[:, None], dummy, problem.rows())
 
 
 @jax.jit
-def _status(out, bad, input_code, over):
-    code = out[:, _COL["code"]].astype(jnp.int32)
+def _status(out, bad, input_code, over, max_pf):
+    code = out[:, COL["code"]].astype(jnp.int32)
+    exhausted = out[:, COL["propellant_fraction"]] > jnp.broadcast_to(max_pf, bad.shape).reshape(-1)
+    code = jnp.where((code == Status.ok) & exhausted, Status.propellant_exhausted, code)
     status = jnp.where(bad.reshape(-1), input_code.reshape(-1), code)
     return jnp.where(over, Status.budget_exceeded, status).reshape(bad.shape).astype(jnp.int32)
 
 
-@jax.jit
-def _assemble(out, a, r0, mu, eps, bad, status) -> EscapeResult:
+@eqx.filter_jit
+def _assemble(out, a, r0, mu, bad, status, constant_acceleration: bool) -> EscapeResult:
     ok = status == Status.ok
+    shape = bad.shape
 
     def col(name):
-        return jnp.where(ok, out[:, _COL[name]].reshape(eps.shape), jnp.nan)
+        return jnp.where(ok, out[:, COL[name]].reshape(shape), jnp.nan)
 
     v0 = jnp.sqrt(mu / r0)
     time = col("time") * r0 / v0
+    # Constant acceleration: the delta-v is `a t` exactly.
+    delta_v = a * time if constant_acceleration else col("delta_v") * v0
     return EscapeResult(
-        eps=jnp.where(bad, jnp.nan, eps),
+        eps=jnp.where(bad, jnp.nan, a * r0**2 / mu),
         path=col("path") * r0,
         radius=col("radius") * r0,
         time=time,
-        delta_v=a * time,
+        delta_v=delta_v,
         revolutions=col("revolutions"),
         flight_path_angle=col("flight_path_angle"),
         status=status,
-        num_steps=out[:, _COL["num_steps"]].reshape(eps.shape).astype(jnp.int32),
-        propellant_fraction=jnp.where(ok, 0.0, jnp.nan),
+        num_steps=out[:, COL["num_steps"]].reshape(shape).astype(jnp.int32),
+        propellant_fraction=col("propellant_fraction"),
     )
+
+
+def _cartesian_bound(form, problem, max_pf, input_code):
+    # The Cartesian run stops at the largest propellant bound of the batch; each element
+    # is then checked against its own (the fraction only grows along a trajectory).
+    # Only valid elements count: one NaN bound must not spoil its neighbours' runs.
+    if not isinstance(form, Cartesian) or problem.is_seed or max_pf is None:
+        return form
+    if isinstance(max_pf, jax.core.Tracer) or isinstance(input_code, jax.core.Tracer):
+        return form
+    valid = np.asarray(input_code) == Status.ok
+    bounds = np.broadcast_to(np.asarray(max_pf, float), valid.shape)[valid]
+    bound = float(np.max(bounds)) if bounds.size else 1.0
+    return eqx.tree_at(lambda f: f.max_propellant_fraction, form, bound)
 
 
 def solve(
@@ -432,8 +298,8 @@ def solve(
     - `accuracy`: ask for a relative accuracy of every output instead of a tolerance
       (e.g. `1e-9`): each trajectory gets the tolerance that its revolutions need
       (`tolerance_for_accuracy`; tighter at small eps, looser at large eps; with the
-      parameters below, `escape_jax._physics.general.tolerance_for_accuracy_general`, which
-      also tightens with the eccentricity). For the fast engine with Dopri8; not with
+      parameters below, `escape_jax._physics.estimates.tolerance_for_accuracy_general`,
+      which also tightens with the eccentricity). For the fast engine with Dopri8; not with
       `rtol`/`atol`.
     - `controller`: a diffrax step-size controller; overrides `rtol`/`atol`.
     - `max_steps`: the step budget per trajectory. A request whose estimated step count
@@ -472,91 +338,69 @@ def solve(
     - `max_propellant_fraction`: the largest fraction of the initial mass that may be
       spent (default 1); beyond it, `Status.propellant_exhausted`.
 
-    All five broadcast with `a` and `r0`. When every one is at its default the seed's
-    path runs (the arc-length system, bit for bit as without them); otherwise the
-    generalised energy formulation (`escape_jax._physics.general`) does, with `formulation`
-    `ArcLength()` mapped to `Energy()` and `Cartesian()` to `CartesianGeneral()`. Its
-    engines: `"fast"` (the lean batched stepper on the Energy system, Dopri8 or Vern9,
-    no controller of one's own), `"multirev"` (the same with the multi-revolution
-    engine's macro steps for circular starts below eps = 5e-5; `"auto"` picks it when
-    the fast stepper can run) and `"diffrax"` (the integrator of record). At the
-    default `rtol`/`atol` the fast engine gives each trajectory the tolerance of
-    `tolerance_for_accuracy_general` for a relative accuracy of 1e-9, never looser than
-    1e-13 (tighter from eccentric orbits at small eps); the diffrax engine runs at
-    rtol = atol = 1e-13 as given.
+    All five broadcast with `a` and `r0`. Those at their default everywhere are
+    inactive: with none given, the seed's case runs (the arc-length system, bit for bit
+    as without them); otherwise the energy formulation does (`ArcLength()` stands for
+    `Energy()` there), over the active parameters alone. The engines are the same:
+    `"fast"` (the lean batched stepper, Dopri8 or Vern9, no controller of one's own),
+    `"multirev"` (the same with macro steps for circular starts below eps = 5e-5) and
+    `"diffrax"`. Away from the seed's case, at the default `rtol`/`atol` the fast
+    engines give each trajectory the tolerance of `tolerance_for_accuracy_general` for
+    a relative accuracy of 1e-9, never looser than 1e-13 (tighter from eccentric orbits
+    at small eps); the diffrax engine runs at rtol = atol = 1e-13 as given.
 
     **Returns:** an `EscapeResult` of the broadcast shape of the inputs.
 
     Differentiable with `jax.grad`, `jax.jvp`, `jax.jacfwd` with respect to `a`, `r0`
     and `mu` (forward sensitivities through the integrator).
     """
-    a, r0, mu, input_code = as_inputs(a, r0, mu, throw=throw)
+    others = {
+        "exhaust_velocity": exhaust_velocity,
+        "v_inf": v_inf,
+        "eccentricity": eccentricity,
+        "true_anomaly": true_anomaly,
+        "max_propellant_fraction": max_propellant_fraction,
+    }
+    a, r0, mu, given, input_code = all_inputs(a, r0, mu, others, throw=throw)
     bad = input_code != Status.ok
     raise_now = throw if throw is not None else a.shape == ()
-    if not (isinstance(max_steps, int) and max_steps > 0):
-        raise ValueError(f"max_steps must be a positive integer, got max_steps={max_steps!r}")
-    for name, tol in (("rtol", rtol), ("atol", atol)):
-        if isinstance(tol, (str, bytes)) or not 0 < _as_float(tol) < 1:
-            raise ValueError(
-                f"{name} must be a number between 0 and 1 (exclusive; the state starts at "
-                f"zero in three components, so atol=0 leaves no error scale), got {name}={tol!r}"
-            )
-        if _as_float(tol) < MIN_TOL:
-            raise ValueError(
-                f"{name}={tol!r} is below what float64 can resolve: each step's error cannot "
-                f"fall below about 1e-16 of the state, so the integrator would spend its whole "
-                f"step budget; use {name} >= {MIN_TOL:g}"
-            )
+    _check_settings(rtol, atol, max_steps)
     if devices is None:
         devices = jax.local_devices()
     if bucket_size is None:
         bucket_size = DEFAULT_BUCKET_SIZE.get(devices[0].platform, 1024)
     if not (isinstance(bucket_size, int) and bucket_size > 0):
         raise ValueError(f"bucket_size must be a positive integer, got bucket_size={bucket_size!r}")
-    if not at_defaults(
-        exhaust_velocity, v_inf, eccentricity, true_anomaly, max_propellant_fraction
-    ):
-        if isinstance(engine, AbstractEngine) or engine not in ENGINES:
-            raise ValueError(
-                "with exhaust_velocity, v_inf, eccentricity or true_anomaly the engine is "
-                "the energy formulation's own: use engine='auto', 'multirev', 'fast' or "
-                f"'diffrax', got engine={engine!r}"
-            )
-        if progress:
-            raise ValueError(
-                "progress= shows the seed's case only; solve without it when giving "
-                "exhaust_velocity, v_inf, eccentricity or true_anomaly"
-            )
-        return solve_general(
-            a, r0, mu, exhaust_velocity=exhaust_velocity, v_inf=v_inf,
-            eccentricity=eccentricity, true_anomaly=true_anomaly,
-            max_propellant_fraction=max_propellant_fraction, formulation=formulation,
-            solver=solver, rtol=rtol, atol=atol, controller=controller,
-            max_steps=max_steps, throw=throw, bucket_size=bucket_size, devices=devices,
-            prior_code=input_code, engine=engine, accuracy=accuracy,
-        )  # fmt: skip
-    run = _engine(engine, formulation, solver, controller, rtol, atol, max_steps)
-    if accuracy is not None:
-        run = _with_accuracy(run, accuracy, rtol, atol)
+    max_pf = given.pop("max_propellant_fraction", None)
 
-    eps, flat_eps, over, work = _prepare(a, r0, mu, bad, run, formulation, max_steps)
+    problem = _problem(a, r0, mu, given)
+    form = _cartesian_bound(formulation, problem, max_pf, input_code)
+    run = _engine(engine, problem, form, solver, controller, rtol, atol, max_steps, accuracy)
+    over, work = _prepare(problem, bad, run, max_steps)
     concrete = not isinstance(work, jax.core.Tracer)
     if concrete and raise_now and bool(over.any()):
-        first = float(flat_eps[jnp.argmax(over)])
-        raise ValueError(_budget_message(first, run, formulation, max_steps))
-    out = _dimensionless(work, run, bucket_size, devices, progress)
+        raise ValueError(_budget_message(problem, int(jnp.argmax(over)), run, max_steps))
+    if problem.is_seed:
 
-    status = _status(out, bad, input_code, over)
+        def key_of(eps):  # steps grow like 1/eps
+            return eps
+
+    else:
+
+        def key_of(rows):
+            return 1.0 / run.estimated_steps(Problem.from_rows(jnp.asarray(rows), problem.active))
+
+    out = dimensionless(work, OnRows(run, problem.active), bucket_size, devices, key_of, progress)
+
+    status = _status(out, bad, input_code, over, 1.0 if max_pf is None else max_pf)
     ok = status == Status.ok
     if raise_now and concrete and not bool(ok.all()):
         flat_status = np.asarray(status).reshape(-1)
         i = int(np.argmax(flat_status != Status.ok))
         raise EscapeSolveError(
-            _failure_message(
-                float(flat_eps[i]), Status(int(flat_status[i])), formulation, max_steps
-            )
+            _failure_message(problem, i, Status(int(flat_status[i])), formulation, max_steps)
         )
-    result = _assemble(out, a, r0, mu, eps, bad, status)
+    result = _assemble(out, a, r0, mu, bad, status, problem.kappa is None)
     if raise_now and not concrete:
         # Under jit the status is known only at run time; the error names it. It guards
         # the returned arrays themselves, so that XLA cannot drop the check where it

@@ -288,3 +288,102 @@ def _inside_message(r0, mu, bad: np.ndarray) -> str:
 def eps_of(a: Float[Array, "*batch"], r0: Float[Array, "*batch"], mu: Float[Array, "*batch"]):
     """$\\varepsilon = a r_0^2 / \\mu$: thrust acceleration over local gravity at `r0`."""
     return a * r0**2 / mu
+
+
+ORBIT_DEFAULTS = {
+    "exhaust_velocity": np.inf,
+    "v_inf": 0.0,
+    "eccentricity": 0.0,
+    "true_anomaly": 0.0,
+    "max_propellant_fraction": 1.0,
+}
+"""The arguments beyond `a, r0, mu` and their defaults: the seed's case."""
+
+_CHECKS = {
+    # name: (valid(x), what it must be)
+    "exhaust_velocity": (lambda x: x > 0, "positive (inf for constant acceleration)"),
+    "v_inf": (lambda x: (x >= 0) & (x < jnp.inf), "non-negative and finite"),
+    "eccentricity": (lambda x: (x >= 0) & (x < jnp.inf), "non-negative and finite"),
+    "true_anomaly": (lambda x: jnp.isfinite(x), "finite"),
+    "max_propellant_fraction": (lambda x: (x > 0) & (x <= 1), "in (0, 1]"),
+}
+
+
+def _at_default(x, value) -> bool:
+    if isinstance(x, jax.core.Tracer):
+        return False
+    try:
+        return bool(np.all(np.asarray(x) == value))
+    except (TypeError, ValueError):
+        return False
+
+
+def all_inputs(a, r0, mu, others: dict, *, throw: bool | None):
+    """One validation pass over every argument of a solve.
+
+    `others` maps names of `ORBIT_DEFAULTS` to the values given. Each is converted to SI
+    once (`as_float_array`); those at their default for every element (concretely) are
+    dropped: they are inactive, and the call stays the seed's case as far as they go.
+
+    **Returns:** `(a, r0, mu, given, code)`: float64 arrays of one broadcast shape, the
+    active arguments by name (broadcast too) and an int32 `Status` code per element.
+    """
+    a, r0, mu, code = as_inputs(a, r0, mu, throw=throw)
+    given = {}
+    for name, value in others.items():
+        arr, mask = as_float_array(name, value)
+        if mask is not None:
+            raise ValueError(f"{name} is a masked array; masks are supported on a, r0, mu only")
+        if not _at_default(arr, ORBIT_DEFAULTS[name]):
+            given[name] = arr
+    if not given:
+        return a, r0, mu, given, code
+    try:
+        shape = jnp.broadcast_shapes(a.shape, *(x.shape for x in given.values()))
+    except ValueError:
+        shapes = ", ".join(f"{n}{tuple(x.shape)}" for n, x in given.items())
+        raise ValueError(
+            f"a, r0, mu and the thrust/orbit parameters must broadcast to one shape, got "
+            f"a{tuple(a.shape)}, {shapes}"
+        ) from None
+    raise_now = throw if throw is not None else shape == ()
+    a, r0, mu, code = (jnp.broadcast_to(x, shape) for x in (a, r0, mu, code))
+    given = {n: jnp.broadcast_to(x, shape) for n, x in given.items()}
+    concrete = not any(isinstance(x, jax.core.Tracer) for x in (a, *given.values()))
+    for name, x in given.items():
+        bad = ~_CHECKS[name][0](x)
+        if raise_now and concrete and bool(np.any(np.asarray(bad))):
+            i = int(np.argmax(np.asarray(bad).reshape(-1)))
+            value = np.asarray(x).reshape(-1)[i].item()
+            raise ValueError(
+                f"{name} must be {_CHECKS[name][1]}, got {_where(name, shape, i)}={value!r}"
+            )
+        code = jnp.where((code == Status.ok) & bad, Status.invalid_input, code)
+    if "eccentricity" in given:
+        e0 = given["eccentricity"]
+        unbound = e0 >= 1.0
+        if raise_now and concrete and bool(np.any(np.asarray(unbound & (code == Status.ok)))):
+            i = int(np.argmax(np.asarray(unbound).reshape(-1)))
+            raise ValueError(
+                f"eccentricity={float(np.asarray(e0).reshape(-1)[i])!r}: "
+                f"{Status.no_escape_needed.message} (the initial orbit must be an ellipse, "
+                "0 <= eccentricity < 1)"
+            )
+        code = jnp.where((code == Status.ok) & unbound, Status.no_escape_needed, code)
+    return a, r0, mu, given, code
+
+
+def seed_case(a, r0, mu, code, exhaust_velocity, v_inf, eccentricity, true_anomaly):
+    """`a, r0, mu, code` broadcast with the new parameters, and where they are the seed's.
+
+    The closed forms (Battin's, the corrected ones) describe constant acceleration from
+    a circular orbit to zero energy only: elsewhere they are not applicable. The true
+    anomaly does not matter on a circle.
+    """
+    names = ("exhaust_velocity", "v_inf", "eccentricity", "true_anomaly")
+    values = (exhaust_velocity, v_inf, eccentricity, true_anomaly)
+    c, v, e, _ = (as_float_array(n, x)[0] for n, x in zip(names, values))
+    seed = (c == jnp.inf) & (v == 0.0) & (e == 0.0)
+    shape = jnp.broadcast_shapes(a.shape, seed.shape)
+    a, r0, mu, code, seed = (jnp.broadcast_to(x, shape) for x in (a, r0, mu, code, seed))
+    return a, r0, mu, code, seed

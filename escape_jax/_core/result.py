@@ -139,3 +139,7 @@ def relative_error(numeric, approximate) -> dict[str, Array]:
     return {
         q: (getattr(numeric, q) - getattr(approximate, q)) / getattr(numeric, q) for q in QUANTITIES
     }
+
+
+class EscapeSolveError(RuntimeError):
+    """An integration did not reach escape; no result is returned for it."""

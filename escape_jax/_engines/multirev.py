@@ -49,14 +49,28 @@ rule makes `jax.grad` work on top.
 import functools
 from typing import NamedTuple
 
+import equinox as eqx
 import jax
 import jax.numpy as jnp
+import numpy as np
 from jaxtyping import Array, Bool, Float
 
 from .._core import x64 as _x64  # noqa: F401 (switches JAX to 64-bit floats; see _x64)
 from .._core.config import fused
-from .._physics.seed import arc_length_parts, CODE_FAILED, CODE_MAX_STEPS, CODE_OK, pack
-from .rk import _combine, _rms, integrate, METHODS
+from .._core.problem import PARAMETERS
+from .._physics.arclength import arc_length_outputs, arc_length_parts
+from .._physics.energy import (
+    energy_field_batched,
+    energy_outputs,
+    growth_from_delta_v,
+    initial_energy,
+)
+from .._physics.estimates import tolerance_for_accuracy
+from .._physics.formulation import CODE_FAILED, CODE_MAX_STEPS, CODE_OK
+from .._physics.theta import theta_field
+from .base import concrete_min
+from .fast import FastEngine
+from .rk import combine, integrate, METHODS, rms
 
 
 MICRO_STEPS = 8
@@ -93,32 +107,6 @@ _SAFETY, _FACTORMIN, _FACTORMAX = 0.9, 0.2, 5.0
 _FIRST_STEP = 0.05  # the first macro step in u (about ln r)
 
 
-def theta_field(state, eps, kappa=None):
-    """`dX/dtheta` for `X = (r, y, t, q)`, or `(r, y, t, q, w, s)` with `kappa`.
-
-    The state is a tuple of `[B]` components, or stacked `[n, B]`; the rates come back
-    as a tuple.
-
-    `y = sin(gamma)`, `q = r v^2 - 1`. With `v^2 = (q + 1)/r`, `c = cos(gamma) =
-    sqrt(1 - y^2)` and `a = eps exp(kappa w)` (`eps` without `kappa`): `ds = r/c`,
-    `dr = y ds`, `dy = c q/(q + 1)`, `dt = ds/v`, `dq = d(r v^2) = (q - 1) y/c + 2 a r ds`
-    (from `dE/dtheta = a ds` and `q = 1 + 2 r E`), `dw = a dt`. Two square roots and two
-    divisions, as the seed's arc-length field. The seed's case needs neither `w`
-    (`= eps t`) nor `s` (escape is at the exact path `1/(2 eps)`).
-    """
-    r, y, q = state[0], state[1], state[3]
-    a = eps if kappa is None else eps * jnp.exp(kappa * state[4])
-    c = jnp.sqrt(jnp.maximum(1.0 - y * y, 0.0))
-    inv_c = 1.0 / c
-    inv_p1 = 1.0 / (q + 1.0)
-    ds = r * inv_c
-    dt = ds * jnp.sqrt(r * inv_p1)
-    rates = [y * ds, c * q * inv_p1, dt, (q - 1.0) * y * inv_c + 2.0 * a * r * ds]
-    if kappa is not None:
-        rates += [a * dt, ds]
-    return tuple(rates)
-
-
 def _revolutions(start, eps, kappa, h):
     """Increments after one and two revolutions from `start`, steps `h` (`[B]`, signed).
 
@@ -141,8 +129,8 @@ def _revolutions(start, eps, kappa, h):
         d, one = carry
         ks = [field(plus(start, d))]
         for row in m.a[:-1]:  # the last stage serves only the error estimate and FSAL
-            ks.append(field(plus(start, d, _combine(row, ks))))
-        d = jax.tree.map(lambda di, ci: di + h * ci, d, _combine(m.b_sol, ks))
+            ks.append(field(plus(start, d, combine(row, ks))))
+        d = jax.tree.map(lambda di, ci: di + h * ci, d, combine(m.b_sol, ks))
         last = i == MICRO_STEPS - 1
         return (d, jax.tree.map(lambda di, oi: jnp.where(last, di, oi), d, one)), None
 
@@ -251,7 +239,7 @@ def macro_integrate(
         size = jnp.maximum(
             jnp.abs(jnp.concatenate([x, k[None]])), jnp.abs(jnp.concatenate([x1, k1[None]]))
         )
-        scaled = _rms(err / (tol * (1.0 + size)))
+        scaled = rms(err / (tol * (1.0 + size)))
         scaled = jax.lax.stop_gradient(scaled)
         keep = (scaled < 1.0) | landing  # a step of under a revolution: error ~ eps^5
         factor = jnp.clip(
@@ -327,7 +315,7 @@ def multirev_solve(
     )
     radius, yy, time, theta = y
     code, steps = _code_and_steps(jnp.stack(y), done, direct_steps, macro)
-    return pack(0.5 / eps, radius, time, theta, yy, steps, code, axis=1)
+    return arc_length_outputs(eps, radius, yy, time, theta, steps, code, axis=1)
 
 
 def _code_and_steps(y, done, direct_steps, macro: MacroResult):
@@ -339,7 +327,7 @@ def _code_and_steps(y, done, direct_steps, macro: MacroResult):
 
 
 def multirev_general(
-    rows: Float[Array, "batch 5"],
+    rows: tuple,
     rtol,
     atol,
     max_steps: int,
@@ -347,20 +335,19 @@ def multirev_general(
     method: str = "dopri8",
     max_macro_steps: int = MAX_MACRO_STEPS,
 ) -> Float[Array, "batch 9"]:
-    """The generalised problem (rows of `_general.PARAMS`) with macro steps.
+    """The generalised problem with macro steps; `rows` the five parameters `(eps,
+    kappa, lam, e0, nu0)`, `[B]` each.
 
     Circular starts (`e0 = 0`) with eps below `MACRO_BELOW` take macro steps with the
     mass flow of `kappa` until the local ratio `a r^2` reaches `HANDOVER`; the energy
-    formulation of `_general` (its batched field) then goes from
+    formulation (its batched field) then goes from
     the energy reached, `E = (q - 1)/(2 r)`, to the target `lam^2/2`, from
     `theta = 2 pi K`. Elliptic starts are integrated directly from the start: on an
     eccentric orbit the fixed micro steps do not resolve the periapsis passes. The
-    outputs are those of `_general.fast_general`, in the order of `_general.COLUMNS`.
+    outputs are those of the fast engine, in the order of `COLUMNS`.
     """
-    from .._physics import general as g
-
-    eps, kappa, lam, e0, nu0 = (rows[:, i] for i in range(rows.shape[1]))
-    energy0, gamma0 = g.initial_energy(e0, nu0)
+    eps, kappa, lam, e0, nu0 = rows
+    energy0, gamma0 = initial_energy(e0, nu0)
     span = 0.5 * lam * lam - energy0
     # The start as functions of the inputs (at e0 = 0: r = 1, y = 0, q = 1 + 2 E0 = 0),
     # so that the tangents of e0 and nu0 enter the macro phase.
@@ -377,9 +364,9 @@ def multirev_general(
     gamma = jnp.where(took, jnp.arcsin(y), gamma0)
     # The direct state (r, theta, gamma, x, s): the macro phase's time is left behind,
     # the direct one's is that of `x` at the end (the rocket equation).
-    y0 = (r, 2.0 * jnp.pi * macro.revolutions, gamma, g.growth_from_delta_v(w, kappa), s)
+    y0 = (r, 2.0 * jnp.pi * macro.revolutions, gamma, growth_from_delta_v(w, kappa), s)
     y1, done, direct_steps = integrate(
-        g.energy_field_batched,
+        energy_field_batched,
         sigma0,
         y0,
         (eps, kappa, energy0, span),
@@ -389,4 +376,65 @@ def multirev_general(
         method,
     )
     steps = direct_steps + macro.evaluations * (MICRO_REVOLUTIONS * MICRO_STEPS)
-    return g.fast_general_outputs(rows, y1, done & macro.ok, steps)
+    return energy_outputs(eps, kappa, y1, done & macro.ok, steps)
+
+
+class MultirevEngine(FastEngine):
+    """The multi-revolution engine: macro steps of many revolutions while the local
+    thrust ratio `a r^2` is below `HANDOVER`, then the fast engine's stepper to the
+    target.
+
+    Macro steps are taken from circular starts with eps below `MACRO_BELOW`; every
+    other trajectory is integrated directly from the start, exactly as by the fast
+    engine. `rtol`/`atol` govern the direct part and `macro_tol` the macro steps. With
+    `accuracy`: in the seed's case the tolerance law on the revolutions left at the
+    hand-over, otherwise the problem's law from the start; the macro tolerance is
+    `accuracy / 10`.
+    """
+
+    macro_tol: float = eqx.field(static=True, default=DEFAULT_MACRO_TOL)
+
+    def __call__(self, problem):
+        if problem.is_seed:
+            eps = problem.eps
+            if self.accuracy is None:
+                return multirev_solve(
+                    eps, self.rtol, self.atol, self.max_steps, self.macro_tol, self.method
+                )
+            accuracy = self.accuracy
+
+            def tol(eps, radius):  # the law on the revolutions left after the hand-over
+                left = 1.0 / (8.0 * jnp.pi * eps * radius * radius)
+                return jax.lax.stop_gradient(tolerance_for_accuracy(eps, accuracy, left))
+
+            return multirev_solve(eps, tol, tol, self.max_steps, accuracy / 10.0, self.method)
+        rtol, atol = self.tolerances(problem)
+        macro_tol = self.macro_tol if self.accuracy is None else self.accuracy / 10.0
+        rows = tuple(problem.full(n) for n in PARAMETERS)
+        return multirev_general(
+            rows, rtol, atol, self.max_steps, jax.lax.stop_gradient(macro_tol), self.method
+        )
+
+    def estimated_steps(self, problem):
+        if problem.is_seed:
+            return estimated_steps_multirev(problem.eps)
+        direct = super().estimated_steps(problem)
+        return jnp.where(_takes_macro(problem), 2.0 * estimated_steps_multirev(problem.eps), direct)
+
+    def for_group(self, problem):
+        # No macro step in the group: the fast engine gives the same results, and is a
+        # smaller function to trace and compile.
+        takes = np.asarray(_takes_macro(problem)) if problem.e0 is not None else None
+        none = concrete_min(problem.eps) >= MACRO_BELOW or (takes is not None and not takes.any())
+        return self.direct() if none else self
+
+    def direct(self) -> FastEngine:
+        """The fast engine that gives the same results where no macro step is taken."""
+        return FastEngine(
+            self.rtol, self.atol, self.max_steps, self.method, self.accuracy, self.ceiling
+        )
+
+
+def _takes_macro(problem):
+    """Which trajectories take macro steps: circular starts below `MACRO_BELOW`."""
+    return (problem.value("e0") == 0.0) & (problem.eps < MACRO_BELOW)

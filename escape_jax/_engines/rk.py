@@ -1,4 +1,4 @@
-"""A lean batched stepper for the seed's arc-length system.
+"""The lean batched Runge-Kutta stepper that the fast and multi-revolution engines share.
 
 diffrax is the integrator of record. This is the same method written for the batch:
 an explicit Runge-Kutta pair with the tableau of a diffrax solver (`Dopri8`, Dormand-
@@ -14,8 +14,9 @@ can flip a step's acceptance: the counts differ by up to 2 in about 300 steps); 
 suite and `benchmarks/` check the agreement.
 
 It differentiates in forward mode (`lax.while_loop` supports `jvp`), with the vector
-field's hand-written tangent; `_solve` wraps both engines in one custom JVP rule, so
-`jax.grad` works too. As in diffrax, the step-size control is not differentiated.
+field's hand-written tangent; one custom JVP rule above every engine
+(`escape_jax._engines.derivative`) makes `jax.grad` work too. As in diffrax, the
+step-size control is not differentiated.
 """
 
 from typing import NamedTuple
@@ -28,14 +29,6 @@ from jaxtyping import Array, Float
 
 from .._core import x64 as _x64  # noqa: F401 (switches JAX to 64-bit floats; see _x64)
 from .._core.config import fused
-from .._physics.seed import (
-    arc_length_parts,
-    arc_length_vector_field,
-    CODE_FAILED,
-    CODE_MAX_STEPS,
-    CODE_OK,
-    pack,
-)
 from .._physics.tableaus import Vern9
 
 
@@ -55,7 +48,7 @@ def _method(solver: dfx.AbstractERK) -> _Method:
         c=np.asarray(tableau.c, dtype=np.float64),
         b_sol=np.asarray(tableau.b_sol, dtype=np.float64),
         b_err=np.asarray(tableau.b_error, dtype=np.float64),
-        error_order=float(solver.error_order(dfx.ODETerm(arc_length_vector_field))),
+        error_order=float(solver.error_order(dfx.ODETerm(lambda t, y, args: y))),
         fsal=bool(tableau.fsal),
     )
     assert not m.fsal or m.b_sol[-1] == 0.0
@@ -67,7 +60,7 @@ METHODS = {"dopri8": _method(dfx.Dopri8()), "vern9": _method(Vern9())}
 _SAFETY, _FACTORMIN, _FACTORMAX = 0.9, 0.2, 10.0
 
 
-def _combine(coeffs, ks):
+def combine(coeffs, ks):
     # sum_j coeffs[j] ks[j] over the nonzero coefficients, on states of either layout.
     out = None
     for coeff, k in zip(coeffs, ks):
@@ -83,7 +76,7 @@ def _sum_squares(x):  # per trajectory, over the components of either layout
     return jnp.sum(x * x, axis=0)
 
 
-def _rms(x):  # diffrax's default norm, per trajectory (over the state axis 0)
+def rms(x):  # diffrax's default norm, per trajectory (over the state axis 0)
     return jnp.sqrt(jnp.mean(x * x, axis=0))
 
 
@@ -165,7 +158,7 @@ def integrate(
         return (it < max_steps) & ~jnp.all(done)
 
     def step(y, h, coeffs, ks):
-        return jax.tree.map(lambda yj, cj: yj + h * cj, y, _combine(coeffs, ks))
+        return jax.tree.map(lambda yj, cj: yj + h * cj, y, combine(coeffs, ks))
 
     def body(carry):
         it, sigma, h, y, k0, done, steps = carry
@@ -176,7 +169,7 @@ def integrate(
         y1 = step(y, h, m.b_sol, ks)
         err = jax.tree.map(
             lambda e, a, b: h * e / (atol + jnp.maximum(jnp.abs(a), jnp.abs(b)) * rtol),
-            _combine(m.b_err, ks),
+            combine(m.b_err, ks),
             y,
             y1,
         )
@@ -208,18 +201,3 @@ def integrate(
     init = (0, sigma0, h0, y0, f0, done0, jnp.zeros(batch, jnp.int32))
     _, _, _, y, _, done, steps = jax.lax.while_loop(cond, body, init)
     return back(y), done, steps
-
-
-def fast_solve(
-    eps: Float[Array, " batch"], rtol: float, atol: float, max_steps: int, method: str = "dopri8"
-) -> Float[Array, "batch 7"]:
-    """Dimensionless escape values for a batch of eps, in the order of `COLUMNS`."""
-    batch = eps.shape[0]
-    zero = jnp.zeros(batch)
-    y, done, steps = integrate(
-        arc_length_parts, zero, (zero + 1.0, zero, zero, zero), eps, rtol, atol, max_steps, method
-    )
-    radius, yy, time, theta = y
-    finite = jnp.all(jnp.isfinite(jnp.stack(y)), axis=0)
-    code = jnp.where(done & finite, CODE_OK, jnp.where(finite, CODE_MAX_STEPS, CODE_FAILED))
-    return pack(0.5 / eps, radius, time, theta, yy, steps, code, axis=1)

@@ -107,9 +107,9 @@ def run_group(
     compiles it (concrete `chunk`); inside a user's transformation it is compiled with
     the user's computation, as written for plain compilation.
     """
-    if isinstance(chunk, np.ndarray) and hasattr(run, "for_group"):
+    if isinstance(chunk, np.ndarray):
         run = run.for_group(chunk)
-    if getattr(run, "fusable", False) and not isinstance(chunk, jax.core.Tracer):
+    if run.fusable and not isinstance(chunk, jax.core.Tracer):
         with fused_compilation() as fused:
             return _run_group(chunk, run, per_device, devices, fused)
     return _run_group(chunk, run, per_device, devices, False)

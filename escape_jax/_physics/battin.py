@@ -16,9 +16,8 @@ from jaxtyping import Array, ArrayLike, Float
 
 from .._core import x64 as _x64  # noqa: F401 (switches JAX to 64-bit floats; see _x64)
 from .._core.bodies import MU_EARTH
-from .._core.inputs import as_inputs, eps_of
+from .._core.inputs import as_inputs, eps_of, seed_case
 from .._core.result import closed_form_result, EscapeResult
-from .general import seed_case
 
 
 EPS_BATTIN_MAX = 1.0 / jnp.sqrt(20.0).item()

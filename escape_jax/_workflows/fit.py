@@ -253,8 +253,7 @@ def corrected(
     applicable there. A non-positive or NaN `exhaust_velocity` is invalid input (a
     `ValueError` for scalar input).
     """
-    from .._core.inputs import as_float_array, as_si
-    from .._physics.general import seed_case
+    from .._core.inputs import as_float_array, as_si, seed_case
 
     c = default_corrections() if corrections is None else corrections
     a, r0, mu, code = as_inputs(a, r0, mu, throw=None)

@@ -24,7 +24,10 @@ import numpy as np
 
 from .._core.bodies import BODIES, MU_EARTH
 from .._core.defaults import (
+    DEFAULT_ATOL,
     DEFAULT_EPS_MIN,
+    DEFAULT_MAX_STEPS,
+    DEFAULT_RTOL,
     DEFAULT_STUDY_A_POINTS,
     DEFAULT_STUDY_GRID_POINTS,
     DEFAULT_STUDY_REAL_POINTS,
@@ -33,7 +36,7 @@ from .._core.fields import document, FIELDS, OUTPUTS, QUANTITIES
 from .._io.files import write_csv
 from .._io.progress import logger, progress_bar
 from .._physics.battin import battin, EPS_BATTIN_MAX
-from .._solve import DEFAULT_ATOL, DEFAULT_MAX_STEPS, DEFAULT_RTOL, solve
+from .._solve import solve
 from .boundary import Applicability, applicability_table, CHOICES
 from .compare import compare, Comparison
 from .fit import corrected

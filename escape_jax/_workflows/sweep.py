@@ -39,7 +39,8 @@ from .._core.inputs import as_si
 from .._core.result import EscapeResult, OUTPUTS
 from .._io.files import atomic_write, check_output, dataset, write_csv
 from .._io.progress import logger, progress_bar
-from .._solve import estimated_steps, solve
+from .._physics.estimates import estimated_steps
+from .._solve import solve
 from .compare import compare
 
 

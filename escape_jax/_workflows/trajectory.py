@@ -9,14 +9,17 @@ from .._core import x64 as _x64  # noqa: F401 (switches JAX to 64-bit floats; se
 from .._core.bodies import MU_EARTH
 from .._core.defaults import DEFAULT_ATOL, DEFAULT_MAX_STEPS, DEFAULT_RTOL
 from .._core.inputs import as_inputs, eps_of
-from .._physics.seed import ArcLength
-from .._solve import estimated_revolutions
+from .._core.problem import Problem
+from .._physics.arclength import ArcLength
+from .._physics.estimates import estimated_revolutions
 
 
 @eqx.filter_jit
 def _dense(eps, ts, max_steps):
     controller = dfx.PIDController(rtol=DEFAULT_RTOL, atol=DEFAULT_ATOL)
-    sol = ArcLength().integrate(eps, dfx.Dopri8(), controller, max_steps, dfx.SaveAt(ts=ts))
+    sol = ArcLength().integrate(
+        Problem(eps), dfx.Dopri8(), controller, max_steps, dfx.SaveAt(ts=ts)
+    )
     return sol.ys, sol.result == dfx.RESULTS.successful
 
 

@@ -170,8 +170,9 @@ def _thrust_args(args) -> dict:
 
 def _cmd_solve(args) -> int:
     from .._core.fields import document, FIELDS, OUTPUTS, QUANTITIES
+    from .._physics.arclength import ArcLength
     from .._physics.battin import EPS_BATTIN_MAX
-    from .._physics.seed import ArcLength, Cartesian
+    from .._physics.cartesian import Cartesian
     from .._workflows.compare import compare
     from .._workflows.fit import default_corrections
 
