@@ -19,6 +19,7 @@ run: $(STAMP)
 test: $(STAMP)
 	$(BIN)/ruff check escape_jax tests benchmarks notebooks
 	$(BIN)/ruff format --check escape_jax tests benchmarks notebooks
+	$(BIN)/lint-imports
 	$(BIN)/python -m pytest -q
 
 # The documentation site, into site/ (mkdocs.yml; every warning is an error).

@@ -182,7 +182,7 @@ def _fused_kernels(compiled) -> int:
 def test_fused_compilation_sets_the_option_for_its_own_compilations_only():
     # Multi-output fusion goes in through the serialized compile options, for what is
     # compiled inside `fused_compilation` alone; `fused()` tells the trace.
-    from escape_jax._engines.rk import fast_solve
+    from escape_jax._engines.fast import fast_solve
 
     def f(eps):
         return fast_solve(eps, 1e-10, 1e-10, 10_000)
@@ -221,7 +221,7 @@ def test_fused_compilation_asks_for_wide_vectors_and_keeps_a_users_overrides():
 
 def test_solve_is_fused_eagerly_and_plain_inside_a_users_jit():
     import escape_jax as ej
-    from escape_jax import _schedule
+    from escape_jax._engines import schedule as _schedule
 
     seen = []
     real_fused, real_plain = _schedule._solve_bucket_fused, _schedule.solve_bucket

@@ -136,17 +136,19 @@ def test_jitted_solve_failure_names_the_status():
 
 
 def test_an_engine_of_ones_own():
-    from escape_jax._solve import _FastRun
+    from escape_jax._engines.fast import FastEngine
 
     class Halved(ej.AbstractEngine):
         """The fast engine, with every radius halved: proves the engine is the one used."""
 
-        inner: _FastRun
-        width = _FastRun.width
+        inner: FastEngine
 
-        def __call__(self, eps):
-            return self.inner(eps).at[:, 1].multiply(0.5)
+        def __call__(self, problem):
+            return self.inner(problem).at[:, 1].multiply(0.5)
+
+        def estimated_steps(self, problem):
+            return self.inner.estimated_steps(problem)
 
     eps = np.array([0.01, 0.02])
-    ours = ej.solve(eps, 1.0, 1.0, engine=Halved(_FastRun(1e-13, 1e-13, 2**24)))
+    ours = ej.solve(eps, 1.0, 1.0, engine=Halved(FastEngine(1e-13, 1e-13, 2**24)))
     np.testing.assert_array_equal(2 * np.asarray(ours.radius), ej.solve(eps, 1.0, 1.0).radius)

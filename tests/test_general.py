@@ -1,6 +1,6 @@
 """The generalised spiral: mass flow, target excess speed, elliptic starts.
 
-The energy formulation (`escape_jax._physics.general.Energy`, through the fast general engine by
+The energy formulation (`escape_jax.Energy`, through the fast general engine by
 default) against the independent Cartesian integration in time (`CartesianGeneral`,
 Newton's equations with `a = eps/(1 - eps kappa t)` and an event at the target energy)
 and against `diffrax.diffeqsolve` (the integrator of record), limits derived by hand, the
@@ -16,7 +16,13 @@ import numpy as np
 import pytest
 
 import escape_jax as ej
-from escape_jax._physics import general as _general
+from escape_jax import _solve
+from escape_jax._core.problem import PARAMETERS
+from escape_jax._engines import derivative
+from escape_jax._engines.diffrax import DiffraxEngine
+from escape_jax._engines.fast import FastEngine
+from escape_jax._physics import estimates as _estimates
+from escape_jax._physics.formulation import COLUMNS
 
 
 Q = ("path", "radius", "time", "delta_v", "revolutions", "propellant_fraction")
@@ -93,7 +99,7 @@ def test_fast_engine_agrees_with_diffrax(energy, energy_diffrax):
     # 622 (7 of 418 with an earlier form of the field): diffrax 0.7.2 tries dt = 0.01
     # first (its initial-step rule is skipped for its wrapped terms), the fast engine
     # the Hairer-Norsett-Wanner step, and a step's acceptance can flip on rounding.
-    assert np.all(np.asarray(_general.tolerance_for_accuracy_general(*SAMPLE.T, 1e-9)) > 1e-13)
+    assert np.all(np.asarray(_estimates.tolerance_for_accuracy_general(*SAMPLE.T, 1e-9)) > 1e-13)
     assert np.all(np.asarray(energy_diffrax.status) == ej.Status.ok)
     for q in Q:
         x, y = np.asarray(getattr(energy, q)), np.asarray(getattr(energy_diffrax, q))
@@ -133,7 +139,7 @@ def test_delta_v_near_propellant_exhaustion():
 def test_step_estimate_bounds_the_measured_steps(energy):
     # The scheduler sorts by this estimate and the budget check refuses by it: it must
     # not fall below what the integrator takes (measured: at most 0.84 of it here).
-    est = np.asarray(_general.estimated_steps_general(*SAMPLE.T))
+    est = np.asarray(_estimates.estimated_steps_general(*SAMPLE.T))
     assert np.all(np.asarray(energy.num_steps) <= est)
 
 
@@ -141,7 +147,7 @@ def test_revolution_estimate_near_circular_constant_acceleration():
     # E0^2/(2 pi eps) + 1 from a circle is 1/(8 pi eps) + 1, the seed's asymptote; the
     # numeric revolutions stay below it (Battin: (1 - sqrt(20) eps)/(8 pi eps)).
     eps = np.array([1e-3, 1e-2])
-    est = _general.estimated_revolutions_general(eps, 0.0, 0.0, 0.0, 0.0)
+    est = _estimates.estimated_revolutions_general(eps, 0.0, 0.0, 0.0, 0.0)
     np.testing.assert_allclose(est, 1 / (8 * np.pi * eps) + 1, rtol=1e-15)
     assert np.all(np.asarray(ej.solve(eps, 1.0, 1.0).revolutions) < est)
 
@@ -171,15 +177,16 @@ def test_isp_1600_regression():
 
 
 def test_defaults_take_the_seed_path_bit_for_bit(monkeypatch):
-    from escape_jax import _solve
+    from escape_jax._engines import fast, multirev
 
     eps = np.array([1e-3, 0.05, 2.0])
     before = ej.solve(eps, 1.0, 1.0)
 
     def refuse(*args, **kwargs):
-        raise AssertionError("the general path ran with every new parameter at its default")
+        raise AssertionError("the energy system ran with every new parameter at its default")
 
-    monkeypatch.setattr(_solve, "solve_general", refuse)
+    monkeypatch.setattr(fast, "fast_general", refuse)
+    monkeypatch.setattr(multirev, "multirev_general", refuse)
     after = ej.solve(
         eps,
         1.0,
@@ -323,11 +330,12 @@ def test_engines_report_the_step_budget_alike():
     )
     controller = dfx.PIDController(rtol=1e-13, atol=1e-13)
     runs = [
-        _general.GeneralRun(_general.Energy(), dfx.Dopri8(), controller, 60),
-        _general.FastGeneralRun(1e-13, 1e-13, 60),
+        DiffraxEngine(ej.Energy(), dfx.Dopri8(), controller, 60),
+        FastEngine(1e-13, 1e-13, 60),
     ]
-    out = [np.asarray(eqx.filter_jit(lambda run, x: run(x))(run, rows)) for run in runs]
-    col = _general.COLUMNS.index
+    problem = ej.Problem.from_rows(rows, PARAMETERS)
+    out = [np.asarray(eqx.filter_jit(lambda run, x: run(x))(run, problem)) for run in runs]
+    col = COLUMNS.index
     budget = int(ej.Status.max_steps_reached)
     for o in out:
         assert o[:, col("code")].tolist() == [0, budget, budget]
@@ -343,7 +351,7 @@ def test_default_tolerance_meets_the_target_from_an_eccentric_apoapsis():
     # and 2.6e-10 rad. Reference: the same engine at 1e-15 (within 6.9e-11 of diffrax at 1e-15 over
     # the box: benchmarks/calibrate_general.py).
     p = np.array([[3e-5, 0.0, 0.0, 0.8, np.pi], [3e-5, 3.0, 0.0, 0.8, np.pi]])
-    law = np.asarray(_general.tolerance_for_accuracy_general(*p.T, 1e-9, 1e-13))
+    law = np.asarray(_estimates.tolerance_for_accuracy_general(*p.T, 1e-9, 1e-13))
     np.testing.assert_allclose(law, 4.095e-14, rtol=1e-3)
     r = general(p)
     ref = general(p, rtol=1e-15, atol=1e-15, max_steps=2**26)
@@ -353,10 +361,10 @@ def test_default_tolerance_meets_the_target_from_an_eccentric_apoapsis():
 
 
 def test_tolerance_law():
-    law = _general.tolerance_for_accuracy_general
+    law = _estimates.tolerance_for_accuracy_general
     # From a circle the law tracks the revolutions alone: accuracy / (0.5 N).
     eps = np.array([1e-5, 1e-3, 1e-1])
-    n = np.asarray(_general.estimated_revolutions_general(eps, 0.0, 0.0, 0.0, 0.0))
+    n = np.asarray(_estimates.estimated_revolutions_general(eps, 0.0, 0.0, 0.0, 0.0))
     np.testing.assert_allclose(law(eps, 0.0, 0.0, 0.0, 0.0, 1e-9), 1e-9 / (0.5 * n), rtol=1e-14)
     # Tighter with eccentricity, never outside [1e-15, ceiling].
     tol = np.asarray(law(1e-4, 0.0, 0.0, np.array([0.0, 0.4, 0.8]), np.pi, 1e-9))
@@ -365,7 +373,7 @@ def test_tolerance_law():
     assert float(law(1.0, 0.0, 0.0, 0.0, 0.0, 1e-3, 1e-6)) == 1e-6
     # The default (ceiling 1e-13): the standard sweep's circular starts (eps >= 1.1e-5)
     # all run at 1e-13, the seed's default.
-    assert float(law(1.1e-5, 0.0, 0.0, 0.0, 0.0, _general.DEFAULT_ACCURACY, 1e-13)) == 1e-13
+    assert float(law(1.1e-5, 0.0, 0.0, 0.0, 0.0, _solve.DEFAULT_ACCURACY, 1e-13)) == 1e-13
 
 
 def test_propellant_bound():
@@ -465,21 +473,19 @@ def test_jacobian_matches_richardson_differences():
 
 
 def test_grad_equals_jacfwd_and_each_distinct_row_is_solved_once(monkeypatch):
-    from escape_jax import _schedule
-
     seen = []
-    real = _schedule.run_sorted
+    real = derivative.run_sorted
 
     def spy(work, run, *args, **kwargs):
-        inner = type(run.run).__name__
+        inner = type(run.run.engine).__name__
         seen.append((type(run).__name__, inner, isinstance(work, jax.core.Tracer), work.shape))
         return real(work, run, *args, **kwargs)
 
     p = jnp.asarray(np.concatenate([GRAD_P, GRAD_P[:1]]))  # a repeated row
-    monkeypatch.setattr(_schedule, "run_sorted", spy)
+    monkeypatch.setattr(derivative, "run_sorted", spy)
     g = jax.grad(lambda p: _outputs(p)[1].sum())(p)
     # The rule ran on the concrete rows, each distinct one once, through the fast engine.
-    assert seen == [("WithJacobian", "FastGeneralRun", False, (2, 5))]
+    assert seen == [("WithTangents", "MultirevEngine", False, (2, 5))]
     jf = jax.jacfwd(lambda p: _outputs(p)[1])(p)
     np.testing.assert_allclose(g, jnp.einsum("nmj->mj", jf), rtol=1e-12)
     np.testing.assert_array_equal(g[0], g[2])
@@ -606,16 +612,14 @@ def test_cli_table_and_errors(capsys):
 
 
 def test_rows_are_deduplicated_and_sorted_by_estimated_cost(monkeypatch):
-    from escape_jax import _schedule
-
     seen = []
-    real = _schedule.run_sorted
+    real = derivative.run_sorted
 
-    def spy(work, run, bucket_size, devices, key=None):
+    def spy(work, run, bucket_size, devices, key=None, **kwargs):
         seen.append((np.asarray(work), key))
-        return real(work, run, bucket_size, devices, key)
+        return real(work, run, bucket_size, devices, key, **kwargs)
 
-    monkeypatch.setattr(_schedule, "run_sorted", spy)
+    monkeypatch.setattr(derivative, "run_sorted", spy)
     p = np.array(
         [
             [0.2, 0.5, 0.0, 0.0, 0.0],
@@ -627,7 +631,7 @@ def test_rows_are_deduplicated_and_sorted_by_estimated_cost(monkeypatch):
     r = general(p)
     ((work, key),) = seen
     assert work.shape == (3, 5)  # three distinct rows
-    cost = np.asarray(_general.estimated_steps_general(*work.T))
+    cost = np.asarray(_estimates.estimated_steps_general(*work.T))
     assert np.all(np.diff(cost) <= 0) and np.all(np.diff(key) >= 0)
     np.testing.assert_allclose(key, 1 / cost, rtol=1e-15)
     np.testing.assert_array_equal(r.radius[0], r.radius[2])

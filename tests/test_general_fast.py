@@ -12,7 +12,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from escape_jax._physics import general as _general
+from escape_jax._physics import energy as _general
 
 
 # The references are computed in long double (80-bit on x86-64: 64 bits of mantissa).

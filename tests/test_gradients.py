@@ -99,7 +99,7 @@ def test_vector_field_tangent_rule_matches_autodiff(wrt):
     # The hand-written tangent of the seed's vector field against JAX's derivative of
     # the same expressions, over states a trajectory passes through (v^2 > 0). The
     # arguments not differentiated are closed over, so the rule sees symbolic zeros.
-    from escape_jax._physics.seed import arc_length_parts
+    from escape_jax._physics.arclength import arc_length_parts
 
     def field(sigma, state, eps):
         return jnp.stack(arc_length_parts(sigma, tuple(state), eps))
@@ -138,7 +138,7 @@ def test_vector_field_tangent_rule_matches_autodiff(wrt):
 def test_vector_field_tangent_is_finite_where_the_flight_path_is_vertical():
     # At |y| = 1 (and beyond, clipped) sqrt(1 - y^2) has no derivative; the rule's guard
     # gives the one-sided value 0 there instead of the traced derivative's inf or NaN.
-    from escape_jax._physics.seed import arc_length_vector_field as field
+    from escape_jax._physics.arclength import arc_length_vector_field as field
 
     state = jnp.array([[1.5, 1.5, 1.5], [1.0, -1.0, 1.2], [0.0, 0.0, 0.0], [0.0, 0.0, 0.0]])
     _, tangent = jax.jvp(lambda s: field(0.5, s, 0.01), (state,), (jnp.ones_like(state),))
@@ -148,22 +148,22 @@ def test_vector_field_tangent_is_finite_where_the_flight_path_is_vertical():
 def test_eager_derivatives_solve_each_distinct_eps_once(monkeypatch):
     # The point of the rule's place above the scheduler: under an eager jax.grad the
     # tangent solve gets the concrete eps, deduplicated (so it is bucketed by eps spread).
-    from escape_jax import _solve
+    from escape_jax._engines import derivative
 
     seen = []
-    real = _solve.run_sorted
+    real = derivative.run_sorted
 
     def spy(work, run, *args, **kwargs):
         seen.append((type(run).__name__, isinstance(work, jax.core.Tracer), work.size))
         return real(work, run, *args, **kwargs)
 
-    monkeypatch.setattr(_solve, "run_sorted", spy)
+    monkeypatch.setattr(derivative, "run_sorted", spy)
     eps = np.array([0.05, 2e-3, 0.05, 0.2])
     jax.grad(lambda e: ej.solve(e, 1.0, 1.0).radius.sum())(eps)
-    assert seen == [("_WithTangent", False, 3)]
+    assert seen == [("WithTangents", False, 3)]
     seen.clear()
     jax.jacfwd(lambda e: ej.solve(e, 1.0, 1.0).radius)(eps)
-    assert seen == [("_WithTangent", False, 3)]
+    assert seen == [("WithTangents", False, 3)]
 
 
 def test_second_derivative_matches_differences_of_the_gradient():

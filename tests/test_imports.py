@@ -183,7 +183,9 @@ def test_the_public_names_are_those_of_before():
 
 
 def test_defaults_are_shared_by_the_library_and_its_modules():
-    from escape_jax import _defaults, _fit, _solve, _sweep
+    from escape_jax import _solve
+    from escape_jax._core import defaults as _defaults
+    from escape_jax._workflows import fit as _fit, sweep as _sweep
 
     assert ej.DEFAULT_MAX_STEPS == _solve.DEFAULT_MAX_STEPS == _defaults.DEFAULT_MAX_STEPS
     assert _solve.DEFAULT_RTOL == _solve.DEFAULT_ATOL == 1e-13

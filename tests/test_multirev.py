@@ -17,8 +17,8 @@ import numpy as np
 import pytest
 
 import escape_jax as ej
+from escape_jax._engines.fast import fast_solve
 from escape_jax._engines.multirev import MACRO_BELOW, macro_integrate, multirev_solve
-from escape_jax._engines.rk import fast_solve
 
 
 TIGHT = {"rtol": 1e-14, "atol": 1e-14}
@@ -260,13 +260,14 @@ def test_generalised_jacobian_has_every_parameter_at_a_circular_start():
     # circular start's derivatives with respect to e0 (and kappa, lam, eps) are those of
     # direct integration (the fast general engine, validated against differences in
     # tests/test_general.py): d(path)/d(e0) is about -0.5/eps here (dE0/de0 = 1/2).
-    from escape_jax._physics.general import FastGeneralRun
+    from escape_jax._core.problem import PARAMETERS
+    from escape_jax._engines.derivative import OnRows, WithTangents
+    from escape_jax._engines.fast import FastEngine
+    from escape_jax._engines.multirev import MultirevEngine
 
     rows = jnp.array([[2e-5, 0.5, 0.3, 0.0, 0.0]])
-    jac = {
-        m: np.asarray(FastGeneralRun(1e-13, 1e-13, 2**24, multirev=m).with_jacobian(rows))
-        for m in (True, False)
-    }
+    engines = {True: MultirevEngine(1e-13, 1e-13, 2**24), False: FastEngine(1e-13, 1e-13, 2**24)}
+    jac = {m: np.asarray(WithTangents(OnRows(e, PARAMETERS))(rows)) for m, e in engines.items()}
     width = 9  # outputs: path, radius, time, delta_v, revolutions, angle, propellant, ...
     for m in jac.values():
         assert m[0, width + 3 * 5 + 3] != 0.0  # d(delta_v)/d(e0)

@@ -11,6 +11,7 @@ from helpers import assert_close, dimensionless
 from hypothesis import given, strategies as st
 
 import escape_jax as ej
+from escape_jax._physics.cartesian import specific_energy
 from escape_jax._physics.reference import scipy_escape
 
 
@@ -38,9 +39,10 @@ def test_exact_path_invariant(arc, cartesian):
 def test_zero_energy_at_end_of_cartesian_run():
     controller = dfx.PIDController(rtol=1e-13, atol=1e-13)
     for eps in (1e-2, 1.0):
-        sol = ej.Cartesian().integrate(jnp.asarray(eps), dfx.Dopri8(), controller, 10_000)
+        problem = ej.Problem(jnp.asarray(eps))
+        sol = ej.Cartesian().integrate(problem, dfx.Dopri8(), controller, 10_000)
         assert bool(sol.event_mask)
-        energy = ej._model.specific_energy(None, sol.ys[-1], None)
+        energy = specific_energy(None, sol.ys[-1], (eps, 0.0, 0.0))
         assert abs(float(energy)) < 1e-12  # started at -1/2
 
 

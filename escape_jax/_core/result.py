@@ -70,7 +70,7 @@ class EscapeResult(eqx.Module):
         `flag_values`/`flag_meanings`) and `num_steps`; units in each variable's
         `units` attribute (pint-xarray's `.pint.quantify()` reads them).
         """
-        from .._io.files import dataset
+        from .tables import dataset
 
         dims = tuple(f"dim_{i}" for i in range(len(self.shape))) if dims is None else tuple(dims)
         if len(dims) != len(self.shape):

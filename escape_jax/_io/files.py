@@ -1,9 +1,9 @@
-"""Writers: one CSV writer and one xarray Dataset builder, both from the field table, and
-the file-system helpers every writer uses (`atomic_write`, `check_output`).
+"""Files: one CSV writer from the field table, and the file-system helpers every writer
+uses (`atomic_write`, `check_output`).
 
-Every table escape_jax writes (sweeps, the study) goes through `write_csv`, every
-NetCDF file and `EscapeResult.to_xarray` through `dataset`, so that names, units and
-attributes are the same everywhere (see `_fields`).
+Every table escape_jax writes (sweeps, the study) goes through `write_csv`, and every
+NetCDF file and `EscapeResult.to_xarray` through `escape_jax._core.tables.dataset`, so
+that names, units and attributes are the same everywhere (see `_core/fields.py`).
 """
 
 import os
@@ -13,19 +13,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .._core.fields import CONVENTIONS, field, FIELD_TABLE, history, Status, status_attrs
-
-
-def with_status_names(columns: dict) -> dict:
-    """`columns` with a `status_name` column after `status` (if there is one)."""
-    if "status" not in columns or "status_name" in columns:
-        return dict(columns)
-    out = {}
-    for k, v in columns.items():
-        out[k] = v
-        if k == "status":
-            out["status_name"] = [Status(int(s)).name for s in np.asarray(v).reshape(-1)]
-    return out
+from .._core.fields import field
+from .._core.tables import with_status_names
 
 
 def write_csv(path: str | os.PathLike, columns: dict) -> None:
@@ -39,43 +28,6 @@ def write_csv(path: str | os.PathLike, columns: dict) -> None:
     columns = with_status_names(columns)
     frame = pd.DataFrame({field(k).header: np.asarray(v).reshape(-1) for k, v in columns.items()})
     frame.to_csv(Path(path), index=False, na_rep="", lineterminator="\n")
-
-
-def variable_attrs(name: str) -> dict:
-    """CF attributes of one variable: `long_name` and `units` (flags for the status)."""
-    if name == "status":
-        return status_attrs()
-    f = field(name)
-    return {"long_name": f.long_name, **({"units": f.unit} if f.unit else {})}
-
-
-def dataset(variables: dict, dims: tuple[str, ...], coords: dict | None = None, settings=None):
-    """An xarray Dataset of `variables` (arrays of one shape over `dims`), CF-labelled.
-
-    `coords` maps a dimension (or any name) to its values; known names (`a`, `r0`, ...)
-    get their units. `settings` (a dict) goes into the `history` attribute.
-    """
-    import xarray as xr
-
-    data = {k: (dims, np.asarray(v), variable_attrs(k)) for k, v in variables.items()}
-    coords = {
-        k: (k if np.ndim(v) == 1 and k in dims else (), np.asarray(v), _coord_attrs(k))
-        for k, v in (coords or {}).items()
-    }
-    return xr.Dataset(
-        data,
-        coords=coords,
-        attrs={
-            "Conventions": CONVENTIONS,
-            "title": "Escape from a circular orbit under tangential thrust (escape_jax)",
-            "history": history(settings or {}),
-            "relative_error": "(numeric - approximation) / numeric",
-        },
-    )
-
-
-def _coord_attrs(name: str) -> dict:
-    return variable_attrs(name) if name in FIELD_TABLE else {}
 
 
 def atomic_write(path: Path, write: Callable[[Path], None]) -> None:

@@ -68,7 +68,7 @@ class Comparison(eqx.Module):
         As `EscapeResult.to_xarray`; the inputs `a`, `r0`, `mu` become variables unless
         `coords` gives them.
         """
-        from .._io.files import dataset
+        from .._core.tables import dataset
 
         shape = jnp.shape(self.numeric.eps)
         dims = tuple(f"dim_{i}" for i in range(len(shape))) if dims is None else tuple(dims)

@@ -37,7 +37,8 @@ from .._core import x64 as _x64  # noqa: F401 (switches JAX to 64-bit floats; se
 from .._core.defaults import DEFAULT_ATOL, DEFAULT_CHUNK_SIZE, DEFAULT_MAX_STEPS, DEFAULT_RTOL
 from .._core.inputs import as_si
 from .._core.result import EscapeResult, OUTPUTS
-from .._io.files import atomic_write, check_output, dataset, write_csv
+from .._core.tables import dataset
+from .._io.files import atomic_write, check_output, write_csv
 from .._io.progress import logger, progress_bar
 from .._physics.estimates import estimated_steps
 from .._solve import solve
