@@ -15,7 +15,7 @@ It also appends an XLA:CPU option to `XLA_FLAGS` (unless the user's flags alread
 `xla_backend_extra_options`, a backend is already running, or `ESCAPE_JAX_NO_XLA_TUNING=1`)
 and, once JAX is loaded, points JAX's persistent compilation cache at the user cache
 directory (unless the user configured one, or `ESCAPE_JAX_NO_CACHE=1`;
-`ESCAPE_JAX_CACHE_DIR` picks the directory). See `escape_jax/_config.py`.
+`ESCAPE_JAX_CACHE_DIR` picks the directory). See `escape_jax/_core/config.py`.
 
 """
 

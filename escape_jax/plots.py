@@ -11,7 +11,7 @@ from ._core.fields import field
 from ._core.result import EscapeResult, QUANTITIES, relative_error
 
 
-# Units the figures show each quantity in, and the factor from SI (labels: `_fields`).
+# Units the figures show each quantity in, and the factor from SI (labels: the fields table).
 DISPLAY = {
     "path": ("km", 1e-3),
     "radius": ("km", 1e-3),

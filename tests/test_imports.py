@@ -198,3 +198,24 @@ def test_defaults_are_shared_by_the_library_and_its_modules():
     # _defaults imports nothing: the parser reads it without loading JAX.
     tree = ast.parse(inspect.getsource(_defaults))
     assert not [n for n in ast.walk(tree) if isinstance(n, ast.Import | ast.ImportFrom)]
+
+
+def test_no_module_imports_another_modules_private_names():
+    # The layers themselves are import-linter's contracts (pyproject.toml, `make test`);
+    # this is the rule beside them: between the package's modules only public names
+    # travel (a module's underscore names are its own). `_x64` is imported for its side
+    # effect of switching JAX to 64-bit floats.
+    import ast
+    import pathlib
+
+    root = pathlib.Path(ej.__file__).parent
+    found = []
+    for path in root.rglob("*.py"):
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.ImportFrom) and node.level > 0:
+                for alias in node.names:
+                    private = alias.name.startswith("_") and not alias.name.startswith("__")
+                    if private and alias.asname != "_x64":
+                        module = "." * node.level + (node.module or "")
+                        found.append(f"{path.relative_to(root)}: from {module} import {alias.name}")
+    assert found == []

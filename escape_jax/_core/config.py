@@ -168,11 +168,11 @@ def fused_compilation():
     """Within it, computations compile with `FUSED_OPTIONS`, and `fused()` is True.
 
     Off (the stacked layout, JAX's own compile options) with `ESCAPE_JAX_NO_FUSION=1`.
-    `_schedule` runs escape_jax's own bucket solves in it, when it compiles them itself
+    `schedule` runs escape_jax's own bucket solves in it, when it compiles them itself
     (concrete inputs: not inside a user's `jax.jit`). The computations traced in it pick
-    the tuple state layout (`_fast._layout`). JAX caches traces and compilations by
+    the tuple state layout (`rk._layout`). JAX caches traces and compilations by
     function, not by this context: what is called in it must be a function of its own,
-    never also called outside it (`_schedule._solve_bucket_fused`).
+    never also called outside it (`schedule._solve_bucket_fused`).
     """
     if _set("ESCAPE_JAX_NO_FUSION") or not _install_compile_options_hook():
         yield False

@@ -1,10 +1,10 @@
 """Switch JAX to 64-bit floats, once per process, as `import escape_jax` promises, and
-turn on the persistent compilation cache (`_config.enable_compilation_cache`).
+turn on the persistent compilation cache (`config.enable_compilation_cache`).
 
 Every module of escape_jax that imports JAX imports this one first; its body runs once,
 either at `import escape_jax` (when JAX is loaded already) or when the first of those
 modules is loaded. It leaves JAX alone only where the user set JAX_ENABLE_X64 to a false
-value: then `escape_jax.solve` refuses to run (`_inputs.require_x64`).
+value: then `escape_jax.solve` refuses to run (`inputs.require_x64`).
 """
 
 import os

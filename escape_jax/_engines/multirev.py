@@ -26,7 +26,7 @@ Chartier, Makazaga, Murua and Vilmart, Numer. Math. 128, 2014):
    of the outputs with eps survives.
 3. **Hand-over.** Once `eps r^2` exceeds `HANDOVER` (about 400 revolutions before
    escape), the state goes to the direct integration of the seed's arc-length system
-   (`_fast.integrate`), from the exact path reached to the exact escape path
+   (`rk.integrate`), from the exact path reached to the exact escape path
    `S = 1/(2 eps)`, with `theta = 2 pi K`.
 
 The state of the macro integration is `X = (r, y, t, q)`: radius, `y = sin(gamma)` of
@@ -35,7 +35,7 @@ replaces the energy `E = (q - 1)/(2 r)`: `dgamma/dtheta = q/(q + 1)` then has no
 cancellation of nearly equal terms (written in `E`, it is `1 - 1/(r v^2)`, whose
 rounding is as large as the change of `gamma` over a revolution at small eps). With
 the characteristic velocity `w` and the path `s` added and `a = eps exp(kappa w)`, the
-same field covers a finite exhaust velocity (the rocket equation, as in `_general`):
+same field covers a finite exhaust velocity (the rocket equation, as in the energy system):
 `multirev_general` runs the generalised problem from circular starts, handing over to
 the energy formulation, which also carries it to a target energy `lam^2/2 > 0`.
 Elliptic starts are integrated directly (the fixed micro steps would not resolve an
@@ -111,7 +111,7 @@ def _revolutions(start, eps, kappa, h):
     """Increments after one and two revolutions from `start`, steps `h` (`[B]`, signed).
 
     On a tuple of `[B]` components when compiled with multi-output fusion, else on the
-    stacked `[n, B]` (`_fast._layout`); `start` and the results are stacked.
+    stacked `[n, B]` (`rk._layout`); `start` and the results are stacked.
     """
     m = _DOPRI8
     if fused():
@@ -299,7 +299,7 @@ def multirev_solve(
     `rtol`, `atol` (scalars, `[B]`, or functions of `(eps, r)` at the hand-over) are the
     direct integration's tolerances after the hand-over; `macro_tol` the macro steps'.
     Trajectories with eps >= `MACRO_BELOW` are integrated directly from the start,
-    exactly as by `_fast.fast_solve`.
+    exactly as by `fast.fast_solve`.
     """
     macro = macro_integrate(eps, macro_tol, max_macro_steps)
     r, y, t, q = macro.state

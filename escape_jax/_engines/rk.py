@@ -2,7 +2,7 @@
 
 diffrax is the integrator of record. This is the same method written for the batch:
 an explicit Runge-Kutta pair with the tableau of a diffrax solver (`Dopri8`, Dormand-
-Prince 8(7), FSAL; or `Vern9`, Verner's 9(8), `_tableaus.py`, not FSAL), diffrax's error
+Prince 8(7), FSAL; or `Vern9`, Verner's 9(8), `tableaus.py`, not FSAL), diffrax's error
 norm (RMS of `err / (atol + rtol max(|y0|, |y1|))`), its I-controller (safety 0.9,
 factors clipped to [1, 10] after an accepted step and [0.2, 0.9] after a rejected one,
 exponent 1/order: 1/8, 1/9), its initial step selection (Hairer, Norsett & Wanner,
@@ -104,7 +104,7 @@ def _initial_step(field, sigma0, f0, y0, args, rtol, atol, error_order):
 def _layout(field, y0):
     """`(field, y0, back)` in the state layout that compiles fastest here.
 
-    Compiled with XLA:CPU's multi-output fusion (`_config.fused_compilation`), a tuple
+    Compiled with XLA:CPU's multi-output fusion (`config.fused_compilation`), a tuple
     of `[B]` components: each stage then fuses into kernels over `[B]` that share the
     field's divisions and roots. Otherwise a stacked `[n, B]`: XLA would copy a tuple
     stage's producers into each of its consumers, 2x slower a step (benchmarks/README.md,

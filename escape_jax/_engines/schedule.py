@@ -2,7 +2,7 @@
 
 A vmapped adaptive solve runs in lockstep: a bucket takes as many iterations as its
 slowest trajectory, and the step count grows like 1/eps. So the work is deduplicated and
-sorted by eps (in `_solve`), cut into buckets of similar eps, and each group of buckets
+sorted by eps (by the derivative rule's solve), cut into buckets of similar eps, and each group of buckets
 runs as one `shard_map` over the local devices, each device solving its own bucket with
 no communication. Buckets are padded to a few sizes (powers of two up to
 `bucket_size`), so one compiled function serves every bucket of a call and every call of
@@ -103,7 +103,7 @@ def run_group(
 ) -> Float[Array, "count k"]:
     """Solve one sorted group, dealt round-robin so that devices get similar eps.
 
-    An engine that is `fusable` is compiled with `_config.fused_compilation` when this
+    An engine that is `fusable` is compiled with `config.fused_compilation` when this
     compiles it (concrete `chunk`); inside a user's transformation it is compiled with
     the user's computation, as written for plain compilation.
     """

@@ -37,7 +37,7 @@ def arc_length_parts(sigma, state, eps):
     """The seed's system in `sigma = s/S` on a tuple of components `(R, y, T, theta)`.
 
     Written per component, not on a stacked array, so that XLA:CPU fuses a batch of
-    them into kernels over the batch (`_fast.integrate`; benchmarks/README.md).
+    them into kernels over the batch (`rk.integrate`; benchmarks/README.md).
     """
     path, *_, g = _arc_length_terms(sigma, state, eps)
     return tuple(path * gi for gi in g)

@@ -156,7 +156,7 @@ _GATHER_LANES = 32
 def _once(*values):
     """The values, computed once each where XLA would compute them in every user.
 
-    Compiled with multi-output fusion (`_config.fused`), the fused kernels share them
+    Compiled with multi-output fusion (`config.fused`), the fused kernels share them
     already, and this returns them as they are. Otherwise XLA:CPU emits each row of a
     stacked result as its own loop and recomputes inside it every cheap operation the
     row needs (multiplications, additions, and so the whole stage combination of a
@@ -219,7 +219,7 @@ def _energy_terms(sigma, state, args, tangent: bool = False):
 
 @jax.custom_jvp
 def energy_field_batched(sigma, state, args):
-    """`energy_vector_field` for `_fast.integrate`, on a state without the exponential
+    """`energy_vector_field` for `rk.integrate`, on a state without the exponential
     and the time, with a hand-written tangent.
 
     The state is `(r, theta, gamma, x, s)` with `x = (m0/m - 1)/kappa =
