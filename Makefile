@@ -26,7 +26,8 @@ docs: $(STAMP)
 	NO_MKDOCS_2_WARNING=1 $(BIN)/mkdocs build --strict --site-dir site
 
 # Refit the shipped correction coefficients (escape_jax/corrections.json, in this source
-# tree; `escape-jax fit --write-default` writes a user's own file instead, see README).
+# tree; `escape-jax fit --write-default` writes a user's own file instead, see
+# docs/formats.md).
 fit: $(STAMP)
 	$(BIN)/escape-jax fit --out escape_jax/corrections.json
 
