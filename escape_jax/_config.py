@@ -8,7 +8,7 @@ The two process settings are opt-out and never override what the user configured
   integrator's step loop is one) as one kernel per operation, called from the loop's
   interpreter; above the threshold the body is compiled as a whole. Measured on this
   project's 2-core CPU machine: a single-trajectory solve about 2x faster, its `jax.grad`
-  about 4x (README, Performance). XLA reads `XLA_FLAGS` once, when the first backend is
+  about 4x (docs/performance.md). XLA reads `XLA_FLAGS` once, when the first backend is
   created, so this must run before anything initialises one; if a backend already
   exists it logs that and does nothing. Skipped when the user's `XLA_FLAGS` already set
   `xla_backend_extra_options` (the flag takes one list; merging into a user's list could
