@@ -3,9 +3,10 @@
 For a quantity and a tolerance, the set `{eps : |relative error(eps)| <= tol}` is found
 in two passes: a batched solve on a log grid brackets every crossing of `|err| = tol`,
 then all crossings are refined together by a safeguarded Newton iteration in `log eps`
-that uses the autodiff derivative (forward mode through the solver). A Newton step that
-leaves the current bracket, or does not shrink it fast enough, is replaced by bisection,
-so the iteration converges even where the ripple bends the error curve.
+that uses the autodiff derivative (forward mode through the solver; `newton_bracketed`
+of `escape_jax._workflows.roots`, shared with `design`). A Newton step that leaves the
+current bracket is replaced by bisection, so the iteration converges even where the
+ripple bends the error curve.
 """
 
 import math
@@ -22,6 +23,7 @@ from .._core.result import QUANTITIES
 from .._io.progress import logger, progress_bar
 from .._physics.battin import EPS_BATTIN_MAX
 from .compare import compare
+from .roots import newton_bracketed
 
 
 CHOICES = (*QUANTITIES, "all")
@@ -168,7 +170,9 @@ def applicability_table(
         inside = np.abs(err) <= tol
         for i in np.nonzero(inside[1:] != inside[:-1])[0]:
             side = float(np.sign(err[i] if abs(err[i]) > tol else err[i + 1]))
-            brackets.append((name, tol, side * tol, grid[i], grid[i + 1]))
+            # The residual's sign at the bracket's lower end, from the grid solve.
+            sign_lo = float(np.sign(err[i] - side * tol))
+            brackets.append((name, tol, side * tol, grid[i], grid[i + 1], sign_lo))
     logger.info("applicability: %d grid points solved, %d crossings to refine", n, len(brackets))
     refined = _refine(brackets, xtol, max_iterations, solve_kwargs, progress)
     by_key: dict = {}
@@ -207,59 +211,43 @@ def _intervals(lo, hi, starts, crossings) -> list[tuple[float, float]]:
 
 
 def _refine(brackets, xtol, max_iterations, solve_kwargs, progress=False) -> list[Crossing]:
-    """Safeguarded Newton in log eps on `err(eps) - target`, all crossings at once."""
+    """Safeguarded Newton in log eps on `err(eps) - target`, all crossings at once
+    (`newton_bracketed`; a Newton step must also be below `xtol / 4`)."""
     if not brackets:
         return []
     names = [b[0] for b in brackets]
     target = np.array([b[2] for b in brackets])
     lo = np.log(np.array([b[3] for b in brackets]))
     hi = np.log(np.array([b[4] for b in brackets]))
+    sign_lo = np.array([b[5] for b in brackets])
 
-    def residual_and_slope(x):
-        eps = jnp.exp(jnp.asarray(x))
-
-        def f(e):
-            errs = relative_errors(e, **solve_kwargs)
-            return jnp.stack([errs[q][i] for i, q in enumerate(names)])
-
-        value, deps = jax.jvp(f, (eps,), (eps,))  # d/dlog(eps) = eps d/deps
-        return np.asarray(value) - target, np.asarray(deps)
-
-    f_lo, _ = residual_and_slope(lo)
-    x = 0.5 * (lo + hi)
-    iterations = np.zeros(len(brackets), int)
-    newton = np.zeros(len(brackets), int)
-    active = np.ones(len(brackets), bool)
     with progress_bar(
         progress, total=max_iterations, desc="applicability", unit=" iteration"
     ) as bar:
-        for _ in range(max_iterations):
-            bar.set_postfix_str(f"{int(active.sum())} of {active.size} crossings left")
+
+        def residual_and_slope(x, k):
+            bar.set_postfix_str(f"{k.size} of {len(brackets)} crossings left")
             bar.update(1)
-            f, slope = residual_and_slope(x)
-            iterations += active
-            # Keep the bracket: the root lies where the residual changes sign.
-            same = np.sign(f) == np.sign(f_lo)
-            lo = np.where(active & same, x, lo)
-            f_lo = np.where(active & same, f, f_lo)
-            hi = np.where(active & ~same, x, hi)
-            width = hi - lo
-            step_newton = x - f / np.where(slope == 0, np.nan, slope)
-            ok = np.isfinite(step_newton) & (step_newton > lo) & (step_newton < hi)
-            converged = (width <= xtol) | (f == 0) | (ok & (np.abs(step_newton - x) <= 0.25 * xtol))
-            x_next = np.where(ok, step_newton, 0.5 * (lo + hi))
-            newton += active & ok
-            x = np.where(active & ~converged, x_next, x)
-            active &= ~converged
-            if not active.any():
-                break
+            eps = jnp.exp(jnp.asarray(x))
+
+            def f(e):
+                errs = relative_errors(e, **solve_kwargs)
+                return jnp.stack([errs[names[i]][j] for j, i in enumerate(k)])
+
+            value, deps = jax.jvp(f, (eps,), (eps,))  # d/dlog(eps) = eps d/deps
+            return np.asarray(value) - target[k], np.asarray(deps)
+
+        roots = newton_bracketed(
+            residual_and_slope, lo, hi, sign_lo, xtol=xtol, step_tol=0.25 * xtol,
+            max_iterations=max_iterations,
+        )  # fmt: skip
     return [
         Crossing(
-            float(np.exp(x[i])),
+            float(np.exp(roots.x[i])),
             names[i],
-            int(iterations[i]),
-            int(newton[i]),
-            (float(np.exp(lo[i])), float(np.exp(hi[i]))),
+            int(roots.iterations[i]),
+            int(roots.newton_steps[i]),
+            (float(np.exp(roots.lo[i])), float(np.exp(roots.hi[i]))),
         )
         for i in range(len(brackets))
     ]

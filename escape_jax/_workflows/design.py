@@ -15,7 +15,8 @@ escapes in 30 days. The search runs in `x = log(unknown)`, batched over every el
    derivative from `jax.jvp` through `solve` (forward mode, one tangent solve per
    iteration for the whole batch). A Newton step that leaves the bracket is replaced by
    bisection, so it converges even where the ripple bends the curve. It stops when a
-   Newton step or the bracket is below `rtol` in `log(unknown)`.
+   Newton step or the bracket is below `rtol` in `log(unknown)` (`newton_bracketed` of
+   `escape_jax._workflows.roots`, shared with `applicability`).
 3. **Smallest root.** The outputs carry a small ripple in eps, so a target close to the
    trend can be met more than once. At a root where the residual's slope has the sign of
    the residual at the lower end of the bracket, the residual must cross back below it:
@@ -38,6 +39,7 @@ from .._core.bodies import MU_EARTH
 from .._core.inputs import as_si
 from .._core.result import EscapeResult, Status
 from .._solve import solve
+from .roots import newton_bracketed
 
 
 DESIGN_QUANTITIES = ("time", "delta_v", "revolutions", "radius", "path", "propellant_fraction")
@@ -161,38 +163,12 @@ class _Problem:
         return g, dvalue, np.asarray(status)
 
 
-def _refine(problem, idx, lo, hi, glo, rtol, max_iterations):
-    """Safeguarded Newton in x on the brackets `[lo, hi]` (residual sign `glo` at lo)."""
-    x = 0.5 * (lo + hi)
-    last_slope = np.zeros_like(x)
-    iterations = np.zeros(x.shape, int)
-    mixed = np.zeros(x.shape, bool)
-    active = np.ones(x.shape, bool)
-    orient = -np.sign(glo)  # the sign of the slope of a single crossing
-    for _ in range(max_iterations):
-        if not active.any():
-            break
-        k = np.nonzero(active)[0]
-        g, s, _ = problem.evaluate(x[k], idx[k], slope=True)
-        iterations[k] += 1
-        last_slope[k] = s
-        mixed[k] |= np.isfinite(s) & (s != 0) & (np.sign(s) != orient[k])
-        bad = ~np.isfinite(g)
-        same = (np.sign(g) == np.sign(glo[k])) & ~bad
-        lo[k] = np.where(same, x[k], lo[k])
-        hi[k] = np.where(same | bad, hi[k], x[k])
-        with np.errstate(divide="ignore", invalid="ignore"):
-            step = x[k] - g / np.where(s == 0, np.nan, s)
-        ok = np.isfinite(step) & (step > lo[k]) & (step < hi[k])
-        converged = (hi[k] - lo[k] <= rtol) | (g == 0) | (ok & (np.abs(step - x[k]) <= rtol))
-        x[k] = np.where(g == 0, x[k], np.where(ok, step, 0.5 * (lo[k] + hi[k])))
-        active[k] = ~converged
-    return x, last_slope, iterations, mixed, ~active
-
-
 def _search(problem, k, lo, hi, glo, rtol, max_iterations, max_restarts):
-    """`_refine` on the brackets of elements `k`, then again below each root that must
-    have another below it (see the module doc): the smallest root found, per element."""
+    """`newton_bracketed` on the brackets of elements `k`, then again below each root that
+    must have another below it (see the module doc): the smallest root found, per element.
+
+    Returns the roots, whether each converged, the evaluations each took, and `multiple`.
+    """
     x = np.full(k.size, np.nan)
     converged = np.zeros(k.size, bool)
     iterations = np.zeros(k.size, int)
@@ -200,12 +176,24 @@ def _search(problem, k, lo, hi, glo, rtol, max_iterations, max_restarts):
     lo0, glo0 = lo.copy(), glo.copy()
     pos = np.arange(k.size)  # the rows still searched
     for restart in range(max_restarts + 1):
-        xr, slope, its, mixed, conv = _refine(problem, k[pos], lo, hi, glo, rtol, max_iterations)
+        rows = k[pos]
+        orient = -np.sign(glo)  # the sign of the slope of a single crossing
+        mixed = np.zeros(pos.size, bool)
+
+        def residual_and_slope(xj, j, rows=rows, orient=orient, mixed=mixed):
+            g, s, _ = problem.evaluate(xj, rows[j], slope=True)
+            mixed[j] |= np.isfinite(s) & (s != 0) & (np.sign(s) != orient[j])
+            return g, s
+
+        found = newton_bracketed(
+            residual_and_slope, lo, hi, glo, xtol=rtol, max_iterations=max_iterations
+        )
+        xr, slope, conv = found.x, found.slope, found.converged
         # A later pass replaces a root only where it converged (to a smaller one).
         take = conv | (restart == 0)
         x[pos[take]] = xr[take]
         converged[pos[take]] = conv[take]
-        iterations[pos] += its
+        iterations[pos] += found.iterations
         multiple[pos] |= mixed | (restart > 0)
         if restart == max_restarts:
             break
@@ -222,7 +210,7 @@ def _search(problem, k, lo, hi, glo, rtol, max_iterations, max_restarts):
         pos = cand[again]
         if pos.size == 0:
             break
-        lo, hi, glo = lo0[pos].copy(), cut[again], glo0[pos].copy()
+        lo, hi, glo = lo0[pos], cut[again], glo0[pos]
     return x, converged, iterations, multiple
 
 
