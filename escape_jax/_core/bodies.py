@@ -13,9 +13,15 @@ Mean radii, m: Archinal et al. (2018), "Report of the IAU Working Group on Carto
 Coordinates and Rotational Elements: 2015", Celest. Mech. Dyn. Astron. 130:22, Tables
 1-5 (mean radius of the body itself, not of its system); the Sun's is the IAU 2015
 Resolution B3 nominal solar radius, 695,700 km.
+
+Standard gravity `G0` (an exhaust velocity is `Isp * G0` for a specific impulse in
+seconds): 9.80665 m/s^2 exactly, by definition (3rd CGPM, 1901).
 """
 
 MU_EARTH = 3.986004418e14
+
+G0 = 9.80665
+"""Standard gravity, m/s^2: exhaust velocity = Isp * G0."""
 
 BODIES: dict[str, float] = {
     "sun": 1.32712440041279419e20,

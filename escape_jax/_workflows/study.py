@@ -22,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .._core.bodies import BODIES, MU_EARTH
+from .._core.bodies import BODIES, G0, MU_EARTH
 from .._core.defaults import (
     DEFAULT_EPS_MIN,
     DEFAULT_STUDY_A_POINTS,
@@ -45,7 +45,6 @@ TOLERANCES = (0.01, 0.05, 0.10)
 GRID_A, GRID_R0 = (1e-4, 1e-1), (6.6e6, 4.2e7)  # the heat map's ranges, m/s^2 and m
 # The real spacecraft stage: specific impulses (s; inf: constant acceleration), target
 # hyperbolic excess speeds (m/s), and a GTO (perigee, apogee radii, m) started at perigee.
-G0 = 9.80665  # standard gravity, m/s^2: exhaust velocity = Isp * G0
 REAL_A = (1e-4, 1e-1)
 REAL_ISP = (1000.0, 1600.0, 3000.0, math.inf)
 REAL_V_INF = (0.0, 1000.0, 2000.0, 3000.0)
