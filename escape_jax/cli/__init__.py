@@ -1266,6 +1266,3 @@ def main(argv: list[str] | None = None) -> int:
         print(f"escape-jax {args.command}: {exc or 'interrupted'}", file=sys.stderr)
         return 130
 
-
-if __name__ == "__main__":
-    sys.exit(main())
