@@ -139,3 +139,15 @@ def relative_error(numeric, approximate) -> dict[str, Array]:
     return {
         q: (getattr(numeric, q) - getattr(approximate, q)) / getattr(numeric, q) for q in QUANTITIES
     }
+
+
+def failure_counts(status) -> dict[str, int]:
+    """The elements without a result, counted by `Status` name, the most frequent first
+    (ties in code order); `{}` when every element is ok.
+
+    `status`: status codes, e.g. an `EscapeResult`'s `status` or a sweep table's column.
+    """
+    status = np.asarray(status)
+    codes, counts = np.unique(status[status != Status.ok], return_counts=True)
+    ranked = sorted(zip(counts.tolist(), codes.tolist()), key=lambda x: (-x[0], x[1]))
+    return {Status(code).name: count for count, code in ranked}

@@ -6,7 +6,6 @@ import math
 import re
 import sys
 from pathlib import Path
-from typing import TYPE_CHECKING
 
 from .. import __version__
 from .._core import defaults
@@ -22,9 +21,6 @@ from .._io.units import (
     TIME_UNITS,
 )
 
-
-if TYPE_CHECKING:
-    import numpy as np
 
 _DAY = 86400.0
 
@@ -324,17 +320,6 @@ def _grid(spec, units, what):
     return lo, hi, count
 
 
-def _failures(status: "np.ndarray") -> dict[str, int]:
-    """Pairs without a result, counted by status name, the most frequent first."""
-    import numpy as np
-
-    from .._core.result import Status
-
-    codes, counts = np.unique(status[status != 0], return_counts=True)
-    ranked = sorted(zip(counts.tolist(), codes.tolist()), key=lambda x: (-x[0], x[1]))
-    return {Status(code).name: count for count, code in ranked}
-
-
 def _add_problem_options(p: argparse.ArgumentParser) -> None:
     """The flags of the problem's scalar settings, spelt as on `solve`."""
     g = p.add_mutually_exclusive_group()
@@ -427,7 +412,7 @@ def _cmd_sweep(args) -> int:
     import numpy as np
 
     from .._core.fields import document
-    from .._core.result import Status
+    from .._core.result import failure_counts, Status
     from .._workflows.sweep import run_sweep, Sweep
 
     if args.coordinator:
@@ -488,7 +473,7 @@ def _cmd_sweep(args) -> int:
         | ({} if args.accuracy is None else {"accuracy": args.accuracy}),
     )
     status = table["status"]
-    failures = _failures(status)
+    failures = failure_counts(status)
     summary = {
         "pairs": int(status.size),
         "ok": int(np.sum(status == 0)),
