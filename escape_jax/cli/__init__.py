@@ -165,6 +165,7 @@ def _thrust_args(args) -> dict:
 
 
 def _cmd_solve(args) -> int:
+    from .._core.cases import is_kappa_case, is_seed_case
     from .._core.fields import document, FIELDS, OUTPUTS, QUANTITIES
     from .._physics.battin import EPS_BATTIN_MAX
     from .._physics.seed import ArcLength, Cartesian
@@ -191,9 +192,8 @@ def _cmd_solve(args) -> int:
     num, bat, cor = c.numeric, c.battin, c.corrected
     rel, rel_cor = c.relative_error, c.corrected_relative_error
     eps = float(num.eps)
-    seed_case = (
-        given["exhaust_velocity"] == math.inf and given["v_inf"] == 0 and given["eccentricity"] == 0
-    )
+    case = {k: given[k] for k in ("exhaust_velocity", "v_inf", "eccentricity")}
+    seed_case = is_seed_case(**case)
     battin_valid = eps < EPS_BATTIN_MAX and seed_case
     elasticities = None
     if getattr(args, "sensitivities", False):
@@ -254,9 +254,7 @@ def _cmd_solve(args) -> int:
             f"{_pct(err):>12}{_fmt(k, getattr(cor, k)):>30}{_pct(err_c):>12}"
         )
     print()
-    with_mass = (
-        given["exhaust_velocity"] != math.inf and given["v_inf"] == 0 and given["eccentricity"] == 0
-    )
+    with_mass = is_kappa_case(**case)
     if with_mass:
         from .._workflows.fit_kappa import default_kappa_corrections
 
