@@ -189,3 +189,22 @@ def test_accuracy_flag_on_solve_and_sweep(capsys, tmp_path):
     ]
     assert main(argv) == 2
     assert "give accuracy or rtol/atol, not both" in capsys.readouterr().err
+
+
+def test_design_quantities_and_target_units_are_designs():
+    # The parser cannot import escape_jax._workflows.design (it loads JAX): its choices
+    # and the units of the target, taken from the fields table, must be design's.
+    from escape_jax._core.fields import field
+    from escape_jax._io.units import output_units
+    from escape_jax._workflows.design import DESIGN_QUANTITIES, TARGET_UNITS
+    from escape_jax.cli import build_parser
+
+    commands = next(a for a in build_parser()._actions if a.dest == "command")
+    quantity = next(a for a in commands.choices["design"]._actions if a.dest == "quantity")
+    assert sorted(quantity.choices) == sorted(DESIGN_QUANTITIES) == sorted(TARGET_UNITS)
+    for q in DESIGN_QUANTITIES:
+        assert field(q).unit == TARGET_UNITS[q], q
+        assert TARGET_UNITS[q] == "1" or output_units(q)[TARGET_UNITS[q]] == 1.0, q
+    assert output_units("time") == {"s": 1.0, "min": 60.0, "h": 3600.0, "d": 86400.0}
+    assert output_units("propellant_fraction") == {"%": 0.01}
+    assert output_units("revolutions") == {}

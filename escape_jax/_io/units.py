@@ -3,6 +3,8 @@
 import math
 import re
 
+from .._core.fields import field
+
 
 LENGTH_UNITS = {"m": 1.0, "km": 1e3, "au": 1.495978707e11}  # IAU 2012 astronomical unit
 ACCELERATION_UNITS = {"m/s^2": 1.0, "m/s2": 1.0, "mm/s^2": 1e-3, "mm/s2": 1e-3}
@@ -13,6 +15,11 @@ MASS_UNITS = {"kg": 1.0}
 SPEED_UNITS = {"m/s": 1.0, "km/s": 1e3}
 TIME_UNITS = {"s": 1.0}
 ANGLE_UNITS = {"rad": 1.0, "deg": math.pi / 180.0}
+DURATION_UNITS = {"s": 1.0, "min": 60.0, "h": 3600.0, "d": 86400.0}
+PERCENT_UNITS = {"%": 0.01}
+
+# The units typed for a value whose SI unit (in the fields table) is the key.
+_BY_SI_UNIT = {"s": DURATION_UNITS, "m/s": SPEED_UNITS, "m": LENGTH_UNITS, "1": {}}
 
 _NUMBER = re.compile(
     r"^\s*([-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?|[-+]?(?:inf|nan))\s*(.*?)\s*$"
@@ -43,3 +50,13 @@ def parse_quantity(
         shown = "finite" if sign == "finite" else f"{sign} and finite"
         raise ValueError(f"{what} must be {shown}, got {what}={text!r}{at}")
     return value
+
+
+def output_units(name: str) -> dict[str, float]:
+    """The units in which a value of the output `name` may be typed (`design`'s target:
+    `30d`, `6.5km/s`, `100000km`, `40%`): those of its SI unit in the fields table, and
+    percent for a fraction. A bare number is in SI."""
+    units = dict(_BY_SI_UNIT[field(name).unit])
+    if name.endswith("_fraction"):
+        units.update(PERCENT_UNITS)
+    return units

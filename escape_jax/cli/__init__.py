@@ -16,6 +16,7 @@ from .._io.units import (
     LENGTH_UNITS,
     MASS_UNITS,
     MU_UNITS,
+    output_units,
     parse_quantity,
     SPEED_UNITS,
     TIME_UNITS,
@@ -910,14 +911,9 @@ def _cmd_fit(args) -> int:
     return 0
 
 
-_TARGET_UNITS = {
-    "time": {"s": 1.0, "min": 60.0, "h": 3600.0, "d": _DAY},
-    "delta_v": SPEED_UNITS,
-    "radius": LENGTH_UNITS,
-    "path": LENGTH_UNITS,
-    "revolutions": {},
-    "propellant_fraction": {"%": 0.01},
-}
+# `design`'s DESIGN_QUANTITIES (escape_jax._workflows.design loads JAX, which the parser
+# must not), in the order of the help; test_cli checks that they are the same.
+_DESIGN_QUANTITIES = ("time", "delta_v", "radius", "path", "revolutions", "propellant_fraction")
 
 
 def _add_design_parser(sub) -> None:
@@ -925,7 +921,7 @@ def _add_design_parser(sub) -> None:
     p.add_argument(
         "--quantity",
         required=True,
-        choices=tuple(_TARGET_UNITS),
+        choices=_DESIGN_QUANTITIES,
         help="the output to aim at",
     )
     p.add_argument(
@@ -962,7 +958,7 @@ def _add_design_parser(sub) -> None:
 
 
 def _design_target(quantity: str, text: str) -> float:
-    units = _TARGET_UNITS[quantity]
+    units = output_units(quantity)
     if quantity == "propellant_fraction":
         value = parse_quantity(text, units, "target")
         if not value < 1:
