@@ -78,6 +78,15 @@ class _Parser(argparse.ArgumentParser):
     def error(self, message):
         self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
 
+    def parse_known_args(self, args=None, namespace=None):
+        """As argparse's, then the command's `resolve(args)` (set by `set_defaults`), which
+        fills the options left at None whose default depends on other options."""
+        namespace, extras = super().parse_known_args(args, namespace)
+        resolve = getattr(namespace, "resolve", None)
+        if resolve is not None:
+            resolve(namespace)
+        return namespace, extras
+
 
 def _add_body_options(p: argparse.ArgumentParser) -> None:
     g = p.add_mutually_exclusive_group()
@@ -691,15 +700,6 @@ def _cmd_study(args) -> int:
     return 0
 
 
-class _Default(float):
-    """A number default that `_cmd_fit` can tell from the same number typed in (a typed
-    value is a plain float or int): `fit --kappa` has defaults of its own."""
-
-
-class _DefaultInt(int):
-    """As `_Default`, for integers."""
-
-
 def _add_fit_parser(sub) -> None:
     p = sub.add_parser("fit", help="fit the corrected closed forms (optax)")
     p.add_argument(
@@ -713,10 +713,10 @@ def _add_fit_parser(sub) -> None:
         f"--holdout {defaults.DEFAULT_KAPPA_FIT_HOLDOUT})",
     )
     p.add_argument(
-        "--eps-min", type=float, default=_Default(defaults.DEFAULT_FIT_RANGE[0]), dest="eps_min"
+        "--eps-min", type=float, default=None, dest="eps_min"
     )
     p.add_argument(
-        "--eps-max", type=float, default=_Default(defaults.DEFAULT_FIT_RANGE[1]), dest="eps_max"
+        "--eps-max", type=float, default=None, dest="eps_max"
     )
     p.add_argument(
         "--kappa-min",
@@ -733,11 +733,11 @@ def _add_fit_parser(sub) -> None:
         help="with --kappa: the largest kappa "
         f"(default {defaults.DEFAULT_KAPPA_FIT_KAPPA_RANGE[1]:g})",
     )
-    p.add_argument("--degree", type=int, default=_DefaultInt(defaults.DEFAULT_FIT_DEGREE))
+    p.add_argument("--degree", type=int, default=None)
     p.add_argument(
         "--ripple-degree",
         type=int,
-        default=_DefaultInt(defaults.DEFAULT_FIT_RIPPLE_DEGREE),
+        default=None,
         dest="ripple_degree",
     )
     p.add_argument(
@@ -754,8 +754,8 @@ def _add_fit_parser(sub) -> None:
         dest="ripple_kappa_degree",
         help="with --kappa: the degree in kappa of the ripple amplitudes",
     )
-    p.add_argument("--samples", type=int, default=_DefaultInt(defaults.DEFAULT_FIT_SAMPLES))
-    p.add_argument("--holdout", type=int, default=_DefaultInt(defaults.DEFAULT_FIT_HOLDOUT))
+    p.add_argument("--samples", type=int, default=None)
+    p.add_argument("--holdout", type=int, default=None)
     p.add_argument("--optimizer", choices=("lbfgs", "adam"), default=defaults.DEFAULT_FIT_OPTIMIZER)
     p.add_argument(
         "--learning-rate",
@@ -778,17 +778,18 @@ def _add_fit_parser(sub) -> None:
         "$ESCAPE_JAX_KAPPA_CORRECTIONS, else corrections_kappa.json there",
     )
     p.add_argument("--json", action="store_true")
-    p.set_defaults(func=_cmd_fit)
+    # --kappa has defaults of its own: the options left out are filled by _resolve_fit.
+    p.set_defaults(func=_cmd_fit, resolve=_resolve_fit)
 
 
-def _plain(value):
-    """A default's number as a plain float or int (for JSON and comparisons)."""
-    if isinstance(value, _Default):
-        return float(value)
-    if isinstance(value, _DefaultInt):
-        return int(value)
-    return value
-
+_FIT_DEFAULTS = {
+    "eps_min": float(defaults.DEFAULT_FIT_RANGE[0]),
+    "eps_max": float(defaults.DEFAULT_FIT_RANGE[1]),
+    "degree": int(defaults.DEFAULT_FIT_DEGREE),
+    "ripple_degree": int(defaults.DEFAULT_FIT_RIPPLE_DEGREE),
+    "samples": int(defaults.DEFAULT_FIT_SAMPLES),
+    "holdout": int(defaults.DEFAULT_FIT_HOLDOUT),
+}
 
 _KAPPA_FIT_DEFAULTS = {
     "eps_min": defaults.DEFAULT_KAPPA_FIT_EPS_RANGE[0],
@@ -800,6 +801,13 @@ _KAPPA_FIT_DEFAULTS = {
 }
 
 
+def _resolve_fit(args) -> None:
+    """The options left out take the defaults of the fit asked for (`--kappa` or not)."""
+    for name, value in (_KAPPA_FIT_DEFAULTS if args.kappa else _FIT_DEFAULTS).items():
+        if getattr(args, name) is None:
+            setattr(args, name, value)
+
+
 def _cmd_fit(args) -> int:
     import optax
 
@@ -808,10 +816,6 @@ def _cmd_fit(args) -> int:
     from .._workflows.fit import fit_corrections, save_user_corrections, user_corrections_path
 
     kappa = args.kappa
-    if kappa:  # the options left at their defaults take the kappa fit's
-        for name, value in _KAPPA_FIT_DEFAULTS.items():
-            if isinstance(getattr(args, name), (_Default, _DefaultInt)):
-                setattr(args, name, value)
     # Before the fit (minutes): a file that cannot be written would lose it.
     if args.out:
         check_output(Path(args.out), "--out")
@@ -872,7 +876,7 @@ def _cmd_fit(args) -> int:
             "asymptotics": {k: {"value": v, "error": e} for k, (v, e) in res.asymptotics.items()},
         }
         final_loss = float(res.history[-1]) if res.history.size else None
-    settings = {k: _plain(getattr(args, k)) for k in names}
+    settings = {k: getattr(args, k) for k in names}
     if kappa:
         settings["overshoot"] = defaults.DEFAULT_KAPPA_FIT_OVERSHOOT
     payload = document(
