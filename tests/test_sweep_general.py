@@ -122,13 +122,14 @@ def test_cli_defaults_are_the_library_defaults():
     import inspect
 
     from escape_jax._workflows.study import run_study
-    from escape_jax.cli import _problem_args, build_parser
+    from escape_jax.cli import build_parser
+    from escape_jax.cli.args import problem_args
 
     fields = ej.Sweep.__dataclass_fields__
-    given = _problem_args(build_parser().parse_args(["sweep"]))
+    given = problem_args(build_parser().parse_args(["sweep"]))
     assert given == {k: fields[k].default for k in given}
     assert given["exhaust_velocity"] == math.inf
-    deg = _problem_args(build_parser().parse_args(["sweep", "--true-anomaly", "90deg"]))
+    deg = problem_args(build_parser().parse_args(["sweep", "--true-anomaly", "90deg"]))
     assert deg["true_anomaly"] == math.pi / 2
     args = build_parser().parse_args(["study"])
     assert args.real_points == inspect.signature(run_study).parameters["real_points"].default

@@ -1,0 +1,92 @@
+"""`escape-jax study`: the seed's study end to end (tables, boundaries, figures)."""
+
+from .._core import defaults
+from .output import DAY, fmt, label, pct, print_json
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser("study", help="the seed's study end to end: tables, boundaries, figures")
+    p.add_argument("--out", default="escape-study", help="folder to write (default ./escape-study)")
+    p.add_argument("--format", default="png", choices=("png", "svg", "pdf"))
+    p.add_argument("--a-points", type=int, default=defaults.DEFAULT_STUDY_A_POINTS, dest="a_points")
+    p.add_argument(
+        "--grid-points", type=int, default=defaults.DEFAULT_STUDY_GRID_POINTS, dest="grid_points"
+    )
+    p.add_argument(
+        "--eps-min",
+        type=float,
+        default=defaults.DEFAULT_EPS_MIN,
+        dest="eps_min",
+        help="lower end of the boundary search",
+    )
+    p.add_argument(
+        "--real-points",
+        type=int,
+        default=defaults.DEFAULT_STUDY_REAL_POINTS,
+        dest="real_points",
+        help="thrust values of the real spacecraft stage (Isp, v_inf, GTO; default 40)",
+    )
+    p.add_argument("--no-progress", action="store_true")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    from .._workflows.study import run_study
+
+    summary = run_study(
+        args.out,
+        fmt=args.format,
+        progress=not args.no_progress,
+        a_points=args.a_points,
+        grid_points=args.grid_points,
+        boundary_eps_min=args.eps_min,
+        real_points=args.real_points,
+    )
+    if args.json:
+        print_json(summary)
+        return 0
+    seed = summary["seed_case"]
+    print()
+    print(
+        f"The seed's case: a = {seed['a']} m/s^2 from r0 = {seed['r0'] / 1e3:,.0f} km (Earth),"
+        f" eps = {seed['eps']:.4e}"
+    )
+    print(f"{'':<22}{'numeric':>28}{'Battin':>28}{'rel. error':>12}{'corrected':>28}")
+    for k in ("path", "radius", "time", "delta_v", "revolutions"):
+        print(
+            f"{label(k):<22}{fmt(k, seed['numeric'][k]):>28}{fmt(k, seed['battin'][k]):>28}"
+            f"{pct(seed['relative_error'][k]):>12}{fmt(k, seed['corrected'][k]):>28}"
+        )
+    print()
+    print(
+        "Where Battin's forms are within 1% / 5% / 10% (eps intervals, searched down to "
+        f"{args.eps_min:g}):"
+    )
+    for key, intervals in summary["boundaries"].items():
+        text = ", ".join(f"[{lo:.4g}, {hi:.4g}]" for lo, hi in intervals) or "nowhere"
+        print(f"  {key:<18}{text}")
+    real = summary["real_spacecraft"]
+    isp, v_inf, gto = real["isp"]["1600"], real["v_inf"], real["gto"]
+    print()
+    print(f"A real spacecraft at a = {real['a']} m/s^2 (initial thrust over mass):")
+    print(
+        f"  Isp 1600 s from r0 = {real['r0'] / 1e3:,.0f} km: {isp['time'] / DAY:.2f} d, "
+        f"delta-v {isp['delta_v']:,.1f} m/s, propellant {isp['propellant_fraction']:.1%} of "
+        f"the initial mass (constant acceleration: {real['isp']['inf']['delta_v']:,.1f} m/s)"
+    )
+    print(
+        f"  to v_inf = 1 km/s (C3 = 1 km^2/s^2): delta-v {v_inf['1000']['delta_v']:,.1f} m/s "
+        f"(to escape: {v_inf['0']['delta_v']:,.1f} m/s)"
+    )
+    print(
+        f"  from a GTO {gto['perigee'] / 1e3:,.0f} x {gto['apogee'] / 1e3:,.0f} km at perigee: "
+        f"delta-v {gto['GTO']['delta_v']:,.1f} m/s (circular at {gto['perigee'] / 1e3:,.0f} km: "
+        f"{gto['circular']['delta_v']:,.1f} m/s)"
+    )
+    print()
+    print(
+        f"Wrote {len(summary['files'])} files to {summary['out']}/ in "
+        f"{summary['seconds']:.0f} s: " + ", ".join(summary["files"])
+    )
+    return 0
