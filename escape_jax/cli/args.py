@@ -6,6 +6,7 @@ import math
 import re
 
 from .._core import defaults
+from .._core.bodies import body_mu
 from .._io.units import (
     ACCELERATION_UNITS,
     ANGLE_UNITS,
@@ -50,6 +51,19 @@ def add_max_steps(p: argparse.ArgumentParser) -> None:
     )
 
 
+def add_tolerances(p: argparse.ArgumentParser, accuracy: bool = False) -> None:
+    """`--rtol` and `--atol`, and with `accuracy` the `--accuracy` that replaces them."""
+    p.add_argument("--rtol", type=float, default=defaults.DEFAULT_RTOL)
+    p.add_argument("--atol", type=float, default=defaults.DEFAULT_ATOL)
+    if accuracy:
+        p.add_argument(
+            "--accuracy",
+            type=float,
+            help="relative accuracy of every output (e.g. 1e-9) instead of --rtol/--atol: "
+            "each trajectory gets the tolerance its revolutions need",
+        )
+
+
 def add_problem_options(p: argparse.ArgumentParser) -> None:
     """The flags of the problem's scalar settings, spelt as on `solve`."""
     g = p.add_mutually_exclusive_group()
@@ -74,8 +88,6 @@ G0 = 9.80665  # standard gravity, m/s^2 (Isp in seconds -> exhaust velocity)
 
 
 def mu_from_args(args) -> tuple[float, str]:
-    from .._core.bodies import body_mu
-
     if args.mu is not None:
         return parse_quantity(args.mu, MU_UNITS, "mu"), "mu given"
     name = "earth" if args.body is None else args.body

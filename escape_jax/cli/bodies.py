@@ -1,5 +1,7 @@
 """`escape-jax bodies`: the gravitational parameters known by name."""
 
+from .._core.bodies import BODIES, RADII
+from .._core.fields import document
 from .output import print_json
 
 
@@ -10,9 +12,6 @@ def add_parser(sub) -> None:
 
 
 def run(args) -> int:
-    from .._core.bodies import BODIES, RADII
-    from .._core.fields import document
-
     if args.json:
         bodies = {name: {"mu": mu, "radius": RADII[name]} for name, mu in BODIES.items()}
         print_json(

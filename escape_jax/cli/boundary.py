@@ -1,8 +1,9 @@
 """`escape-jax boundary`: where Battin's forms are within a tolerance of the numeric solution."""
 
 from .._core import defaults
+from .._core.fields import document
 from .._io.units import LENGTH_UNITS, parse_quantity
-from .args import add_body_options, add_max_steps, mu_from_args
+from .args import add_body_options, add_max_steps, add_tolerances, mu_from_args
 from .output import print_json
 
 
@@ -18,15 +19,13 @@ def add_parser(sub) -> None:
     p.add_argument("--eps-max", type=float, default=None, dest="eps_max", help="default 1/sqrt(20)")
     p.add_argument("--r0", help="also give the boundary as thrust a for this orbit radius")
     add_body_options(p)
-    p.add_argument("--rtol", type=float, default=defaults.DEFAULT_RTOL)
-    p.add_argument("--atol", type=float, default=defaults.DEFAULT_ATOL)
+    add_tolerances(p)
     add_max_steps(p)
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=run)
 
 
 def run(args) -> int:
-    from .._core.fields import document
     from .._physics.battin import EPS_BATTIN_MAX
     from .._workflows.boundary import applicability
 

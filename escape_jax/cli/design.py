@@ -3,13 +3,14 @@
 import math
 import sys
 
-from .._core import defaults
+from .._core.fields import document, OUTPUTS, Status
 from .._io.units import LENGTH_UNITS, output_units, parse_quantity
 from .args import (
     acceleration,
     add_body_options,
     add_max_steps,
     add_problem_options,
+    add_tolerances,
     G0,
     mu_from_args,
     problem_args,
@@ -56,8 +57,7 @@ def add_parser(sub) -> None:
         dest="root_rtol",
         help="relative tolerance of the found input (default 1e-12)",
     )
-    p.add_argument("--rtol", type=float, default=defaults.DEFAULT_RTOL)
-    p.add_argument("--atol", type=float, default=defaults.DEFAULT_ATOL)
+    add_tolerances(p)
     add_max_steps(p)
     p.add_argument("--json", action="store_true", help="print one JSON object, SI units")
     p.set_defaults(func=run)
@@ -74,8 +74,6 @@ def _design_target(quantity: str, text: str) -> float:
 
 
 def run(args) -> int:
-    from .._core.fields import document, OUTPUTS, Status
-
     solve_for = args.solve_for.replace("-", "_")
     target = _design_target(args.quantity, args.target)
     mu, body = mu_from_args(args)

@@ -6,6 +6,7 @@ import math
 from pathlib import Path
 
 from .._core import defaults
+from .._core.fields import document
 from .args import add_max_steps
 from .output import print_json
 
@@ -118,7 +119,6 @@ def _resolve_fit(args) -> None:
 def run(args) -> int:
     import optax
 
-    from .._core.fields import document
     from .._io.files import atomic_write, check_output
     from .._workflows.fit import fit_corrections, save_user_corrections, user_corrections_path
 

@@ -4,6 +4,7 @@ import json
 import math
 import sys
 
+from .._core.fields import field
 from .._io.units import DURATION_UNITS
 
 
@@ -12,8 +13,6 @@ DAY = DURATION_UNITS["d"]  # s
 
 def label(name: str) -> str:
     """A table's row label: the field's short label, e.g. `radius at escape`."""
-    from .._core.fields import field
-
     return field(name).label
 
 

@@ -2,9 +2,17 @@
 
 import math
 
-from .._core import defaults
+from .._core.cases import is_kappa_case, is_seed_case
+from .._core.fields import document, FIELDS, OUTPUTS, QUANTITIES
 from .._io.units import LENGTH_UNITS, parse_quantity
-from .args import add_body_options, add_max_steps, add_problem_options, mu_from_args, thrust_args
+from .args import (
+    add_body_options,
+    add_max_steps,
+    add_problem_options,
+    add_tolerances,
+    mu_from_args,
+    thrust_args,
+)
 from .output import fmt, label, number, pct, print_json
 
 
@@ -19,14 +27,7 @@ def add_parser(sub) -> None:
     add_body_options(p)
     add_problem_options(p)
     p.add_argument("--formulation", choices=("arc-length", "cartesian"), default="arc-length")
-    p.add_argument("--rtol", type=float, default=defaults.DEFAULT_RTOL)
-    p.add_argument("--atol", type=float, default=defaults.DEFAULT_ATOL)
-    p.add_argument(
-        "--accuracy",
-        type=float,
-        help="relative accuracy of every output (e.g. 1e-9) instead of --rtol/--atol: each "
-        "trajectory gets the tolerance its revolutions need",
-    )
+    add_tolerances(p, accuracy=True)
     p.add_argument(
         "--engine",
         choices=("auto", "multirev", "fast", "diffrax"),
@@ -56,8 +57,6 @@ def _solve_settings(args) -> dict:
 
 
 def run(args) -> int:
-    from .._core.cases import is_kappa_case, is_seed_case
-    from .._core.fields import document, FIELDS, OUTPUTS, QUANTITIES
     from .._physics.battin import EPS_BATTIN_MAX
     from .._physics.seed import ArcLength, Cartesian
     from .._workflows.compare import compare

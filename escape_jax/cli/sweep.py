@@ -4,11 +4,13 @@ import sys
 from pathlib import Path
 
 from .._core import defaults
+from .._core.fields import document
 from .._io.units import ACCELERATION_UNITS, LENGTH_UNITS
 from .args import (
     add_body_options,
     add_max_steps,
     add_problem_options,
+    add_tolerances,
     grid,
     mu_from_args,
     problem_args,
@@ -38,14 +40,7 @@ def add_parser(sub) -> None:
     p.add_argument("--nc", help="NetCDF to write for grids (default: --out with .nc)")
     p.add_argument("--no-netcdf", action="store_true")
     p.add_argument("--resume", action="store_true", help="finish an interrupted sweep")
-    p.add_argument("--rtol", type=float, default=defaults.DEFAULT_RTOL)
-    p.add_argument("--atol", type=float, default=defaults.DEFAULT_ATOL)
-    p.add_argument(
-        "--accuracy",
-        type=float,
-        help="relative accuracy of every output (e.g. 1e-9) instead of --rtol/--atol: each "
-        "trajectory gets the tolerance its revolutions need",
-    )
+    add_tolerances(p, accuracy=True)
     p.add_argument(
         "--chunk-size",
         type=int,
@@ -68,7 +63,6 @@ def run(args) -> int:
 
     import numpy as np
 
-    from .._core.fields import document
     from .._core.result import failure_counts, Status
     from .._workflows.sweep import run_sweep, Sweep
 
