@@ -3,8 +3,8 @@
 A vmapped adaptive solve runs in lockstep: a bucket takes as many iterations as its
 slowest trajectory, and the step count grows like 1/eps. So the work is deduplicated and
 sorted by cost (`escape_jax._engines.derivative`), cut into buckets of similar cost, and
-each group of buckets runs as one `shard_map` over the local devices, each device solving its own bucket with
-no communication. Buckets are padded to a few sizes (powers of two up to
+each group of buckets runs as one `shard_map` over the local devices, each device
+solving its own bucket with no communication. Buckets are padded to a few sizes (powers of two up to
 `bucket_size`), so one compiled function serves every bucket of a call and every call of
 the same size. Under `jax.distributed`, processes take alternate groups and the results
 are gathered.
