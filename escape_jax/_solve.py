@@ -20,7 +20,7 @@ from ._core.defaults import (
     DEFAULT_RTOL as DEFAULT_RTOL,
     MIN_TOL as MIN_TOL,
 )
-from ._core.inputs import all_inputs
+from ._core.inputs import all_inputs, ORBIT_DEFAULTS
 from ._core.problem import Problem
 from ._core.result import EscapeResult, EscapeSolveError, Status
 from ._engines.base import AbstractEngine
@@ -29,7 +29,6 @@ from ._engines.diffrax import DiffraxEngine
 from ._engines.fast import FastEngine
 from ._engines.multirev import MultirevEngine
 from ._physics.arclength import ArcLength
-from ._physics.cartesian import Cartesian
 from ._physics.energy import Energy
 from ._physics.estimates import problem_revolutions, problem_steps
 from ._physics.formulation import AbstractFormulation, COL
@@ -49,14 +48,6 @@ DEFAULT_ACCURACY = 1e-9
 """The accuracy the fast engines' default tolerances are set for away from the seed's
 case (every output relative, the flight-path angle in rad;
 `benchmarks/accuracy_general.py`)."""
-
-# The SI arguments behind each parameter of the problem beyond eps.
-_ARGUMENT = {
-    "kappa": "exhaust_velocity",
-    "lam": "v_inf",
-    "e0": "eccentricity",
-    "nu0": "true_anomaly",
-}
 
 
 def _engine(engine, problem, formulation, solver, controller, rtol, atol, max_steps, accuracy):
@@ -178,20 +169,12 @@ def _failure_message(problem, i, status: Status, formulation, max_steps: int) ->
 # The array work around the bucket solves, each one compiled function: as eager
 # operations it took about 50 dispatches a call (about 5 ms for one trajectory) and 90
 # small compilations on a first call.
-@jax.jit
-def _problem(a, r0, mu, given) -> Problem:
-    """The dimensionless problem of SI inputs (flattened), its active parameters those
-    `given`."""
-    eps = (a * r0**2 / mu).reshape(-1)
-    v0 = jnp.sqrt(mu / r0)
-    values = {
-        "kappa": lambda: v0 / given["exhaust_velocity"],
-        "lam": lambda: given["v_inf"] / v0,
-        "e0": lambda: given["eccentricity"],
-        "nu0": lambda: given["true_anomaly"],
-    }
-    active = {n: f().reshape(-1) for n, f in values.items() if _ARGUMENT[n] in given}
-    return Problem(eps=eps, **active)
+_problem = jax.jit(Problem.from_si)
+
+
+@eqx.filter_jit
+def _estimated_steps(run, problem):
+    return run.estimated_steps(problem)
 
 
 @eqx.filter_jit
@@ -240,18 +223,17 @@ def _assemble(out, a, r0, mu, bad, status, constant_acceleration: bool) -> Escap
     )
 
 
-def _cartesian_bound(form, problem, max_pf, input_code):
-    # The Cartesian run stops at the largest propellant bound of the batch; each element
-    # is then checked against its own (the fraction only grows along a trajectory).
-    # Only valid elements count: one NaN bound must not spoil its neighbours' runs.
-    if not isinstance(form, Cartesian) or problem.is_seed or max_pf is None:
+def _propellant_bound(form, max_pf, input_code):
+    # The largest propellant bound of the batch's valid elements: one NaN bound must not
+    # spoil its neighbours' runs. Each element is then checked against its own (the
+    # fraction only grows along a trajectory).
+    if max_pf is None:
         return form
     if isinstance(max_pf, jax.core.Tracer) or isinstance(input_code, jax.core.Tracer):
         return form
     valid = np.asarray(input_code) == Status.ok
     bounds = np.broadcast_to(np.asarray(max_pf, float), valid.shape)[valid]
-    bound = float(np.max(bounds)) if bounds.size else 1.0
-    return eqx.tree_at(lambda f: f.max_propellant_fraction, form, bound)
+    return form.with_propellant_bound(float(np.max(bounds)) if bounds.size else 1.0)
 
 
 def solve(
@@ -374,7 +356,7 @@ def solve(
     max_pf = given.pop("max_propellant_fraction", None)
 
     problem = _problem(a, r0, mu, given)
-    form = _cartesian_bound(formulation, problem, max_pf, input_code)
+    form = _propellant_bound(formulation, max_pf, input_code)
     run = _engine(engine, problem, form, solver, controller, rtol, atol, max_steps, accuracy)
     over, work = _prepare(problem, bad, run, max_steps)
     concrete = not isinstance(work, jax.core.Tracer)
@@ -409,3 +391,31 @@ def solve(
         messages = [f"escape_jax.solve: no result for an element: {s.message}" for s in Status]
         result = eqx.branched_error_if(result, ~ok.all(), status.reshape(-1)[first], messages)
     return result
+
+
+def estimated_cost(a: ArrayLike, r0: ArrayLike, mu: ArrayLike = MU_EARTH, **options) -> np.ndarray:
+    """The integrator steps each element of `solve(a, r0, mu, **options)` is expected to
+    take, by the estimate of the engine that solve would run (0 for invalid elements).
+
+    For weighting progress and sharing work out: the multi-revolution engine's cost
+    barely grows with the revolutions, the others' like `1/eps`. Options that only
+    schedule the work (`bucket_size`, `devices`, `progress`, `throw`) are ignored.
+    """
+    get = options.get
+    others = {n: get(n, default) for n, default in ORBIT_DEFAULTS.items()}
+    a, r0, mu, given, code = all_inputs(a, r0, mu, others, throw=False)
+    given.pop("max_propellant_fraction", None)
+    problem = _problem(a, r0, mu, given)
+    run = _engine(
+        get("engine", "auto"),
+        problem,
+        get("formulation", ArcLength()),
+        get("solver", dfx.Dopri8()),
+        get("controller"),
+        get("rtol", DEFAULT_RTOL),
+        get("atol", DEFAULT_ATOL),
+        get("max_steps", DEFAULT_MAX_STEPS),
+        get("accuracy"),
+    )
+    steps = np.asarray(_estimated_steps(run, problem), float).reshape(a.shape)
+    return np.where(np.asarray(code) == Status.ok, steps, 0.0)

@@ -27,6 +27,14 @@ PARAMETERS = ("eps", "kappa", "lam", "e0", "nu0")
 DEFAULTS = {"kappa": 0.0, "lam": 0.0, "e0": 0.0, "nu0": 0.0}
 """The value an inactive parameter stands for (`eps` has none: it is always active)."""
 
+ARGUMENTS = {
+    "kappa": "exhaust_velocity",
+    "lam": "v_inf",
+    "e0": "eccentricity",
+    "nu0": "true_anomaly",
+}
+"""The SI argument of `solve` behind each parameter beyond `eps`."""
+
 
 class Problem(eqx.Module):
     """Dimensionless parameters, each a `[n]` array, or `None` where inactive.
@@ -65,6 +73,21 @@ class Problem(eqx.Module):
     def rows(self) -> Float[Array, "n p"]:
         """The active parameters as columns, in the order of `active`."""
         return jnp.stack([getattr(self, name) for name in self.active], axis=-1)
+
+    @classmethod
+    def from_si(cls, a, r0, mu, given: dict) -> "Problem":
+        """The problem of SI inputs (flattened to `[n]`); `given` holds the SI arguments
+        of the active parameters by their names in `ARGUMENTS` (the others inactive)."""
+        eps = (a * r0**2 / mu).reshape(-1)
+        v0 = jnp.sqrt(mu / r0)
+        values = {
+            "kappa": lambda: v0 / given["exhaust_velocity"],
+            "lam": lambda: given["v_inf"] / v0,
+            "e0": lambda: given["eccentricity"],
+            "nu0": lambda: given["true_anomaly"],
+        }
+        active = {n: f().reshape(-1) for n, f in values.items() if ARGUMENTS[n] in given}
+        return cls(eps=eps, **active)
 
     @classmethod
     def from_rows(cls, rows: Float[Array, "n p"], active: tuple[str, ...]) -> "Problem":

@@ -70,7 +70,7 @@ from .._physics.formulation import CODE_FAILED, CODE_MAX_STEPS, CODE_OK
 from .._physics.theta import theta_field
 from .base import concrete_min
 from .fast import FastEngine
-from .rk import combine, integrate, METHODS, rms
+from .rk import combine, integrate, METHODS, rms, step_factor
 
 
 MICRO_STEPS = 8
@@ -103,7 +103,7 @@ MAX_MACRO_STEPS = 4096
 """The budget of macro steps per trajectory (a few hundred is usual)."""
 
 _DOPRI8 = METHODS["dopri8"]  # the micro steps' tableau and the macro steps' pair
-_SAFETY, _FACTORMIN, _FACTORMAX = 0.9, 0.2, 5.0
+_FACTORMAX = 5.0  # the macro steps grow by at most this factor after an accepted one
 _FIRST_STEP = 0.05  # the first macro step in u (about ln r)
 
 
@@ -242,12 +242,7 @@ def macro_integrate(
         scaled = rms(err / (tol * (1.0 + size)))
         scaled = jax.lax.stop_gradient(scaled)
         keep = (scaled < 1.0) | landing  # a step of under a revolution: error ~ eps^5
-        factor = jnp.clip(
-            _SAFETY * (1.0 / scaled) ** (1.0 / m.error_order),
-            jnp.where(keep, 1.0, _FACTORMIN),
-            jnp.where(keep, _FACTORMAX, _SAFETY),
-        )
-        factor = jnp.where(jnp.isfinite(scaled), factor, _FACTORMIN)
+        factor = step_factor(scaled, keep, m.error_order, _FACTORMAX)
         accept = keep & active
         x = jnp.where(accept, x1, x)
         k = jnp.where(accept, k1, k)

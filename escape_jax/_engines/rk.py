@@ -57,7 +57,22 @@ def _method(solver: dfx.AbstractERK) -> _Method:
 
 # The solvers the fast engine runs, by name; `_solve` maps a diffrax solver to its name.
 METHODS = {"dopri8": _method(dfx.Dopri8()), "vern9": _method(Vern9())}
-_SAFETY, _FACTORMIN, _FACTORMAX = 0.9, 0.2, 10.0
+_SAFETY, _FACTORMIN = 0.9, 0.2
+FACTORMAX = 10.0
+"""The largest growth of a step after an accepted one (diffrax's default)."""
+
+
+def step_factor(scaled, keep, error_order: float, factormax: float = FACTORMAX):
+    """The I-controller of every adaptive loop here: the factor the next step is scaled
+    by, from the scaled error norm `scaled` (accepted where `keep`), clipped to
+    `[1, factormax]` after an accepted step and `[0.2, 0.9]` after a rejected one, and
+    0.2 where the error is not finite."""
+    factor = jnp.clip(
+        _SAFETY * (1.0 / scaled) ** (1.0 / error_order),
+        jnp.where(keep, 1.0, _FACTORMIN),
+        jnp.where(keep, factormax, _SAFETY),
+    )
+    return jnp.where(jnp.isfinite(scaled), factor, _FACTORMIN)
 
 
 def combine(coeffs, ks):
@@ -175,13 +190,7 @@ def integrate(
         )
         scaled = jax.lax.stop_gradient(jnp.sqrt(_sum_squares(err) / n))
         keep = scaled < 1.0
-        finite = jnp.isfinite(scaled)
-        factor = jnp.clip(
-            _SAFETY * (1.0 / scaled) ** (1.0 / m.error_order),
-            jnp.where(keep, 1.0, _FACTORMIN),
-            jnp.where(keep, _FACTORMAX, _SAFETY),
-        )
-        factor = jnp.where(finite, factor, _FACTORMIN)
+        factor = step_factor(scaled, keep, m.error_order)
         active = ~done
         accept = keep & active
         last = h >= 1.0 - sigma

@@ -70,6 +70,11 @@ class Cartesian(AbstractFormulation):
     # eps = 1e-5 (209,544 steps).
     steps_per_revolution = 80.0
 
+    def with_propellant_bound(self, bound):
+        # The run stops at the batch's largest bound: no event by then is a propellant
+        # exhaustion if the bound came first.
+        return Cartesian(bound, self.root_finder)
+
     def _bounds(self, problem):
         eps, kappa = problem.eps, problem.value("kappa")
         if problem.is_seed:

@@ -92,6 +92,12 @@ class AbstractFormulation(eqx.Module):
             )
         return self
 
+    def with_propellant_bound(self, bound: float) -> "AbstractFormulation":
+        """This formulation for a batch whose largest `max_propellant_fraction` is
+        `bound`: by default itself (the bound is checked on the results)."""
+        del bound
+        return self
+
     @abc.abstractmethod
     def integrate(
         self,

@@ -40,8 +40,7 @@ from .._core.result import EscapeResult, OUTPUTS
 from .._core.tables import dataset
 from .._io.files import atomic_write, check_output, write_csv
 from .._io.progress import logger, progress_bar
-from .._physics.estimates import estimated_steps
-from .._solve import solve
+from .._solve import estimated_cost, solve
 from .compare import compare
 
 
@@ -418,8 +417,12 @@ def _run_locked(sweep, out, parts, netcdf, settings, options, resume, progress):
     order = np.argsort(eps, kind="stable")
     bounds = list(range(0, order.size, sweep.chunk_size))
     pairs = [order[s : s + sweep.chunk_size] for s in bounds]
-    cost = np.where(np.isfinite(eps) & (eps > 0), estimated_steps(np.abs(eps) + 1e-300), 0)
-    cost = np.asarray(cost, float)
+    try:  # the progress weights: each pair's steps, as the engine expects them
+        cost = estimated_cost(sweep.a, sweep.r0, sweep.mu, **options).reshape(-1)
+    except Exception:
+        if created:  # bad options: leave nothing behind that would ask for a resume
+            _remove_tree(parts)
+        raise
     chunk_cost = [float(cost[idx].sum()) for idx in pairs]
     results = {}
     for i, idx in enumerate(pairs):
