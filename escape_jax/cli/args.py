@@ -6,7 +6,7 @@ import math
 import re
 
 from .._core import defaults
-from .._core.bodies import body_mu
+from .._core.bodies import body_mu, G0
 from .._io.units import (
     ACCELERATION_UNITS,
     ANGLE_UNITS,
@@ -82,9 +82,6 @@ def add_problem_options(p: argparse.ArgumentParser) -> None:
         dest="true_anomaly",
         help="true anomaly at the start, rad (or deg: 90deg); r0 is the radius there",
     )
-
-
-G0 = 9.80665  # standard gravity, m/s^2 (Isp in seconds -> exhaust velocity)
 
 
 def mu_from_args(args) -> tuple[float, str]:
