@@ -78,6 +78,7 @@ _MODULES = {
     "sensitivities": "_workflows.sensitivity",
     "Sensitivities": "_workflows.sensitivity",
     "AbstractEngine": "_engines.base",
+    "EpsEngine": "_engines.base",
     "EscapeSolveError": "_core.result",
     "estimated_revolutions": "_physics.estimates",
     "estimated_steps": "_physics.estimates",
@@ -115,7 +116,7 @@ if TYPE_CHECKING:  # what the lazy names are, for type checkers and documentatio
         relative_error as relative_error,
         Status as Status,
     )
-    from ._engines.base import AbstractEngine as AbstractEngine
+    from ._engines.base import AbstractEngine as AbstractEngine, EpsEngine as EpsEngine
     from ._physics.arclength import ArcLength as ArcLength
     from ._physics.battin import (
         battin as battin,

@@ -1,6 +1,7 @@
 """Bad input gets a clear error naming the argument and its value; batches report status."""
 
 import jax
+import jax.numpy as jnp
 import numpy as np
 import pytest
 
@@ -152,3 +153,21 @@ def test_an_engine_of_ones_own():
     eps = np.array([0.01, 0.02])
     ours = ej.solve(eps, 1.0, 1.0, engine=Halved(FastEngine(1e-13, 1e-13, 2**24)))
     np.testing.assert_array_equal(2 * np.asarray(ours.radius), ej.solve(eps, 1.0, 1.0).radius)
+
+
+def test_an_engine_in_the_seeds_interface_runs_through_its_adapter():
+    # An engine written for eps alone (seven columns: path, radius, time, revolutions,
+    # flight-path angle, steps, code), as before the one problem description: through
+    # `EpsEngine` it gives the fast engine's results bit for bit.
+    from escape_jax._engines.fast import fast_solve
+
+    def old(eps):
+        return fast_solve(eps, 1e-13, 1e-13, 2**24)[:, jnp.array([0, 1, 2, 4, 5, 7, 8])]
+
+    eps = np.array([0.01, 0.02])
+    ours = ej.solve(eps, 1.0, 1.0, engine=ej.EpsEngine(old))
+    fast = ej.solve(eps, 1.0, 1.0, engine="fast")
+    for name in (*ej.FIELDS, "propellant_fraction", "num_steps", "status"):
+        np.testing.assert_array_equal(getattr(ours, name), getattr(fast, name), err_msg=name)
+    with pytest.raises(ValueError, match="runs the seed's case only .* lam"):
+        ej.solve(eps, 1.0, 1.0, v_inf=0.1, engine=ej.EpsEngine(old))

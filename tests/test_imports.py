@@ -179,6 +179,9 @@ def test_the_public_names_are_those_of_before():
         *("design", "DesignResult", "sensitivities", "Sensitivities", "fit_model", "ModelFit"),
         *("KappaCorrections", "default_kappa_corrections", "fit_kappa_corrections"),
         "KappaFitResult",
+        # Added with the one design: the problem description, the energy formulation and
+        # the adapter for an engine of the seed's case alone.
+        *("Problem", "Energy", "EpsEngine"),
     }
 
 
