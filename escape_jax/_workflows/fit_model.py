@@ -23,6 +23,7 @@ import math
 import time
 from dataclasses import dataclass, field
 
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -33,7 +34,6 @@ from .._core import x64 as _x64  # noqa: F401 (switches JAX to 64-bit floats; se
 from .._core.result import FIELDS
 from .._io.progress import logger, progress_bar
 from .._solve import solve
-from .fit import optimiser_step, sample_eps
 
 
 MODEL_QUANTITIES = FIELDS
@@ -47,6 +47,26 @@ to: those of `MODEL_QUANTITIES` and the propellant fraction `1 - m/m0`."""
 _CACHE: dict[tuple[bytes, str], dict[str, float]] = {}
 # (eps and kappa as 16 bytes, the solve options) -> {quantity: value}.
 _CACHE_KAPPA: dict[tuple[bytes, str], dict[str, float]] = {}
+
+
+def sample_eps(n: int, eps_range, seed: int) -> np.ndarray:
+    """`n` log-uniform eps in `eps_range`, sorted."""
+    lo, hi = np.log(eps_range[0]), np.log(eps_range[1])
+    return np.sort(np.exp(np.random.default_rng(seed).uniform(lo, hi, n)))
+
+
+def optimiser_step(loss, params, optimizer: optax.GradientTransformation | None):
+    """An optax optimiser (default L-BFGS) on `loss`: its initial state at `params`, and
+    one jitted step `(params, state) -> (params, state, loss before the step)`."""
+    opt = optax.with_extra_args_support(optimizer if optimizer is not None else optax.lbfgs())
+
+    @eqx.filter_jit
+    def step(p, state):
+        value, grad = jax.value_and_grad(loss)(p)
+        updates, state = opt.update(grad, state, p, value=value, grad=grad, value_fn=loss)
+        return optax.apply_updates(p, updates), state, value
+
+    return opt.init(params), step
 
 
 def exhaust_velocity_of(kappa) -> np.ndarray:
@@ -278,7 +298,7 @@ def _least_squares(model, params, eps, y, names, single, kappa=None):
     return unravel(jnp.asarray(coef, dtype=flat.dtype))
 
 
-def _range(name, value, least: float, strict: bool) -> tuple[float, float]:
+def checked_range(name, value, least: float, strict: bool) -> tuple[float, float]:
     """`(lo, hi)` of a range argument, checked: `least < lo < hi` (strict) or
     `least <= lo <= hi`, both finite."""
     try:
@@ -351,7 +371,7 @@ def fit_model(
     if not 0 < lo < hi:
         raise ValueError(f"eps_range must be (lo, hi) with 0 < lo < hi, got {eps_range!r}")
     if kappa_range is not None:
-        kappa_range = _range("kappa_range", kappa_range, 0.0, strict=False)
+        kappa_range = checked_range("kappa_range", kappa_range, 0.0, strict=False)
     for name, value, least in (
         ("samples", samples, 1),
         ("holdout", holdout, 1),
