@@ -3,8 +3,8 @@
 The closed forms (Battin's, the corrected ones) describe constant acceleration from a
 circular orbit to zero energy, the seed's case; the corrected forms for a finite exhaust
 velocity (`default_kappa_corrections`) the same start and end with a finite one. These
-are the tests on plain numbers (the command line's); `_physics.general.seed_case` is the
-seed's on arrays. The true anomaly does not matter on a circle.
+are the tests on plain numbers (the command line's); `escape_jax._core.inputs.seed_case`
+is the seed's on arrays. The true anomaly does not matter on a circle.
 
 This module imports nothing heavy, so the command line can use it before JAX loads.
 """
