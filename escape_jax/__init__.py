@@ -20,12 +20,12 @@ directory (unless the user configured one, or `ESCAPE_JAX_NO_CACHE=1`;
 """
 
 import importlib
-import importlib.metadata
 import os
 import sys
 from typing import TYPE_CHECKING
 
 from ._core.config import tune_xla as _tune_xla
+from ._core.fields import VERSION as _VERSION
 
 
 _tune_xla()  # before anything creates a JAX backend: XLA reads XLA_FLAGS once
@@ -194,7 +194,4 @@ def __dir__() -> list[str]:
     return sorted({*globals(), *__all__})
 
 
-try:
-    __version__ = importlib.metadata.version("escape_jax")
-except importlib.metadata.PackageNotFoundError:  # running from a source tree
-    __version__ = "0.0.0"
+__version__ = _VERSION

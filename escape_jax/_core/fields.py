@@ -14,6 +14,12 @@ import importlib.metadata
 import platform
 
 
+try:
+    VERSION = importlib.metadata.version("escape_jax")
+except importlib.metadata.PackageNotFoundError:  # running from a source tree
+    VERSION = "0.0.0"
+"""The version of escape_jax (the package's `__version__`)."""
+
 SCHEMA_VERSION = 1
 """Version of the JSON and file layouts below; raised when a key or column changes."""
 

@@ -35,6 +35,7 @@ from filelock import FileLock, Timeout
 
 from .._core import x64 as _x64  # noqa: F401 (switches JAX to 64-bit floats; see _x64)
 from .._core.defaults import DEFAULT_ATOL, DEFAULT_CHUNK_SIZE, DEFAULT_MAX_STEPS, DEFAULT_RTOL
+from .._core.fields import VERSION
 from .._core.inputs import as_si
 from .._core.result import EscapeResult, OUTPUTS
 from .._core.tables import dataset
@@ -139,13 +140,11 @@ class Sweep:
         `eccentricity`, `true_anomaly`, `rtol`, `atol`, `chunk_size`, `max_steps` (the
         default if not given) and every option in `solve_kwargs`.
         """
-        from .. import __version__
-
         pairs = hashlib.sha256()
         for x in (self.a, self.r0):
             pairs.update(np.ascontiguousarray(x, dtype=np.float64).tobytes())
         settings = {
-            "version": __version__,
+            "version": VERSION,
             "pairs": int(np.size(self.a)),
             "pairs_sha256": pairs.hexdigest(),
             "mu": float(self.mu),

@@ -9,7 +9,7 @@ argument errors stay quick.
 import argparse
 import sys
 
-from .. import __version__
+from .._core.fields import VERSION as __version__
 from . import bodies, boundary, design, figures, fit, solve, study, sweep
 from .args import attach_negative_values, Parser
 
