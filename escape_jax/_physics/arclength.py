@@ -96,12 +96,10 @@ class ArcLength(AbstractFormulation):
     # Measured with Dopri8 at rtol = atol = 1e-13: about 10 steps per revolution at
     # eps = 1e-5 (38,110 steps); the budget estimate keeps a margin above that.
     steps_per_revolution = 16.0
-
-    def supports(self, problem):
-        return problem.is_seed
+    parameters = ("eps",)
 
     def for_problem(self, problem):
-        return self if self.supports(problem) else Energy()
+        return self if self.supports(problem) else Energy().for_problem(problem)
 
     def integrate(self, problem, solver, controller, max_steps, saveat=dfx.SaveAt(t1=True)):
         return dfx.diffeqsolve(

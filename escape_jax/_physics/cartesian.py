@@ -69,6 +69,7 @@ class Cartesian(AbstractFormulation):
     # Measured with Dopri8 at rtol = atol = 1e-13: about 53 steps per revolution at
     # eps = 1e-5 (209,544 steps).
     steps_per_revolution = 80.0
+    parameters = ("eps", "kappa", "lam", "e0", "nu0")
 
     def with_propellant_bound(self, bound):
         # The run stops at the batch's largest bound: no event by then is a propellant

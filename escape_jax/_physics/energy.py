@@ -70,6 +70,7 @@ class Energy(AbstractFormulation):
     # Measured with Dopri8 at rtol = atol = 1e-13 (tests/test_general.py checks the
     # budget estimate against the step counts over a sample of the parameter space).
     steps_per_revolution = 16.0
+    parameters = ("eps", "kappa", "lam", "e0", "nu0")
 
     def integrate(self, problem, solver, controller, max_steps, saveat=dfx.SaveAt(t1=True)):
         eps, kappa, lam = (problem.value(n) for n in ("eps", "kappa", "lam"))

@@ -78,10 +78,12 @@ class AbstractFormulation(eqx.Module):
     """
 
     steps_per_revolution: eqx.AbstractClassVar[float]
+    parameters: eqx.AbstractClassVar[tuple[str, ...]]
 
     def supports(self, problem: Problem) -> bool:
-        """Whether this formulation integrates `problem` (by its active parameters)."""
-        return True
+        """Whether this formulation integrates `problem`: whether it knows every active
+        parameter (`parameters`)."""
+        return set(problem.active) <= set(self.parameters)
 
     def for_problem(self, problem: Problem) -> "AbstractFormulation":
         """The formulation to run `problem` with: this one where it is supported."""
