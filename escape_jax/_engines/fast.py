@@ -14,7 +14,7 @@ from jaxtyping import Array, Float
 from .._core import x64 as _x64  # noqa: F401 (switches JAX to 64-bit floats; see _x64)
 from .._core.problem import Problem
 from .._physics.arclength import arc_length_outputs, arc_length_parts, ArcLength
-from .._physics.energy import energy_field_batched, energy_outputs, initial_energy
+from .._physics.energy import Energy, energy_field_batched, energy_outputs, initial_energy
 from .._physics.estimates import problem_steps, problem_tolerance
 from .._physics.formulation import CODE_FAILED, CODE_MAX_STEPS, CODE_OK
 from .base import AbstractEngine
@@ -55,6 +55,12 @@ def fast_general(
     return energy_outputs(eps, kappa, y, done, steps)
 
 
+def check_known(problem: Problem) -> None:
+    """Refuse a problem with a parameter the arc-length and energy systems do not know
+    (one that only another formulation integrates, through the diffrax engine)."""
+    Energy().for_problem(problem)
+
+
 def as_float64(x) -> Array:
     return jnp.asarray(x, dtype=jnp.float64)
 
@@ -88,6 +94,7 @@ class FastEngine(AbstractEngine):
         return tol, tol
 
     def __call__(self, problem):
+        check_known(problem)
         rtol, atol = self.tolerances(problem)
         if problem.is_seed:
             return fast_solve(problem.eps, rtol, atol, self.max_steps, self.method)

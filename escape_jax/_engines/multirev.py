@@ -57,9 +57,9 @@ from jaxtyping import Array, Bool, Float
 
 from .._core import x64 as _x64  # noqa: F401 (switches JAX to 64-bit floats; see _x64)
 from .._core.config import fused
-from .._core.problem import PARAMETERS
 from .._physics.arclength import arc_length_outputs, arc_length_parts
 from .._physics.energy import (
+    Energy,
     energy_field_batched,
     energy_outputs,
     growth_from_delta_v,
@@ -69,7 +69,7 @@ from .._physics.estimates import tolerance_for_accuracy
 from .._physics.formulation import CODE_FAILED, CODE_MAX_STEPS, CODE_OK
 from .._physics.theta import theta_field
 from .base import concrete_min
-from .fast import FastEngine
+from .fast import check_known, FastEngine
 from .rk import combine, integrate, METHODS, rms, step_factor
 
 
@@ -390,6 +390,7 @@ class MultirevEngine(FastEngine):
     macro_tol: float = eqx.field(static=True, default=DEFAULT_MACRO_TOL)
 
     def __call__(self, problem):
+        check_known(problem)
         if problem.is_seed:
             eps = problem.eps
             if self.accuracy is None:
@@ -405,7 +406,7 @@ class MultirevEngine(FastEngine):
             return multirev_solve(eps, tol, tol, self.max_steps, accuracy / 10.0, self.method)
         rtol, atol = self.tolerances(problem)
         macro_tol = self.macro_tol if self.accuracy is None else self.accuracy / 10.0
-        rows = tuple(problem.full(n) for n in PARAMETERS)
+        rows = tuple(problem.full(n) for n in Energy.parameters)
         return multirev_general(
             rows, rtol, atol, self.max_steps, jax.lax.stop_gradient(macro_tol), self.method
         )

@@ -7,7 +7,7 @@ import jax.numpy as jnp
 from jaxtyping import Array, ArrayLike
 
 from .._core import x64 as _x64  # noqa: F401 (switches JAX to 64-bit floats; see _x64)
-from .._core.problem import PARAMETERS, Problem
+from .._core.problem import Problem
 from .arclength import ArcLength
 from .energy import Energy, initial_energy
 from .formulation import AbstractFormulation
@@ -105,7 +105,7 @@ def problem_revolutions(problem: Problem) -> Array:
     """`estimated_revolutions` of each trajectory of `problem`, whatever is active."""
     if problem.is_seed:
         return estimated_revolutions(problem.eps)
-    return estimated_revolutions_general(*(problem.value(n) for n in PARAMETERS))
+    return estimated_revolutions_general(*(problem.value(n) for n in _LAW))
 
 
 def problem_steps(problem: Problem, formulation: AbstractFormulation) -> Array:
@@ -113,7 +113,7 @@ def problem_steps(problem: Problem, formulation: AbstractFormulation) -> Array:
     the default tolerances (checked against `max_steps` before solving)."""
     if problem.is_seed:
         return estimated_steps(problem.eps, formulation)
-    return estimated_steps_general(*(problem.value(n) for n in PARAMETERS), formulation)
+    return estimated_steps_general(*(problem.value(n) for n in _LAW), formulation)
 
 
 def problem_tolerance(problem: Problem, accuracy, ceiling=1e-6) -> Array:
@@ -122,6 +122,8 @@ def problem_tolerance(problem: Problem, accuracy, ceiling=1e-6) -> Array:
     `ceiling`)."""
     if problem.is_seed:
         return tolerance_for_accuracy(problem.eps, accuracy)
-    return tolerance_for_accuracy_general(
-        *(problem.value(n) for n in PARAMETERS), accuracy, ceiling
-    )
+    return tolerance_for_accuracy_general(*(problem.value(n) for n in _LAW), accuracy, ceiling)
+
+
+# The parameters the generalised laws are written in, in their order.
+_LAW = Energy.parameters
