@@ -29,9 +29,8 @@ from ._engines.diffrax import DiffraxEngine
 from ._engines.fast import FastEngine
 from ._engines.multirev import MultirevEngine
 from ._physics.arclength import ArcLength
-from ._physics.energy import Energy
 from ._physics.estimates import problem_revolutions, problem_steps
-from ._physics.formulation import AbstractFormulation, COL
+from ._physics.formulation import AbstractBatchedFormulation, AbstractFormulation, COL
 from ._physics.tableaus import Vern9
 
 
@@ -72,11 +71,8 @@ def _engine(engine, problem, formulation, solver, controller, rtol, atol, max_st
             f"engine must be one of {', '.join(map(repr, ENGINES))}, got engine={engine!r}"
         )
     form = formulation.for_problem(problem)
-    fast_ok = (
-        isinstance(form, (ArcLength, Energy))
-        and type(solver) in _FAST_METHODS
-        and controller is None
-    )
+    batched = isinstance(form, AbstractBatchedFormulation)
+    fast_ok = batched and type(solver) in _FAST_METHODS and controller is None
     if engine in ("fast", "multirev") and not fast_ok:
         raise ValueError(
             f"engine={engine!r} integrates the arc-length system (the energy system away "

@@ -15,7 +15,7 @@ import jax.numpy as jnp
 
 from .._core import x64 as _x64  # noqa: F401 (switches JAX to 64-bit floats; see _x64)
 from .energy import Energy
-from .formulation import AbstractFormulation, code_of, pack
+from .formulation import AbstractBatchedFormulation, code_of, pack
 
 
 def _arc_length_terms(sigma, state, eps):
@@ -86,7 +86,7 @@ def arc_length_vector_field(sigma, state, eps):
     return jnp.stack(arc_length_parts(sigma, tuple(state[i] for i in range(4)), eps))
 
 
-class ArcLength(AbstractFormulation):
+class ArcLength(AbstractBatchedFormulation):
     """The seed's arc-length system on the fixed interval up to `S = 1/(2 eps)`.
 
     For a problem with more parameters than `eps` it stands for `Energy()`

@@ -26,7 +26,7 @@ import numpy as np
 from .._core import x64 as _x64  # noqa: F401 (switches JAX to 64-bit floats; see _x64)
 from .._core.config import fused
 from .formulation import (
-    AbstractFormulation,
+    AbstractBatchedFormulation,
     CODE_FAILED,
     CODE_MAX_STEPS,
     code_of,
@@ -64,7 +64,7 @@ def energy_vector_field(sigma, state, args):
     )
 
 
-class Energy(AbstractFormulation):
+class Energy(AbstractBatchedFormulation):
     """Energy as the independent variable, from `E0` to `E1 = lam^2/2`: every problem."""
 
     # Measured with Dopri8 at rtol = atol = 1e-13 (tests/test_general.py checks the

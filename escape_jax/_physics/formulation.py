@@ -117,3 +117,9 @@ class AbstractFormulation(eqx.Module):
 
     def solve_one(self, problem, solver, controller, max_steps) -> Float[Array, " 9"]:
         return self.outputs(problem, self.integrate(problem, solver, controller, max_steps))
+
+
+class AbstractBatchedFormulation(AbstractFormulation):
+    """A capability marker: a formulation whose system the fast and multi-revolution
+    engines also run, on a struct-of-arrays batch with a hand-written tangent
+    (`ArcLength`, `Energy`)."""
