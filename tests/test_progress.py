@@ -35,3 +35,12 @@ def test_solve_shows_progress_for_its_buckets(capsys):
     err = capsys.readouterr().err
     assert "solve" in err and "300/300" in err
     np.testing.assert_array_equal(shown.radius, ej.solve(eps, 1.0, 1.0).radius)
+
+
+def test_solve_shows_progress_away_from_the_seeds_case_too(capsys):
+    # One derivative rule and one scheduler for every problem: the generalised solve
+    # reports its buckets as the seed's does, with the same results as without the bar.
+    eps = np.geomspace(1e-2, 1.0, 40)
+    shown = ej.solve(eps, 1.0, 1.0, v_inf=0.2, progress=True)
+    assert "40/40" in capsys.readouterr().err
+    np.testing.assert_array_equal(shown.radius, ej.solve(eps, 1.0, 1.0, v_inf=0.2).radius)
