@@ -15,7 +15,7 @@ import jax.numpy as jnp
 
 from .._core import x64 as _x64  # noqa: F401 (switches JAX to 64-bit floats; see _x64)
 from .energy import Energy
-from .formulation import AbstractBatchedFormulation, code_of, pack
+from .formulation import AbstractBatchedFormulation, code_of, integrate_from_zero, pack
 
 
 def _arc_length_terms(sigma, state, eps):
@@ -102,19 +102,9 @@ class ArcLength(AbstractBatchedFormulation):
         return self if self.supports(problem) else Energy().for_problem(problem)
 
     def integrate(self, problem, solver, controller, max_steps, saveat=dfx.SaveAt(t1=True)):
-        return dfx.diffeqsolve(
-            dfx.ODETerm(arc_length_vector_field),
-            solver,
-            t0=0.0,
-            t1=1.0,
-            dt0=None,
-            y0=jnp.array([1.0, 0.0, 0.0, 0.0]),
-            args=problem.eps,
-            saveat=saveat,
-            stepsize_controller=controller,
-            max_steps=max_steps,
-            adjoint=dfx.ForwardMode(),
-            throw=False,
+        y0 = jnp.array([1.0, 0.0, 0.0, 0.0])
+        return integrate_from_zero(
+            arc_length_vector_field, y0, problem.eps, 1.0, solver, controller, max_steps, saveat
         )
 
     def outputs(self, problem, sol):

@@ -18,6 +18,7 @@ from .formulation import (
     code_of,
     CODE_OK,
     CODE_PROPELLANT,
+    integrate_from_zero,
     pack,
 )
 
@@ -93,20 +94,10 @@ class Cartesian(AbstractFormulation):
         speed = jnp.sqrt(2.0 * (energy0 + 1.0))
         y0 = jnp.stack([1.0, 0.0, speed * jnp.sin(gamma0), speed * jnp.cos(gamma0), 0.0, 0.0])
         t1, _ = self._bounds(problem)
-        return dfx.diffeqsolve(
-            dfx.ODETerm(cartesian_vector_field),
-            solver,
-            t0=0.0,
-            t1=t1,
-            dt0=None,
-            y0=y0,
-            args=(problem.eps, problem.value("kappa"), 0.5 * lam * lam),
-            saveat=saveat,
-            stepsize_controller=controller,
-            event=dfx.Event(specific_energy, self.root_finder, direction=True),
-            max_steps=max_steps,
-            adjoint=dfx.ForwardMode(),
-            throw=False,
+        args = (problem.eps, problem.value("kappa"), 0.5 * lam * lam)
+        event = dfx.Event(specific_energy, self.root_finder, direction=True)
+        return integrate_from_zero(
+            cartesian_vector_field, y0, args, t1, solver, controller, max_steps, saveat, event
         )
 
     def outputs(self, problem, sol):

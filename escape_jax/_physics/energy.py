@@ -32,6 +32,7 @@ from .formulation import (
     code_of,
     CODE_OK,
     CODE_PROPELLANT,
+    integrate_from_zero,
     pack,
 )
 
@@ -76,19 +77,10 @@ class Energy(AbstractBatchedFormulation):
         eps, kappa, lam = (problem.value(n) for n in ("eps", "kappa", "lam"))
         energy0, gamma0 = initial_energy(problem.value("e0"), problem.value("nu0"))
         span = 0.5 * lam * lam - energy0
-        return dfx.diffeqsolve(
-            dfx.ODETerm(energy_vector_field),
-            solver,
-            t0=0.0,
-            t1=1.0,
-            dt0=None,
-            y0=jnp.stack([1.0, 0.0, gamma0, 0.0, 0.0, 0.0]),
-            args=(eps, kappa, energy0, span),
-            saveat=saveat,
-            stepsize_controller=controller,
-            max_steps=max_steps,
-            adjoint=dfx.ForwardMode(),
-            throw=False,
+        y0 = jnp.stack([1.0, 0.0, gamma0, 0.0, 0.0, 0.0])
+        args = (eps, kappa, energy0, span)
+        return integrate_from_zero(
+            energy_vector_field, y0, args, 1.0, solver, controller, max_steps, saveat
         )
 
     def outputs(self, problem, sol):

@@ -70,6 +70,26 @@ def code_of(result: dfx.RESULTS) -> Scalar:
     )
 
 
+def integrate_from_zero(field, y0, args, t1, solver, controller, max_steps, saveat, event=None):
+    """`diffrax.diffeqsolve` of `field` from 0 to `t1` as every formulation runs it:
+    forward-mode differentiable, its failures reported in the result rather than raised."""
+    return dfx.diffeqsolve(
+        dfx.ODETerm(field),
+        solver,
+        t0=0.0,
+        t1=t1,
+        dt0=None,
+        y0=y0,
+        args=args,
+        saveat=saveat,
+        stepsize_controller=controller,
+        event=event,
+        max_steps=max_steps,
+        adjoint=dfx.ForwardMode(),
+        throw=False,
+    )
+
+
 class AbstractFormulation(eqx.Module):
     """A way of integrating one dimensionless trajectory with diffrax.
 
