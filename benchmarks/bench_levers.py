@@ -18,42 +18,29 @@ Writes benchmarks/results/bench_levers.json.
 import argparse
 import json
 import os
-import platform
 import statistics
-import subprocess
 import sys
-import tempfile
-import time
+
+import numpy as np
+from _common import (  # this folder is on sys.path when run as a script
+    fresh_process,
+    machine,
+    median_time,
+    MU,
+    read_json,
+    run_first,
+    sweep_axes,
+    write_json,
+)
 
 
-HERE = os.path.dirname(os.path.abspath(__file__))
-MU = 3.986004418e14
 SINGLE_EPS = (1e-4, 1e-5, 1e-6)
-
-
-def _grid():
-    import numpy as np
-
-    a = np.logspace(-4, -1, 100)[:, None]
-    r0 = np.logspace(np.log10(6.6e6), np.log10(4.2e7), 100)[None, :]
-    return a, r0
-
-
-def _median_time(fn, repeats):
-    fn()  # compile
-    times = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return statistics.median(times)
 
 
 def worker_xla(repeats):
     import hashlib
 
     import jax
-    import numpy as np
 
     import escape_jax as ej
 
@@ -70,11 +57,11 @@ def worker_xla(repeats):
         digest.update(solve().tobytes())
         grad_digest.update(grad().tobytes())
         out["single"][str(eps)] = {
-            "solve_s": _median_time(solve, repeats),
-            "grad_s": _median_time(grad, max(1, repeats // 2)),
+            "solve_s": median_time(solve, repeats),
+            "grad_s": median_time(grad, max(1, repeats // 2)),
             "steps": int(ej.solve(eps, 1.0, 1.0).num_steps),
         }
-    a, r0 = _grid()
+    a, r0 = sweep_axes()
 
     def sweep():
         r = ej.solve(a, r0, MU)
@@ -82,50 +69,11 @@ def worker_xla(repeats):
 
     radius, steps = sweep()
     digest.update(radius.tobytes())
-    out["sweep_s"] = _median_time(sweep, max(1, repeats // 2))
+    out["sweep_s"] = median_time(sweep, max(1, repeats // 2))
     out["sweep_steps"] = int(steps.sum())
     out["digest"] = digest.hexdigest()
     out["grad_digest"] = grad_digest.hexdigest()
     out["grad"] = [float(jax.grad(lambda e: ej.solve(e, 1.0, 1.0).delta_v)(e)) for e in SINGLE_EPS]
-    return out
-
-
-def worker_first():
-    t0 = time.perf_counter()
-    import numpy as np
-
-    import escape_jax as ej
-
-    t1 = time.perf_counter()
-    a, r0 = _grid()
-    r = ej.solve(a, r0, MU)
-    np.asarray(r.radius)
-    t2 = time.perf_counter()
-    r = ej.solve(a, r0, MU)
-    np.asarray(r.radius)
-    t3 = time.perf_counter()
-    return {
-        "import_s": t1 - t0,
-        "first_call_s": t2 - t1,
-        "second_call_s": t3 - t2,
-        "total_first_s": t2 - t0,
-        "radius_sum": float(np.sum(r.radius)),
-    }
-
-
-def _spawn(args, env_extra):
-    env = {k: v for k, v in os.environ.items() if not k.startswith("ESCAPE_JAX_")}
-    env.pop("XLA_FLAGS", None)
-    env.update(env_extra)
-    t0 = time.perf_counter()
-    proc = subprocess.run(
-        [sys.executable, __file__, *args], env=env, capture_output=True, text=True
-    )
-    wall = time.perf_counter() - t0
-    if proc.returncode != 0:
-        raise RuntimeError(proc.stderr[-3000:])
-    out = json.loads(proc.stdout.strip().splitlines()[-1])
-    out["process_wall_s"] = wall
     return out
 
 
@@ -134,7 +82,8 @@ def run_xla(rounds, repeats):
     for _ in range(rounds):
         for name, env in (("tuned", {}), ("untuned", {"ESCAPE_JAX_NO_XLA_TUNING": "1"})):
             env = {**env, "ESCAPE_JAX_NO_CACHE": "1"}
-            runs[name].append(_spawn(["--worker", "xla", "--repeats", str(repeats)], env))
+            command = [sys.executable, __file__, "--worker", "xla", "--repeats", str(repeats)]
+            runs[name].append(fresh_process(command, env))
     every = [r for v in runs.values() for r in v]
     grads = [r["grad"] for r in every]
     summary = {
@@ -174,60 +123,21 @@ def run_xla(rounds, repeats):
     return {"runs": runs, "summary": summary}
 
 
-def run_first(rounds):
-    out = []
-    for _ in range(rounds):
-        with tempfile.TemporaryDirectory() as tmp:
-            env = {"ESCAPE_JAX_CACHE_DIR": tmp}
-            cold = _spawn(["--worker", "first"], env)
-            entries = len(os.listdir(tmp))
-            warm = _spawn(["--worker", "first"], env)
-            out.append({"cold": cold, "warm": warm, "cache_entries": entries})
-    print("\nfirst standard-sweep solve in a fresh process (s):")
-    print(f"{'':>6}{'import':>8}{'1st call':>10}{'2nd call':>10}{'to 1st result':>15}")
-    for r in out:
-        for name in ("cold", "warm"):
-            x = r[name]
-            print(
-                f"{name:>6}{x['import_s']:>8.2f}{x['first_call_s']:>10.2f}"
-                f"{x['second_call_s']:>10.2f}{x['total_first_s']:>15.2f}"
-            )
-        assert r["cold"]["radius_sum"] == r["warm"]["radius_sum"]
-    return out
-
-
 def main():
     parser = argparse.ArgumentParser()
     parser.add_argument("what", nargs="?", default="all", choices=["xla", "first", "all"])
     parser.add_argument("--rounds", type=int, default=2)
     parser.add_argument("--repeats", type=int, default=5)
-    parser.add_argument("--worker")
+    parser.add_argument("--worker", choices=["xla"])
     args = parser.parse_args()
     if args.worker == "xla":
         return json.dump(worker_xla(args.repeats), sys.stdout)
-    if args.worker == "first":
-        return json.dump(worker_first(), sys.stdout)
-    import jax
-    import jaxlib
-
-    report = {
-        "machine": {
-            "platform": platform.platform(),
-            "cpu_count": os.cpu_count(),
-            "jax": jax.__version__,
-            "jaxlib": jaxlib.__version__,
-        }
-    }
+    report = {"machine": machine("platform", "cpu_count", "jax", "jaxlib")}
     if args.what in ("xla", "all"):
         report["xla"] = run_xla(args.rounds, args.repeats)
     if args.what in ("first", "all"):
         report["first"] = run_first(args.rounds)
-    path = f"{HERE}/results/bench_levers.json"
-    old = json.load(open(path)) if os.path.exists(path) else {}
-    old.update(report)
-    os.makedirs(f"{HERE}/results", exist_ok=True)
-    with open(path, "w") as f:
-        json.dump(old, f, indent=1)
+    write_json("bench_levers.json", read_json("bench_levers.json") | report)
 
 
 if __name__ == "__main__":

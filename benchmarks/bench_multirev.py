@@ -28,74 +28,27 @@ Writes benchmarks/results/bench_multirev.json and results/multirev_cost.png.
 import argparse
 import json
 import os
-import platform
 import statistics
-import subprocess
-import sys
-import time
 
 import numpy as np
-from bench_levers import _median_time  # this folder is on sys.path when run as a script
+from _common import (  # this folder is on sys.path when run as a script
+    boundary,
+    errors_with_worst,
+    heyoka_batch_timed,
+    heyoka_scalar,
+    ld_reference,
+    machine,
+    max_rel_error,
+    median_time,
+    QUANTITIES,
+    RESULTS,
+    sweep_eps,
+    values_of,
+    write_json,
+)
 
 
-HERE = os.path.dirname(os.path.abspath(__file__))
-RESULTS = os.path.join(HERE, "results")
-MU = 3.986004418e14
 COST_EPS = [1e-3, 1e-4, 1e-5, 1e-6, 1e-7, 1e-8]
-QUANTITIES = ("radius", "time", "revolutions")
-
-
-def reference(eps: float) -> dict:
-    """The long-double reference at tol 1e-20 (cached in results/reference_ld.json)."""
-    sys.path.insert(0, HERE)
-    from reference_ld import escape_ld, OUT
-
-    cache = json.load(open(OUT)) if os.path.exists(OUT) else {}
-    row = cache.get(f"{eps:g}", {}).get("1e-20")
-    if row is None:
-        row = escape_ld(eps, 1e-20)
-        cache.setdefault(f"{eps:g}", {})["1e-20"] = row
-        with open(OUT, "w") as f:
-            json.dump(cache, f, indent=1)
-    return {k: float(row[k]) for k in (*QUANTITIES, "flight_path_angle")}
-
-
-def _errors(values: dict, ref: dict) -> dict:
-    out = {q: abs(values[q] / ref[q] - 1) for q in QUANTITIES}
-    out["flight_path_angle"] = abs(values["flight_path_angle"] - ref["flight_path_angle"])
-    out["worst"] = max(out.values())
-    return out
-
-
-def heyoka_scalar(eps: float, tol: float) -> tuple[dict, float]:
-    import heyoka as hy
-
-    r, y, t, th = hy.make_vars("r", "y", "t", "th")
-    e = hy.par[0]
-    w = 2.0 * e * hy.time - 1.0
-    v2 = w + 2.0 / r
-    system = [
-        (r, y),
-        (y, (1.0 - y * y) / r * (w + 1.0 / r) / v2),
-        (t, v2**-0.5),
-        (th, hy.sqrt(1.0 - y * y) / r),
-    ]
-    ta = hy.taylor_adaptive(system, [1.0, 0.0, 0.0, 0.0], pars=[eps], tol=tol)
-
-    def run():
-        ta.time = 0.0
-        ta.state[:] = [1.0, 0.0, 0.0, 0.0]
-        ta.propagate_until(0.5 / eps, max_delta_t=1e30)
-
-    seconds = _median_time(run, 3 if eps < 1e-6 else 5)
-    radius, yy, tt, theta = ta.state
-    values = {
-        "radius": radius,
-        "time": tt,
-        "revolutions": theta / (2 * np.pi),
-        "flight_path_angle": float(np.arcsin(yy)),
-    }
-    return values, seconds
 
 
 def cost_curve(repeats: int, skip: set) -> list[dict]:
@@ -103,7 +56,7 @@ def cost_curve(repeats: int, skip: set) -> list[dict]:
 
     rows = []
     for eps in COST_EPS:
-        ref = reference(eps)
+        ref = ld_reference(eps)
         row = {"eps": eps}
         for engine in ("multirev", "fast"):
             if f"direct_{eps:g}" in skip and engine == "fast":
@@ -113,17 +66,17 @@ def cost_curve(repeats: int, skip: set) -> list[dict]:
             def solve(engine=engine):
                 return ej.solve(eps, 1.0, 1.0, engine=engine, max_steps=2**27)
 
-            seconds = _median_time(lambda: solve().radius.block_until_ready(), n)
+            seconds = median_time(lambda: solve().radius.block_until_ready(), n)
             r = solve()
             values = {q: float(getattr(r, q)) for q in (*QUANTITIES, "flight_path_angle")}
             row[engine] = {
                 "seconds": seconds,
                 "steps": int(r.num_steps),
-                "error": _errors(values, ref),
+                "error": errors_with_worst(values, ref),
             }
         if "heyoka" not in skip:
             values, seconds = heyoka_scalar(eps, 1e-15)
-            row["heyoka"] = {"seconds": seconds, "error": _errors(values, ref)}
+            row["heyoka"] = {"seconds": seconds, "error": errors_with_worst(values, ref)}
         rows.append(row)
         print(json.dumps(row), flush=True)
     return rows
@@ -157,64 +110,31 @@ def figure(rows: list[dict]) -> str:
     return path
 
 
-def ep_sweep() -> np.ndarray:
-    a = np.logspace(-5, -3, 50)[:, None]
-    r0 = np.logspace(np.log10(6.6e6), np.log10(4.2e7), 50)[None, :]
-    return (a * r0**2 / MU).reshape(-1)
-
-
 def sweep(repeats: int, skip: set) -> dict:
     import escape_jax as ej
 
-    eps = ep_sweep()
-    ref = ej.solve(eps, 1.0, 1.0, engine="fast", rtol=1e-15, atol=1e-15)
-    ref = np.stack([np.asarray(getattr(ref, q)) for q in QUANTITIES])
-
-    def worst(values):
-        return float(np.max(np.abs(values / ref - 1)))
+    eps = sweep_eps(50, decades=(-5, -3))  # the electric-propulsion sweep
+    ref = values_of(ej.solve(eps, 1.0, 1.0, engine="fast", rtol=1e-15, atol=1e-15))
 
     out = {"pairs": eps.size, "eps_range": [float(eps.min()), float(eps.max())]}
     for name, kwargs in (("auto", {}), ("direct", {"engine": "fast"})):
 
         def run(kwargs=kwargs):
-            r = ej.solve(eps, 1.0, 1.0, **kwargs)
-            return np.stack([np.asarray(getattr(r, q)) for q in QUANTITIES])
+            return values_of(ej.solve(eps, 1.0, 1.0, **kwargs))
 
-        seconds = _median_time(run, max(1, repeats // 2))
-        out[name] = {"seconds": seconds, "worst_error": worst(run())}
+        seconds = median_time(run, max(1, repeats // 2))
+        out[name] = {"seconds": seconds, "worst_error": max_rel_error(run(), ref)}
         print(name, out[name], flush=True)
     if "heyoka" not in skip:
-        sys.path.insert(0, HERE)
-        from bench_sweep import worker_heyoka
-
         for tol in (1e-14, 1e-15):
-            values, first, warm, extra = worker_heyoka(eps, tol, max(1, repeats // 2))
+            values, _, warm, extra, _ = heyoka_batch_timed(eps, tol, max(1, repeats // 2))
             out[f"heyoka_tol{tol:g}"] = {
                 "seconds": statistics.median(warm),
-                "worst_error": worst(values.T),
+                "worst_error": max_rel_error(values, ref),
                 **extra,
             }
             print(f"heyoka tol {tol:g}", out[f"heyoka_tol{tol:g}"], flush=True)
     return out
-
-
-BOUNDARY = "import escape_jax as ej, json, time; t0 = time.perf_counter(); " + (
-    "res = ej.applicability('delta_v', 0.01, (1e-8, 0.2236)); "
-    "print(json.dumps({'seconds': time.perf_counter() - t0, 'intervals': res.intervals}))"
-)
-
-
-def boundary() -> dict:
-    import escape_jax as ej
-
-    proc = subprocess.run([sys.executable, "-c", BOUNDARY], capture_output=True, text=True)
-    if proc.returncode != 0:
-        raise RuntimeError(proc.stderr[-3000:])
-    fresh = json.loads(proc.stdout.strip().splitlines()[-1])
-    t0 = time.perf_counter()
-    ej.applicability("delta_v", 0.01, (1e-8, 0.2236))
-    warm = time.perf_counter() - t0
-    return {"fresh_process_s": fresh["seconds"], "warm_s": warm, "intervals": fresh["intervals"]}
 
 
 def main() -> None:
@@ -224,7 +144,7 @@ def main() -> None:
     args = parser.parse_args()
     skip = set(filter(None, args.skip.split(",")))
     os.makedirs(RESULTS, exist_ok=True)
-    report = {"machine": {"platform": platform.platform(), "cpu_count": os.cpu_count()}}
+    report = {"machine": machine("platform", "cpu_count")}
     report["cost_curve"] = rows = cost_curve(args.repeats, skip)
     report["figure"] = figure(rows)
     report["ep_sweep"] = sweep(args.repeats, skip)
@@ -259,8 +179,7 @@ def main() -> None:
     b = report["boundary_delta_v_1pct"]
     print(f"\n== 1% delta-v boundary {b['intervals']}: fresh process {b['fresh_process_s']:.1f}s,"
           f" warm {b['warm_s']:.1f}s (target <= 10 s)")  # fmt: skip
-    with open(os.path.join(RESULTS, "bench_multirev.json"), "w") as f:
-        json.dump(report, f, indent=1)
+    write_json("bench_multirev.json", report)
 
 
 if __name__ == "__main__":

@@ -32,13 +32,14 @@ many CPUs as it is given cores (`os.sched_setaffinity`; `--no-pin` to leave it f
    "auto") and with `accuracy=1e-9`, against heyoka's scalar `taylor_adaptive` at the
    loosest tolerance of the ladder that is at least as accurate (else its most accurate
    one); errors against the long-double values in `results/reference_ld.json`
-   (`bench_multirev.reference`); medians of warm calls; one core.
-4. **First call in a fresh process**: `bench_levers.py first` (the 100 x 100 grid in SI
-   units, cold and then warm persistent compilation cache).
+   (`_common.ld_reference`); medians of warm calls; one core.
+4. **First call in a fresh process**: `_common.run_first`, as `bench_levers.py first`
+   (the 100 x 100 grid in SI units, cold and then warm persistent compilation cache).
 5. **Gradient cost**: `jax.grad` of the summed delta_v and `jax.jvp` of delta_v over the
    sweep at the defaults, each over the batch solve timed in interleaved rounds in the
    same process.
-6. **The 1% delta-v boundary**: `bench_multirev.boundary()` (fresh process, warm cache).
+6. **The 1% delta-v boundary**: `_common.boundary()`, as `bench_multirev.py` (fresh
+   process, warm cache).
 
 Optional competitors (`--with plain_vmap,scipy,escape_jax_diffrax,diffrax_check,memory` or
 `--all`; plain vmap takes about 4 minutes, scipy over 20): one `jax.vmap(diffeqsolve)` over
@@ -59,28 +60,40 @@ import hashlib
 import io
 import json
 import os
-import platform
-import resource
 import statistics
-import subprocess
 import sys
 import tempfile
 import threading
 import time
-from concurrent.futures import ThreadPoolExecutor
 from importlib.metadata import version
 
 import numpy as np
+from _common import (  # this folder is on sys.path when run as a script
+    boundary,
+    errors_with_worst,
+    HERE,
+    heyoka_batch,
+    heyoka_batch_timed,
+    heyoka_scalar,
+    heyoka_system,
+    interleaved,
+    ld_reference,
+    machine,
+    median_time,
+    MU,
+    over_threads,
+    peak_rss_bytes,
+    QUANTITIES,
+    RESULTS,
+    run_first,
+    run_json,
+    sweep_eps,
+    timed,
+    values_of,
+    write_json,
+)
 
-# This folder is on sys.path when run as a script.
-from bench_levers import _median_time, run_first
-from bench_multirev import _errors, boundary, heyoka_scalar, reference as single_reference
 
-
-MU = 3.986004418e14
-HERE = os.path.dirname(os.path.abspath(__file__))
-RESULTS = os.path.join(HERE, "results")
-QUANTITIES = ("radius", "time", "revolutions")
 SETTINGS = {
     "defaults": {},
     "accuracy 1e-9": {"accuracy": 1e-9},
@@ -116,36 +129,6 @@ def say(text: str = "") -> None:
     """Print, and keep the line for the .txt copy of the output."""
     print(text, flush=True)
     _lines.append(text)
-
-
-def standard_sweep(n: int = 100) -> np.ndarray:
-    a = np.logspace(-4, -1, n)[:, None]
-    r0 = np.logspace(np.log10(6.6e6), np.log10(4.2e7), n)[None, :]
-    return (a * r0**2 / MU).ravel()
-
-
-def _peak_rss_bytes() -> int:
-    # VmHWM, not getrusage: ru_maxrss of a fork+exec'd child includes the parent's
-    # pre-exec footprint.
-    with open("/proc/self/status") as f:
-        for line in f:
-            if line.startswith("VmHWM:"):
-                return int(line.split()[1]) * 1024
-    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
-
-
-def _timed(fn, repeats):
-    """The first call's time, then each warm call's wall and process CPU time."""
-    t0 = time.perf_counter()
-    out = fn()
-    first = time.perf_counter() - t0
-    warm, cpu = [], []
-    for _ in range(repeats):
-        t0, c0 = time.perf_counter(), time.process_time()
-        out = fn()
-        warm.append(time.perf_counter() - t0)
-        cpu.append(time.process_time() - c0)
-    return out, first, warm, cpu
 
 
 def _thread_ticks() -> dict[int, int]:
@@ -201,10 +184,6 @@ def thread_probe(fn, min_seconds: float = 0.5) -> dict:
     }
 
 
-def _jax_values(r):
-    return np.stack([np.asarray(getattr(r, q)) for q in QUANTITIES], axis=1)
-
-
 def _worst(values: np.ndarray, ref: np.ndarray) -> tuple[float, dict]:
     rel = np.abs(values / ref - 1)
     by = dict(zip(QUANTITIES, map(float, np.nanmax(rel, axis=0))))
@@ -212,105 +191,6 @@ def _worst(values: np.ndarray, ref: np.ndarray) -> tuple[float, dict]:
 
 
 # --- heyoka -----------------------------------------------------------------------------
-
-
-def _heyoka_system(hy):
-    """The seed's arc-length system in the path s (heyoka's time), eps as par[0]."""
-    radius, y, time_, theta = hy.make_vars("R", "y", "T", "th")
-    w = 2.0 * hy.par[0] * hy.time - 1.0
-    v2 = w + 2.0 / radius
-    return [
-        (radius, y),
-        (y, (1.0 - y * y) / radius * (w + 1.0 / radius) / v2),
-        (time_, v2**-0.5),
-        (theta, hy.sqrt(1.0 - y * y) / radius),
-    ]
-
-
-def _over_threads(integrators: list, items: int, run_item, pool=None) -> None:
-    """Call `run_item(integrator, i)` for i in range(items), in that order of priority,
-    each thread with its own integrator, pulling the next item from a shared queue; on
-    `pool`'s threads if given (a `ThreadPoolExecutor` of as many workers as integrators)."""
-    if len(integrators) == 1:
-        for i in range(items):
-            run_item(integrators[0], i)
-        return
-    queue, lock = iter(range(items)), threading.Lock()
-
-    def work(ta):
-        while True:
-            with lock:
-                i = next(queue, None)
-            if i is None:
-                return
-            run_item(ta, i)
-
-    if pool is not None:
-        list(pool.map(work, integrators))
-        return
-    with ThreadPoolExecutor(max_workers=len(integrators)) as pool:
-        list(pool.map(work, integrators))
-
-
-def heyoka_batch(eps: np.ndarray, tol: float, threads: int = 1):
-    """heyoka's batch mode over `eps`: lanes of the SIMD width in sorted eps order, on
-    `threads` threads (one integrator each). Returns `run` (which gives the [n, 3] radius,
-    time, revolutions) and facts about the set-up."""
-    import heyoka as hy
-
-    order = np.argsort(eps)
-    sorted_eps = eps[order]
-    b = hy.recommended_simd_size()
-    n = len(eps)
-    chunks = np.concatenate([sorted_eps, np.full(-n % b, sorted_eps[-1])]).reshape(-1, b)
-    t0 = time.perf_counter()
-    template = hy.taylor_adaptive_batch(
-        _heyoka_system(hy), state=np.zeros((4, b)), pars=np.ones((1, b)), tol=tol
-    )
-    build = time.perf_counter() - t0
-    integrators = [template] + [copy.deepcopy(template) for _ in range(threads - 1)]
-    # The same worker threads for every run, as the integrators.
-    pool = ThreadPoolExecutor(max_workers=threads) if threads > 1 else None
-    out = np.zeros((len(chunks), 3, b))
-    steps = np.zeros(len(chunks), dtype=np.int64)
-    limit = hy.taylor_outcome.time_limit
-
-    def run_item(ta, i):
-        chunk = chunks[i]
-        ta.set_time(np.zeros(b))
-        ta.state[:] = 0.0
-        ta.state[0] = 1.0
-        ta.pars[0] = chunk
-        ta.propagate_until(0.5 / chunk)
-        res = ta.propagate_res
-        if any(r[0] != limit for r in res):
-            raise RuntimeError(f"heyoka stopped early at eps {chunk}: {res}")
-        steps[i] = sum(r[3] for r in res)
-        out[i] = ta.state[0], ta.state[2], ta.state[3] / (2 * np.pi)
-
-    def run():
-        _over_threads(integrators, len(chunks), run_item, pool)
-        values = np.empty((n, 3))
-        values[order] = out.transpose(0, 2, 1).reshape(-1, 3)[:n]
-        return values
-
-    info = {"simd_batch": b, "llvm_build_s": build, "order": template.order, "threads": threads}
-    return run, info, steps
-
-
-def worker_heyoka(eps, tol, repeats, threads=1):
-    """heyoka's batch mode, timed: values, first time (LLVM build included), warm times,
-    facts. (bench_multirev.py times its electric-propulsion sweep with this.)"""
-    values, first, warm, info, _ = _heyoka_timed(eps, tol, repeats, threads)
-    return values, first, warm, info
-
-
-def _heyoka_timed(eps, tol, repeats, threads):
-    run, info, steps = heyoka_batch(eps, tol, threads)
-    values, first, warm, cpu = _timed(run, repeats)
-    info["steps"] = int(steps.sum())  # the padding lanes of the last batch included
-    info["cpu_s"] = cpu
-    return values, first + info["llvm_build_s"], warm, info, run
 
 
 def long_double_reference(eps: np.ndarray, tol: float, threads: int) -> np.ndarray:
@@ -321,7 +201,7 @@ def long_double_reference(eps: np.ndarray, tol: float, threads: int) -> np.ndarr
     ld = np.longdouble
     start = np.array([1, 0, 0, 0], dtype=ld)
     template = hy.taylor_adaptive(
-        _heyoka_system(hy),
+        heyoka_system(hy),
         start,
         pars=np.array([0.1], dtype=ld),
         tol=ld(tol),
@@ -343,7 +223,7 @@ def long_double_reference(eps: np.ndarray, tol: float, threads: int) -> np.ndarr
         radius, _, time_, theta = ta.state
         out[i] = radius, time_, theta / (2 * np.pi)
 
-    _over_threads(integrators, len(eps), run_item)
+    over_threads(integrators, len(eps), run_item)
     return out.astype(float)
 
 
@@ -363,9 +243,9 @@ def worker_escape_jax(eps, kwargs, repeats, derivatives, probe=True):
 
     def run():
         r = solve(eps)
-        return _jax_values(r), int(np.sum(r.num_steps))
+        return values_of(r), int(np.sum(r.num_steps))
 
-    (values, steps), first, _, _ = _timed(run, 0)
+    (values, steps), first, _, _ = timed(run, 0)
     extra = {"steps": steps, "devices": jax.local_device_count()}
     if probe:
         extra["probe"] = thread_probe(run)
@@ -387,16 +267,8 @@ def worker_escape_jax(eps, kwargs, repeats, derivatives, probe=True):
             fn()
             extra[f"{name}_first_s"] = time.perf_counter() - t0
             fns[name] = fn
-    times = {name: [] for name in fns}
-    cpu = []
-    for _ in range(repeats):
-        for name, fn in fns.items():
-            t0, c0 = time.perf_counter(), time.process_time()
-            fn()
-            times[name].append(time.perf_counter() - t0)
-            if name == "solve":
-                cpu.append(time.process_time() - c0)
-    extra["cpu_s"] = cpu
+    times, cpu = interleaved(fns, repeats)
+    extra["cpu_s"] = cpu["solve"]
     for name in ("derivative", "gradient"):
         if name in times:
             extra[f"{name}_s"] = times[name]
@@ -419,7 +291,7 @@ def worker_plain_vmap(eps, tol, repeats):
         return np.stack([out[:, 1], out[:, 2], out[:, 3]], axis=1)
 
     # One warm run only: a single lockstep vmap over 10^4 pairs takes minutes.
-    values, first, warm, _ = _timed(run, min(repeats, 1))
+    values, first, warm, _ = timed(run, min(repeats, 1))
     return values, first, warm, {}
 
 
@@ -442,8 +314,8 @@ def worker_diffrax_check(eps, tol):
     import escape_jax as ej
 
     t0 = time.perf_counter()
-    fast = _jax_values(ej.solve(eps, 1.0, 1.0, rtol=tol, atol=tol, engine="fast"))
-    slow = _jax_values(ej.solve(eps, 1.0, 1.0, rtol=tol, atol=tol, engine="diffrax"))
+    fast = values_of(ej.solve(eps, 1.0, 1.0, rtol=tol, atol=tol, engine="fast"))
+    slow = values_of(ej.solve(eps, 1.0, 1.0, rtol=tol, atol=tol, engine="diffrax"))
     return {"max_rel_difference": _worst(fast, slow)[0], "seconds": time.perf_counter() - t0}
 
 
@@ -466,7 +338,7 @@ def worker_single(repeats, ladder):
 
     rows = []
     for eps in SINGLE_EPS:
-        ref = single_reference(eps)
+        ref = ld_reference(eps)
         row = {"eps": eps, "escape_jax": {}, "heyoka": []}
         for name in SINGLE_SETTINGS:
             kwargs = SETTINGS[name]
@@ -474,10 +346,10 @@ def worker_single(repeats, ladder):
             def solve(kwargs=kwargs):
                 return ej.solve(eps, 1.0, 1.0, **kwargs)
 
-            seconds = _median_time(lambda: solve().radius.block_until_ready(), repeats)
+            seconds = median_time(lambda: solve().radius.block_until_ready(), repeats)
             r = solve()
             values = {q: float(getattr(r, q)) for q in (*QUANTITIES, "flight_path_angle")}
-            error = _errors(values, ref)
+            error = errors_with_worst(values, ref)
             row["escape_jax"][name] = {
                 "seconds": seconds,
                 "steps": int(r.num_steps),
@@ -486,7 +358,7 @@ def worker_single(repeats, ladder):
             }
         for tol in ladder:
             values, seconds = heyoka_scalar(eps, tol)
-            error = _errors(values, ref)
+            error = errors_with_worst(values, ref)
             worst = max(error[q] for q in QUANTITIES)
             row["heyoka"].append({"tol": tol, "seconds": seconds, "error": error, "worst": worst})
         rows.append(row)
@@ -505,7 +377,7 @@ def worker_main(job: dict) -> None:
             job.get("probe", True),
         )
     elif kind == "heyoka":
-        values, first, warm, extra, run = _heyoka_timed(
+        values, first, warm, extra, run = heyoka_batch_timed(
             eps, job["tol"], job["repeats"], job["threads"]
         )
         extra["probe"] = thread_probe(run)
@@ -526,11 +398,11 @@ def worker_main(job: dict) -> None:
             "diffrax_check": lambda: worker_diffrax_check(eps, job["tol"]),
             "memory": lambda: worker_memory(job["pairs"], job["tol"]),
         }[kind]()
-        out["peak_rss_bytes"] = _peak_rss_bytes()
+        out["peak_rss_bytes"] = peak_rss_bytes()
         print(json.dumps(out))
         return
     np.save(job["out"], values)
-    info = {"first_s": first, "warm_s": warm, "peak_rss_bytes": _peak_rss_bytes(), **extra}
+    info = {"first_s": first, "warm_s": warm, "peak_rss_bytes": peak_rss_bytes(), **extra}
     if warm:
         info["median_s"] = statistics.median(warm)
     print(json.dumps(info))
@@ -555,10 +427,7 @@ def spawn(job: dict, devices: int | None = None, cpus: int | None = None) -> dic
     command = [sys.executable, __file__, "--worker", json.dumps(job)]
     if cpus is not None:
         command = [sys.executable, "-c", _PIN, str(cpus), *command[1:]]
-    proc = subprocess.run(command, env=env, capture_output=True, text=True)
-    if proc.returncode != 0:
-        raise RuntimeError(f"worker {job['kind']} failed:\n{proc.stderr[-3000:]}")
-    return json.loads(proc.stdout.strip().splitlines()[-1])
+    return run_json(command, env, what=f"worker {job['kind']}")
 
 
 # --- the parts of the run -----------------------------------------------------------------
@@ -852,7 +721,7 @@ def main():
     ladder = QUICK_LADDER if args.quick else LADDER
     started = time.perf_counter()
 
-    eps = standard_sweep(20 if args.quick else 100)
+    eps = sweep_eps(20 if args.quick else 100)
     tmp = tempfile.mkdtemp()
     np.save(os.path.join(tmp, "eps.npy"), eps)
     cores = os.cpu_count() or 1
@@ -863,16 +732,16 @@ def main():
         f"heyoka {version('heyoka')}; medians of {args.repeats} warm runs"
     )
     report = {
-        "machine": {
-            "platform": platform.platform(),
-            "processor": platform.processor(),
-            "cpu_count": cores,
-            "python": platform.python_version(),
-            "jax": version("jax"),
-            "jaxlib": version("jaxlib"),
-            "heyoka": version("heyoka"),
-            "devices": "cpu (no GPU)",
-        },
+        "machine": machine(
+            "platform",
+            "processor",
+            "cpu_count",
+            "python",
+            "jax",
+            "jaxlib",
+            "heyoka",
+            devices="cpu (no GPU)",
+        ),
         "options": {**vars(args), "worker": None, "ladder": list(ladder)},
         "pairs": int(eps.size),
         "eps_range": [float(eps.min()), float(eps.max())],
@@ -919,11 +788,9 @@ def main():
         + ", ".join(f"{k} {v:.0f} s" for k, v in parts_s.items())
         + ")"
     )
-    os.makedirs(RESULTS, exist_ok=True)
-    stem = os.path.join(RESULTS, "bench_sweep_quick" if args.quick else "bench_sweep")
-    with open(f"{stem}.json", "w") as f:
-        json.dump(report, f, indent=1)
-    with open(f"{stem}.txt", "w") as f:
+    stem = "bench_sweep_quick" if args.quick else "bench_sweep"
+    write_json(f"{stem}.json", report)
+    with open(os.path.join(RESULTS, f"{stem}.txt"), "w") as f:
         f.write("\n".join(_lines) + "\n")
 
 
