@@ -6,7 +6,7 @@ NumPy are loaded on import: JAX, escape_jax and heyoka are imported where they a
 so that a worker process that does not need them neither pays for them nor counts them
 in its peak memory.
 
-- paths and constants: `HERE`, `RESULTS`, `MU`, `QUANTITIES`;
+- paths and constants: `HERE`, `RESULTS`, `MU`, `QUANTITIES`, `GENERAL_QUANTITIES`;
 - the standard sweep's grid: `sweep_axes`, `sweep_eps`;
 - timing: `median_time`, `timed`, `interleaved`;
 - processes: `run_json`, `fresh_process`, `peak_rss_bytes`; what ran: `machine`;
@@ -16,10 +16,13 @@ in its peak memory.
   `heyoka_batch`, `heyoka_batch_timed`, `heyoka_scalar`;
 - the long-double reference of one trajectory: `escape_ld`, `ld_reference`;
 - measurements in a fresh process: `boundary` (the 1% delta-v boundary), `run_first`
-  (the first standard-sweep call, cold and warm persistent cache).
+  (the first standard-sweep call, cold and warm persistent cache);
+- the generalised problem's sample box: `general_sample`, `solve_general`,
+  `general_errors`.
 """
 
 import copy
+import itertools
 import json
 import os
 import platform
@@ -42,6 +45,9 @@ MU = 3.986004418e14  # Earth, m^3/s^2
 # The seed's outputs whose relative errors the benchmarks report (with the flight-path
 # angle's absolute error).
 QUANTITIES = ("radius", "time", "revolutions")
+# The same for the generalised problem.
+GENERAL_QUANTITIES = ("path", "radius", "time", "delta_v", "revolutions", "propellant_fraction")
+GENERAL_OUTPUTS = (*GENERAL_QUANTITIES, "flight_path_angle")
 
 
 # --- the standard sweep's grid -----------------------------------------------------------
@@ -454,4 +460,63 @@ def run_first(rounds: int) -> list[dict]:
                 f"{x['second_call_s']:>10.2f}{x['total_first_s']:>15.2f}"
             )
         assert r["cold"]["radius_sum"] == r["warm"]["radius_sum"]
+    return out
+
+
+# --- the generalised problem's sample box ------------------------------------------------
+
+
+def general_sample(n: int, seed: int) -> np.ndarray:
+    """Rows (eps, kappa, lam, e0, nu0) of the box eps in [1e-5, 1] (log-uniform), kappa in
+    [0, 3], lam in [0, 1], e0 in [0, 0.8], nu0 in [0, 2 pi): `n` random points, then the
+    corners (kappa, lam, e0 at their ends, nu0 in {0, pi}) at eps = 1e-5, 1e-3 and 1."""
+    rng = np.random.default_rng(seed)
+    random = np.column_stack(
+        [
+            10.0 ** rng.uniform(-5.0, 0.0, n),
+            rng.uniform(0.0, 3.0, n),
+            rng.uniform(0.0, 1.0, n),
+            rng.uniform(0.0, 0.8, n),
+            rng.uniform(0.0, 2.0 * np.pi, n),
+        ]
+    )
+    corners = np.array(
+        list(itertools.product((1e-5, 1e-3, 1.0), (0.0, 3.0), (0.0, 1.0), (0.0, 0.8), (0.0, np.pi)))
+    )
+    return np.concatenate([random, corners])
+
+
+def solve_general(p: np.ndarray, tol: float | None, formulation, **kw) -> tuple:
+    """Outputs (dict of arrays, NaN where not ok), status, and wall time of one solve of
+    the rows `p` of `general_sample`, dimensionless (mu = r0 = 1).
+
+    `tol=None`: the default tolerances."""
+    import jax
+
+    import escape_jax as ej
+
+    kappa = p[:, 1]
+    c = np.where(kappa > 0, 1.0 / np.where(kappa > 0, kappa, 1.0), np.inf)
+    if tol is not None:
+        kw = {"rtol": tol, "atol": tol, **kw}
+    t0 = time.perf_counter()
+    r = ej.solve(
+        p[:, 0], 1.0, 1.0, exhaust_velocity=c, v_inf=p[:, 2], eccentricity=p[:, 3],
+        true_anomaly=p[:, 4], formulation=formulation, throw=False, bucket_size=4, **kw,
+    )  # fmt: skip
+    jax.block_until_ready(r)
+    wall = time.perf_counter() - t0
+    out = {q: np.asarray(getattr(r, q), float) for q in GENERAL_OUTPUTS}
+    out["num_steps"] = np.asarray(r.num_steps)
+    return out, np.asarray(r.status), wall
+
+
+def general_errors(test: dict, ref: dict) -> dict[str, np.ndarray]:
+    """Relative errors of `GENERAL_QUANTITIES` (absolute where the reference is 0) and the
+    absolute error of the flight-path angle."""
+    out = {}
+    for q in GENERAL_QUANTITIES:
+        diff = np.abs(test[q] - ref[q])
+        out[q] = np.where(ref[q] != 0, diff / np.abs(np.where(ref[q] != 0, ref[q], 1.0)), diff)
+    out["flight_path_angle"] = np.abs(test["flight_path_angle"] - ref["flight_path_angle"])
     return out

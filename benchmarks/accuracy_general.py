@@ -30,68 +30,24 @@ Writes benchmarks/results/accuracy_general.json.
 """
 
 import argparse
-import itertools
 import json
 import platform
-import time
 
 import jax
 import numpy as np
+from _common import (  # this folder is on sys.path when run as a script
+    general_errors,
+    GENERAL_OUTPUTS,
+    general_sample,
+    solve_general,
+    write_json,
+)
 
 import escape_jax as ej
 
 
-RELATIVE = ("path", "radius", "time", "delta_v", "revolutions", "propellant_fraction")
-OUTPUTS = (*RELATIVE, "flight_path_angle")
 TARGET = 1e-9  # relative, and rad for the flight-path angle
 PARAMS = ("eps", "kappa", "lam", "e0", "nu0")
-
-
-def sample(n: int, seed: int) -> np.ndarray:
-    """Rows (eps, kappa, lam, e0, nu0): `n` random points, then the corners."""
-    rng = np.random.default_rng(seed)
-    random = np.column_stack(
-        [
-            10.0 ** rng.uniform(-5.0, 0.0, n),
-            rng.uniform(0.0, 3.0, n),
-            rng.uniform(0.0, 1.0, n),
-            rng.uniform(0.0, 0.8, n),
-            rng.uniform(0.0, 2.0 * np.pi, n),
-        ]
-    )
-    corners = np.array(
-        list(itertools.product((1e-5, 1e-3, 1.0), (0.0, 3.0), (0.0, 1.0), (0.0, 0.8), (0.0, np.pi)))
-    )
-    return np.concatenate([random, corners])
-
-
-def run(p: np.ndarray, tol: float | None, formulation, **kw) -> tuple[dict, np.ndarray, float]:
-    """Outputs (dict of arrays, NaN where not ok), status, and wall time of one solve.
-
-    `tol=None`: the default tolerances."""
-    kappa = p[:, 1]
-    c = np.where(kappa > 0, 1.0 / np.where(kappa > 0, kappa, 1.0), np.inf)
-    if tol is not None:
-        kw = {"rtol": tol, "atol": tol, **kw}
-    t0 = time.perf_counter()
-    r = ej.solve(
-        p[:, 0], 1.0, 1.0, exhaust_velocity=c, v_inf=p[:, 2], eccentricity=p[:, 3],
-        true_anomaly=p[:, 4], formulation=formulation, throw=False, bucket_size=4, **kw,
-    )  # fmt: skip
-    jax.block_until_ready(r)
-    wall = time.perf_counter() - t0
-    out = {q: np.asarray(getattr(r, q), float) for q in OUTPUTS}
-    out["num_steps"] = np.asarray(r.num_steps)
-    return out, np.asarray(r.status), wall
-
-
-def errors(test: dict, ref: dict) -> dict[str, np.ndarray]:
-    out = {}
-    for q in RELATIVE:
-        diff = np.abs(test[q] - ref[q])
-        out[q] = np.where(ref[q] != 0, diff / np.abs(np.where(ref[q] != 0, ref[q], 1.0)), diff)
-    out["flight_path_angle"] = np.abs(test["flight_path_angle"] - ref["flight_path_angle"])
-    return out
 
 
 def worst(err: dict[str, np.ndarray], p: np.ndarray) -> dict:
@@ -117,15 +73,17 @@ def main():
     parser.add_argument("--cartesian-eps-min", type=float, default=0.0)
     parser.add_argument("--cartesian-tol", type=float, default=1e-14)
     args = parser.parse_args()
-    p = sample(args.n, args.seed)
+    p = general_sample(args.n, args.seed)
     big = 2**26
-    default, st_default, t_default = run(p, None, ej.ArcLength())
-    old, st_old, t_old = run(p, None, ej.ArcLength(), engine="diffrax")
-    tight, st_tight, t_tight = run(p, 1e-15, ej.ArcLength(), max_steps=big, engine="diffrax")
-    mid, st_mid, t_mid = run(p, 1e-14, ej.ArcLength(), max_steps=big, engine="diffrax")
+    default, st_default, t_default = solve_general(p, None, ej.ArcLength())
+    old, st_old, t_old = solve_general(p, None, ej.ArcLength(), engine="diffrax")
+    tight, st_tight, t_tight = solve_general(
+        p, 1e-15, ej.ArcLength(), max_steps=big, engine="diffrax"
+    )
+    mid, st_mid, t_mid = solve_general(p, 1e-14, ej.ArcLength(), max_steps=big, engine="diffrax")
     cmask = p[:, 0] >= args.cartesian_eps_min
     ctol = args.cartesian_tol
-    cart, st_cart_sub, t_cart = run(p[cmask], ctol, ej.Cartesian(), max_steps=big)
+    cart, st_cart_sub, t_cart = solve_general(p[cmask], ctol, ej.Cartesian(), max_steps=big)
     st_cart = np.full(len(p), -1)
     st_cart[cmask] = st_cart_sub
     cart = {q: np.full(len(p), np.nan) for q in cart} | {
@@ -134,11 +92,11 @@ def main():
 
     cname = f"cartesian_{ctol:g}"
     refs = {
-        "energy_1e-15": errors(default, tight),
-        cname: errors(default, cart),
+        "energy_1e-15": general_errors(default, tight),
+        cname: general_errors(default, cart),
     }
-    diffrax_default = errors(old, tight)  # the diffrax engine at uniform 1e-13
-    converged = errors(mid, tight)  # the reference against itself at 1e-14
+    diffrax_default = general_errors(old, tight)  # the diffrax engine at uniform 1e-13
+    converged = general_errors(mid, tight)  # the reference against itself at 1e-14
     statuses = {
         "default": st_default,
         "diffrax_1e-13": st_old,
@@ -175,7 +133,7 @@ def main():
     w["energy_1e-14_vs_1e-15"] = worst(converged, p)
     head = f"{'output':>20} " + " ".join(f"{n:>22}" for n in w)
     print(head)
-    for q in OUTPUTS:
+    for q in GENERAL_OUTPUTS:
         cells = []
         for res in w.values():
             e = res[q]["error"]
@@ -183,7 +141,7 @@ def main():
         print(f"{q:>20} " + " ".join(cells))
     print("where (eps, kappa, lam, e0, nu0) of the worst errors:")
     for name, res in w.items():
-        for q in OUTPUTS:
+        for q in GENERAL_OUTPUTS:
             r = res[q]
             if r["error"] is not None:
                 at = ", ".join(f"{r[k]:.3g}" for k in PARAMS)
@@ -197,8 +155,8 @@ def main():
     over = {
         name: [
             {"index": int(i), **{k: float(v) for k, v in zip(PARAMS, p[i])}}
-            | {q: float(err[q][i]) for q in OUTPUTS if err[q][i] > TARGET}
-            for i in np.flatnonzero(np.any([err[q] > TARGET for q in OUTPUTS], axis=0))
+            | {q: float(err[q][i]) for q in GENERAL_OUTPUTS if err[q][i] > TARGET}
+            for i in np.flatnonzero(np.any([err[q] > TARGET for q in GENERAL_OUTPUTS], axis=0))
         ]
         for name, err in {**refs, "diffrax_1e-13_vs_1e-15": diffrax_default}.items()
     }
@@ -206,7 +164,7 @@ def main():
         print(f"{name}: {len(rows)} of {len(p)} point(s) over the target")
         for row in rows:
             at = ", ".join(f"{row[k]:.3g}" for k in PARAMS)
-            bad = ", ".join(f"{q} {v:.2e}" for q, v in row.items() if q in OUTPUTS)
+            bad = ", ".join(f"{q} {v:.2e}" for q, v in row.items() if q in GENERAL_OUTPUTS)
             print(f"    ({at}): {bad}")
 
     out = {
@@ -242,8 +200,7 @@ def main():
         "target_met": met,
         "over_target": over,
     }
-    with open("benchmarks/results/accuracy_general.json", "w") as f:
-        json.dump(out, f, indent=1)
+    write_json("accuracy_general.json", out)
 
 
 def _scatter(values: np.ndarray, mask: np.ndarray) -> np.ndarray:

@@ -19,20 +19,18 @@ Writes benchmarks/results/calibrate_general.json.
 """
 
 import argparse
-import json
-import os
-import sys
 import time
 
 import numpy as np
+from _common import (  # this folder is on sys.path when run as a script
+    general_errors,
+    general_sample,
+    solve_general,
+    write_json,
+)
 
 import escape_jax as ej
 from escape_jax._physics import general as _general
-
-
-HERE = os.path.dirname(os.path.abspath(__file__))
-sys.path.insert(0, HERE)
-from accuracy_general import errors, run, sample  # noqa: E402
 
 
 TOLS = (1e-6, 1e-7, 3e-8, 1e-8, 1e-9, 1e-10, 3e-11, 1e-11, 3e-12, 1e-12, 3e-13, 3e-14, 1e-14, 1e-15)
@@ -58,9 +56,9 @@ def main():
     parser.add_argument("--n", type=int, default=60)
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args()
-    p = sample(args.n, args.seed)
+    p = general_sample(args.n, args.seed)
     t0 = time.perf_counter()
-    ref, status, _ = run(p, 1e-15, ej.ArcLength(), max_steps=2**26, engine="diffrax")
+    ref, status, _ = solve_general(p, 1e-15, ej.ArcLength(), max_steps=2**26, engine="diffrax")
     assert np.all(status == 0), "the reference did not return every point"
     print(f"{len(p)} points; reference (diffrax, 1e-15): {time.perf_counter() - t0:.0f} s")
     tols = np.array(sorted(TOLS))
@@ -68,8 +66,8 @@ def main():
     steps = np.zeros((len(p), len(tols)), dtype=np.int64)
     for k, tol in enumerate(tols):
         t0 = time.perf_counter()
-        out, status, _ = run(p, tol, ej.ArcLength(), max_steps=2**26, engine="fast")
-        err = errors(out, ref)
+        out, status, _ = solve_general(p, tol, ej.ArcLength(), max_steps=2**26, engine="fast")
+        err = general_errors(out, ref)
         worst[:, k] = np.nanmax(np.stack(list(err.values())), axis=0)
         worst[status != 0, k] = np.inf
         steps[:, k] = out["num_steps"]
@@ -107,9 +105,7 @@ def main():
         "num_steps": steps.tolist(),
         "accuracies": table,
     }
-    os.makedirs(f"{HERE}/results", exist_ok=True)
-    with open(f"{HERE}/results/calibrate_general.json", "w") as f:
-        json.dump(out, f, indent=1)
+    write_json("calibrate_general.json", out)
 
 
 if __name__ == "__main__":
