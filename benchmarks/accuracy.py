@@ -22,18 +22,10 @@ import platform
 import time
 
 import numpy as np
+from _common import errors, QUANTITIES, write_json  # this folder is on sys.path
 
 import escape_jax as ej
 from escape_jax._physics.reference import scipy_escape
-
-
-def errors(test: ej.EscapeResult, ref: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
-    out = {
-        q: np.abs(np.asarray(getattr(test, q)) / ref[q] - 1)
-        for q in ("radius", "time", "revolutions")
-    }
-    out["flight_path_angle"] = np.abs(np.asarray(test.flight_path_angle) - ref["flight_path_angle"])
-    return out
 
 
 def as_ref(r: ej.EscapeResult) -> dict[str, np.ndarray]:
@@ -53,20 +45,18 @@ def main():
     cart = ej.solve(
         eps, 1.0, 1.0, formulation=ej.Cartesian(), rtol=1e-14, atol=1e-14, max_steps=2**26
     )
+    got = as_ref(default)
     refs = {
-        "arc_length_1e-15": errors(default, as_ref(tight)),
-        "cartesian_1e-14": errors(default, as_ref(cart)),
+        "arc_length_1e-15": errors(got, as_ref(tight)),
+        "cartesian_1e-14": errors(got, as_ref(cart)),
     }
-    sc = {
-        q: np.full(eps.shape, np.nan)
-        for q in ("radius", "time", "revolutions", "flight_path_angle")
-    }
+    sc = {q: np.full(eps.shape, np.nan) for q in (*QUANTITIES, "flight_path_angle")}
     for i, e in enumerate(eps):
         if e >= args.scipy_min:
             ref = scipy_escape(float(e))
             for q in sc:
                 sc[q][i] = ref[q]
-    refs["scipy_dop853_1e-13"] = errors(default, sc)
+    refs["scipy_dop853_1e-13"] = errors(got, sc)
 
     print(f"default solve of {eps.size} eps: {t_default:.1f} s (incl. compilation)")
     header = f"{'eps':>9} {'steps':>8} " + " ".join(f"{n:>26}" for n in refs)
@@ -75,7 +65,7 @@ def main():
     for i, e in enumerate(eps):
         cells = []
         for err in refs.values():
-            rel = max(err[q][i] for q in ("radius", "time", "revolutions"))
+            rel = max(err[q][i] for q in QUANTITIES)
             cells.append(f"{rel:11.1e} | {err['flight_path_angle'][i]:9.1e}")
         print(f"{e:9.2e} {int(default.num_steps[i]):8d} " + " ".join(f"{c:>26}" for c in cells))
     worst = {name: {q: float(np.nanmax(v)) for q, v in err.items()} for name, err in refs.items()}
@@ -88,8 +78,7 @@ def main():
         "errors": {n: {q: v.tolist() for q, v in e.items()} for n, e in refs.items()},
         "worst": worst,
     }
-    with open("benchmarks/results/accuracy.json", "w") as f:
-        json.dump(out, f, indent=1)
+    write_json("accuracy.json", out)
 
 
 if __name__ == "__main__":

@@ -9,11 +9,10 @@ Writes benchmarks/results/bench_boundary.json.
 """
 
 import json
-import os
-import platform
-import subprocess
 import sys
 import time
+
+from _common import machine, peak_rss_bytes, run_json, write_json  # this folder is on sys.path
 
 
 CASES = {
@@ -36,13 +35,11 @@ def worker(name):
     args = (quantity, tol) if eps_range is None else (quantity, tol, eps_range)
     res = ej.applicability(*args, **kwargs)
     seconds = time.perf_counter() - t0
-    with open("/proc/self/status") as f:
-        peak = next(int(line.split()[1]) * 1024 for line in f if line.startswith("VmHWM:"))
     print(
         json.dumps(
             {
                 "seconds": seconds,
-                "peak_rss_bytes": peak,
+                "peak_rss_bytes": peak_rss_bytes(),
                 "intervals": res.intervals,
                 "crossings": [
                     {"eps": c.eps, "iterations": c.iterations, "newton_steps": c.newton_steps}
@@ -57,22 +54,14 @@ def worker(name):
 def main():
     if len(sys.argv) > 2 and sys.argv[1] == "--worker":
         return worker(sys.argv[2])
-    report = {"machine": {"platform": platform.platform(), "cpu_count": os.cpu_count()}}
+    report = {"machine": machine("platform", "cpu_count")}
     for name in CASES:
-        proc = subprocess.run(
-            [sys.executable, __file__, "--worker", name], capture_output=True, text=True
-        )
-        if proc.returncode != 0:
-            raise RuntimeError(proc.stderr[-3000:])
-        out = json.loads(proc.stdout.strip().splitlines()[-1])
-        report[name] = out
+        report[name] = out = run_json([sys.executable, __file__, "--worker", name])
         print(
             f"{name}: {out['seconds']:.1f} s, peak {out['peak_rss_bytes'] / 2**20:.0f} MiB, "
             f"intervals {out['intervals']}, crossings {out['crossings']}"
         )
-    os.makedirs("benchmarks/results", exist_ok=True)
-    with open("benchmarks/results/bench_boundary.json", "w") as f:
-        json.dump(report, f, indent=1)
+    write_json("bench_boundary.json", report)
 
 
 if __name__ == "__main__":

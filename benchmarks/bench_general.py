@@ -42,29 +42,32 @@ benchmarks/results/bench_general_lane_step.json.
 """
 
 import argparse
-import json
 import os
-import platform
 import statistics
 import time
 
 import jax
 import numpy as np
+from _common import (  # this folder is on sys.path when run as a script
+    GENERAL_QUANTITIES,
+    interleaved,
+    machine,
+    MU,
+    sweep_axes,
+    write_json,
+)
 
 import escape_jax as ej
 
 
-MU = 3.986004418e14
 G0 = 9.80665
-HERE = os.path.dirname(os.path.abspath(__file__))
-OUTPUTS = ("path", "radius", "time", "delta_v", "revolutions", "propellant_fraction")
 
 
 def grid(points: int) -> tuple[np.ndarray, np.ndarray]:
+    """Every `100 // points`-th value of each axis of the standard sweep."""
     step = 100 // points
-    a = np.logspace(-4, -1, 100)[::step][:, None]
-    r0 = np.logspace(np.log10(6.6e6), np.log10(4.2e7), 100)[::step][None, :]
-    a, r0 = np.broadcast_arrays(a, r0)
+    a, r0 = sweep_axes()
+    a, r0 = np.broadcast_arrays(a[::step], r0[:, ::step])
     return a.ravel(), r0.ravel()
 
 
@@ -127,12 +130,10 @@ def lane_step(repeats: int) -> None:
                 c = g.lower(x).compile()
             steps = int(np.max(np.asarray(c(x))[:, col]))
             compiled[(layout, name)] = (c, x, steps)
-    times = {k: [] for k in compiled}
-    for _ in range(repeats):
-        for k, (c, x, _) in compiled.items():
-            c0 = time.process_time()
-            jax.block_until_ready(c(x))
-            times[k].append(time.process_time() - c0)
+    _, times = interleaved(
+        {k: lambda c=c, x=x: jax.block_until_ready(c(x)) for k, (c, x, _) in compiled.items()},
+        repeats,
+    )
     print(f"one bucket of {lanes} lanes, eps 1e-3 .. 1.1e-3, rtol = atol = {tol:g}")
     print(f"{'layout':<9}{'system':<30}{'steps':>7}{'ns/step/lane: min':>19}{'median':>8}")
     report = {}
@@ -148,18 +149,15 @@ def lane_step(repeats: int) -> None:
             f"{layout}: Energy / seed per lane-step {energy['min_ns'] / seed['min_ns']:.2f}x "
             f"(min), {energy['median_ns'] / seed['median_ns']:.2f}x (median)"
         )
-    os.makedirs(f"{HERE}/results", exist_ok=True)
-    with open(f"{HERE}/results/bench_general_lane_step.json", "w") as f:
-        json.dump(
-            {
-                "lanes": lanes,
-                "repeats": repeats,
-                "times_s": {f"{k[0]}: {k[1]}": v for k, v in times.items()},
-                "report": report,
-            },
-            f,
-            indent=1,
-        )
+    write_json(
+        "bench_general_lane_step.json",
+        {
+            "lanes": lanes,
+            "repeats": repeats,
+            "times_s": {f"{k[0]}: {k[1]}": v for k, v in times.items()},
+            "report": report,
+        },
+    )
 
 
 def main():
@@ -192,14 +190,7 @@ def main():
         t0 = time.perf_counter()
         results[name] = f()
         first[name] = time.perf_counter() - t0
-    wall = {name: [] for name in todo}
-    cpu = {name: [] for name in todo}
-    for _ in range(args.repeats):
-        for name, f in todo.items():
-            t0, c0 = time.perf_counter(), time.process_time()
-            f()
-            wall[name].append(time.perf_counter() - t0)
-            cpu[name].append(time.process_time() - c0)
+    wall, cpu = interleaved(todo, args.repeats)
 
     report = {}
     for name in todo:
@@ -254,7 +245,7 @@ def main():
     if "isp" in results and "isp_diffrax" in results:
         fast, ref = results["isp"], results["isp_diffrax"]
         agreement = {}
-        for q in OUTPUTS:
+        for q in GENERAL_QUANTITIES:
             x, y = np.asarray(getattr(fast, q)), np.asarray(getattr(ref, q))
             agreement[q] = float(np.max(np.abs(x - y) / np.abs(y)))
         agreement["flight_path_angle_rad"] = float(
@@ -266,14 +257,7 @@ def main():
         )
 
     out = {
-        "machine": {
-            "platform": platform.platform(),
-            "processor": platform.processor(),
-            "cpu_count": os.cpu_count(),
-            "python": platform.python_version(),
-            "jax": jax.__version__,
-            "devices": [str(d) for d in jax.devices()],
-        },
+        "machine": machine("platform", "processor", "cpu_count", "python", "jax", "devices"),
         "grid": args.grid,
         "pairs": int(a.size),
         "isp_s": args.isp,
@@ -282,9 +266,7 @@ def main():
         "ratios": ratios,
         "fast_vs_diffrax_general": agreement,
     }
-    os.makedirs(f"{HERE}/results", exist_ok=True)
-    with open(f"{HERE}/results/bench_general_{args.grid}.json", "w") as f:
-        json.dump(out, f, indent=1)
+    write_json(f"bench_general_{args.grid}.json", out)
 
 
 if __name__ == "__main__":

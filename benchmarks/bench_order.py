@@ -19,36 +19,21 @@ Writes benchmarks/results/bench_order.json.
 """
 
 import argparse
-import json
-import os
-import platform
 import statistics
-import time
 
 import diffrax as dfx
 import jax
 import numpy as np
+from _common import (  # this folder is on sys.path when run as a script
+    interleaved,
+    machine,
+    max_rel_error,
+    sweep_eps,
+    values_of,
+    write_json,
+)
 
 import escape_jax as ej
-
-
-MU = 3.986004418e14
-HERE = os.path.dirname(os.path.abspath(__file__))
-QUANTITIES = ("radius", "time", "revolutions")
-
-
-def subsample(n: int = 20) -> np.ndarray:
-    a = np.logspace(-4, -1, n)[:, None]
-    r0 = np.logspace(np.log10(6.6e6), np.log10(4.2e7), n)[None, :]
-    return (a * r0**2 / MU).ravel()
-
-
-def values(r) -> np.ndarray:
-    return np.stack([np.asarray(getattr(r, q)) for q in QUANTITIES], axis=1)
-
-
-def worst(v, ref) -> float:
-    return float(np.max(np.abs(v / ref - 1)))
 
 
 def main():
@@ -58,17 +43,17 @@ def main():
     parser.add_argument("--grid", type=int, default=20)
     args = parser.parse_args()
     tols = [float(t) for t in args.tols.split(",")]
-    eps = subsample(args.grid)
+    eps = sweep_eps(args.grid)
     solvers = {"dopri8": dfx.Dopri8(), "vern9": ej.Vern9()}
 
     def solve(name, tol):
         return ej.solve(eps, 1.0, 1.0, rtol=tol, atol=tol, solver=solvers[name], engine="fast")
 
-    ref = values(solve("vern9", 1e-15))
-    ref_dopri8 = values(solve("dopri8", 1e-15))
+    ref = values_of(solve("vern9", 1e-15))
+    ref_dopri8 = values_of(solve("dopri8", 1e-15))
     print(
         f"{eps.size} pairs, eps {eps.min():.3g} .. {eps.max():.3g}; references at 1e-15: "
-        f"Dopri8 vs Vern9 {worst(ref_dopri8, ref):.1e}"
+        f"Dopri8 vs Vern9 {max_rel_error(ref_dopri8, ref):.1e}"
     )
     rows = {}
     for tol in tols:
@@ -79,16 +64,15 @@ def main():
                 "tol": tol,
                 "steps": int(np.sum(r.num_steps)),
                 "max_steps_one": int(np.max(r.num_steps)),
-                "max_rel_error": worst(values(r), ref),
+                "max_rel_error": max_rel_error(values_of(r), ref),
                 "times": [],
             }
-    for _ in range(args.repeats):
-        for tol in tols:
-            for name in solvers:
-                t0 = time.perf_counter()
-                jax.block_until_ready(solve(name, tol).radius)
-                rows[(name, tol)]["times"].append(time.perf_counter() - t0)
-    for row in rows.values():
+    times, _ = interleaved(
+        {key: lambda key=key: jax.block_until_ready(solve(*key).radius) for key in rows},
+        args.repeats,
+    )
+    for key, row in rows.items():
+        row["times"] = times[key]
         row["median_s"] = statistics.median(row["times"])
 
     def dopri8_time_at(error):
@@ -123,21 +107,14 @@ def main():
                 f" {row['max_rel_error']:>10.1e}{extra}"
             )
     report = {
-        "machine": {
-            "platform": platform.platform(),
-            "cpu_count": os.cpu_count(),
-            "jax": jax.__version__,
-            "devices": [str(d) for d in jax.local_devices()],
-        },
+        "machine": machine("platform", "cpu_count", "jax", "devices"),
         "pairs": int(eps.size),
         "repeats": args.repeats,
         "reference": "Vern9 at rtol = atol = 1e-15",
-        "dopri8_1e-15_vs_reference": worst(ref_dopri8, ref),
+        "dopri8_1e-15_vs_reference": max_rel_error(ref_dopri8, ref),
         "rows": list(rows.values()),
     }
-    os.makedirs(f"{HERE}/results", exist_ok=True)
-    with open(f"{HERE}/results/bench_order.json", "w") as f:
-        json.dump(report, f, indent=1)
+    write_json("bench_order.json", report)
 
 
 if __name__ == "__main__":

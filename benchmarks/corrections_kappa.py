@@ -13,12 +13,12 @@ absolute) and where. Writes benchmarks/results/corrections_kappa.json.
 """
 
 import argparse
-import json
 import platform
 import time
 
 import jax
 import numpy as np
+from _common import write_json  # this folder is on sys.path when run as a script
 
 import escape_jax as ej
 from escape_jax._workflows.fit_model import exact, sample_pairs
@@ -94,8 +94,7 @@ def main():
         "wall_s": seconds,
         **results,
     }
-    with open("benchmarks/results/corrections_kappa.json", "w") as f:
-        json.dump(out, f, indent=1)
+    write_json("corrections_kappa.json", out)
 
 
 if __name__ == "__main__":
