@@ -32,10 +32,10 @@ Writes benchmarks/results/bench_general_<grid>.json.
 With `--lane-step`, instead: the cost of a step of one 128-lane bucket (eps 1e-3 to
 1.1e-3, kappa = 0.2, about Isp 3000 s at r0 = 1.2e7 m, circular starts) in process time
 per step and lane (the bucket's time over its largest step count and its lanes): the
-seed's arc-length system (`_fast.fast_solve`) against the Energy system
-(`_general.fast_general`), each compiled as escape_jax compiles its own bucket solves
-(`_config.fused_compilation`, the tuple state layout) and as inside a user's `jax.jit`
-(the stacked layout); the minimum and the median of `--repeats` interleaved runs (on a
+seed's arc-length system (`_engines.rk.fast_solve`) against the Energy system
+(`_physics.general.fast_general`), each compiled as escape_jax compiles its own bucket
+solves (`_core.config.fused_compilation`, the tuple state layout) and as inside a user's
+`jax.jit` (the stacked layout); the minimum and the median of `--repeats` interleaved runs (on a
 shared machine whose load comes and goes, the minimum can catch a quiet moment that the
 other systems did not get: the median is the steadier comparison). Writes
 benchmarks/results/bench_general_lane_step.json.
