@@ -6,7 +6,8 @@ NumPy are loaded on import: JAX, escape_jax and heyoka are imported where they a
 so that a worker process that does not need them neither pays for them nor counts them
 in its peak memory.
 
-- paths and constants: `HERE`, `RESULTS`, `MU`, `QUANTITIES`, `GENERAL_QUANTITIES`;
+- paths and constants: `HERE`, `RESULTS`, `MU`, `QUANTITIES`, `GENERAL_QUANTITIES`,
+  `GENERAL_OUTPUTS`;
 - the standard sweep's grid: `sweep_axes`, `sweep_eps`;
 - timing: `median_time`, `timed`, `interleaved`;
 - processes: `run_json`, `fresh_process`, `peak_rss_bytes`; what ran: `machine`;
