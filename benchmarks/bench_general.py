@@ -32,8 +32,8 @@ Writes benchmarks/results/bench_general_<grid>.json.
 With `--lane-step`, instead: the cost of a step of one 128-lane bucket (eps 1e-3 to
 1.1e-3, kappa = 0.2, about Isp 3000 s at r0 = 1.2e7 m, circular starts) in process time
 per step and lane (the bucket's time over its largest step count and its lanes): the
-seed's arc-length system (`_engines.rk.fast_solve`) against the Energy system
-(`_physics.general.fast_general`), each compiled as escape_jax compiles its own bucket
+seed's arc-length system (`_engines.fast.fast_solve`) against the Energy system
+(`_engines.fast.fast_general`), each compiled as escape_jax compiles its own bucket
 solves (`_core.config.fused_compilation`, the tuple state layout) and as inside a user's
 `jax.jit` (the stacked layout); the minimum and the median of `--repeats` interleaved runs (on a
 shared machine whose load comes and goes, the minimum can catch a quiet moment that the
@@ -107,8 +107,8 @@ def lane_step(repeats: int) -> None:
     import jax.numpy as jnp
 
     from escape_jax._core.config import fused_compilation
-    from escape_jax._engines.rk import fast_solve
-    from escape_jax._physics.general import fast_general
+    from escape_jax._core.problem import PARAMETERS, Problem
+    from escape_jax._engines.fast import fast_general, fast_solve
 
     lanes, tol, max_steps = 128, 1e-13, 10**6
     rng = np.random.default_rng(0)
@@ -116,8 +116,12 @@ def lane_step(repeats: int) -> None:
     zero = jnp.zeros(lanes)
     rows = jnp.stack([eps, zero + 0.2, zero, zero, zero], axis=1)
     systems = {
-        "seed (arc length, 4 states)": (lambda e: fast_solve(e, tol, tol, max_steps), eps, 5),
-        "Energy (5 states)": (lambda p: fast_general(p, tol, tol, max_steps), rows, 7),
+        "seed (arc length, 4 states)": (lambda e: fast_solve(e, tol, tol, max_steps), eps, 7),
+        "Energy (5 states)": (
+            lambda p: fast_general(Problem.from_rows(p, PARAMETERS), tol, tol, max_steps),
+            rows,
+            7,
+        ),
     }
     compiled = {}
     for layout in ("fused", "stacked"):

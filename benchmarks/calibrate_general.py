@@ -30,7 +30,7 @@ from _common import (  # this folder is on sys.path when run as a script
 )
 
 import escape_jax as ej
-from escape_jax._physics import general as _general
+from escape_jax._physics import estimates as _general
 
 
 TOLS = (1e-6, 1e-7, 3e-8, 1e-8, 1e-9, 1e-10, 3e-11, 1e-11, 3e-12, 1e-12, 3e-13, 3e-14, 1e-14, 1e-15)
