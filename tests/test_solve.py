@@ -214,19 +214,21 @@ def test_engine_choice_errors():
 def test_compiled_kernel_is_reused_across_buckets_and_calls(caplog):
     import logging
 
-    # 64 distinct eps within a factor 1.5: four buckets of 16, one compiled kernel.
-    eps = np.geomspace(0.1, 0.15, 64)
+    # 48 distinct eps within a factor 1.5: two buckets of 24 lanes (a size no other test
+    # uses, so that this test's compilation is its own), one compiled kernel.
+    eps = np.geomspace(0.1, 0.15, 48)
     with jax.log_compiles(), caplog.at_level(logging.WARNING):
-        # A tolerance no other test uses, so that this test's compilation is its own.
-        ej.solve(eps, 1.0, 1.0, bucket_size=16, rtol=1.25e-12)
+        ej.solve(eps, 1.0, 1.0, bucket_size=24)
         first = [r.getMessage() for r in caplog.records if "XLA compilation" in r.getMessage()]
         caplog.clear()
-        ej.solve(eps * 1.01, 1.0, 1.0, bucket_size=16, rtol=1.25e-12)  # no compilation at all
+        ej.solve(eps * 1.01, 1.0, 1.0, bucket_size=24)  # no compilation at all
+        # The tolerances are arrays of the engine, not constants of its compilation.
+        ej.solve(eps, 1.0, 1.0, bucket_size=24, rtol=1.25e-12, atol=1e-12)
         second = [r.getMessage() for r in caplog.records if "XLA compilation" in r.getMessage()]
-    # An eager solve compiles its buckets itself, with multi-output fusion (_config).
+    # An eager solve compiles its buckets itself, with multi-output fusion (config).
     assert sum("jit(_solve_bucket_fused)" in m for m in first) == 1, first
     assert not any("jit(solve_bucket)" in m for m in first), first
-    assert second == []
+    assert not any("_solve_bucket" in m for m in second), second
 
 
 def test_accuracy_is_met_from_small_to_large_thrust():

@@ -264,7 +264,9 @@ def test_resume_refuses_other_settings_naming_them(tmp_path, capsys, monkeypatch
             SweepExistsError, match=f"different sweep: it was started with {message}"
         ):
             run_sweep(sweep, out, resume=True, progress=False, solve_kwargs=kwargs)
-    monkeypatch.setattr(ej, "__version__", "99.0")
+    import escape_jax._workflows.sweep as sweep_module
+
+    monkeypatch.setattr(sweep_module, "VERSION", "99.0")  # the package's version, as read
     assert small_grid().fingerprint() != saved["fingerprint"]
     with pytest.raises(
         SweepExistsError, match=rf"version={saved['settings']['version']}, now version=99.0"
