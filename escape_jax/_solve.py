@@ -89,13 +89,16 @@ def _engine(engine, problem, formulation, solver, controller, rtol, atol, max_st
     method = _FAST_METHODS[type(solver)]
     if accuracy is not None and method != "dopri8":
         raise ValueError(_NOT_CALIBRATED)
-    cls = FastEngine if engine == "fast" else MultirevEngine
-    if accuracy is not None:
-        return cls(float(rtol), float(atol), max_steps, method, float(accuracy))
     defaults = (rtol, atol) == (DEFAULT_RTOL, DEFAULT_ATOL)
-    if not problem.is_seed and defaults and method == "dopri8":
-        return cls(float(rtol), float(atol), max_steps, method, DEFAULT_ACCURACY, DEFAULT_RTOL)
-    return cls(float(rtol), float(atol), max_steps, method)
+    if accuracy is not None:
+        direct = FastEngine(float(rtol), float(atol), max_steps, method, float(accuracy))
+    elif not problem.is_seed and defaults and method == "dopri8":
+        direct = FastEngine(
+            float(rtol), float(atol), max_steps, method, DEFAULT_ACCURACY, DEFAULT_RTOL
+        )
+    else:
+        direct = FastEngine(float(rtol), float(atol), max_steps, method)
+    return direct if engine == "fast" else MultirevEngine(direct)
 
 
 _NOT_CALIBRATED = (

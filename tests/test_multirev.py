@@ -266,7 +266,8 @@ def test_generalised_jacobian_has_every_parameter_at_a_circular_start():
     from escape_jax._engines.multirev import MultirevEngine
 
     rows = jnp.array([[2e-5, 0.5, 0.3, 0.0, 0.0]])
-    engines = {True: MultirevEngine(1e-13, 1e-13, 2**24), False: FastEngine(1e-13, 1e-13, 2**24)}
+    fast = FastEngine(1e-13, 1e-13, 2**24)
+    engines = {True: MultirevEngine(fast), False: fast}
     jac = {m: np.asarray(WithTangents(OnRows(e, PARAMETERS))(rows)) for m, e in engines.items()}
     width = 9  # outputs: path, radius, time, delta_v, revolutions, angle, propellant, ...
     for m in jac.values():

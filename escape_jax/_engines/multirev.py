@@ -68,7 +68,7 @@ from .._physics.energy import (
 from .._physics.estimates import tolerance_for_accuracy
 from .._physics.formulation import CODE_FAILED, CODE_MAX_STEPS, CODE_OK
 from .._physics.theta import theta_field
-from .base import concrete_min
+from .base import AbstractEngine, concrete_min
 from .fast import check_known, FastEngine
 from .rk import combine, integrate, METHODS, rms, step_factor
 
@@ -374,61 +374,56 @@ def multirev_general(
     return energy_outputs(eps, kappa, y1, done & macro.ok, steps)
 
 
-class MultirevEngine(FastEngine):
+class MultirevEngine(AbstractEngine):
     """The multi-revolution engine: macro steps of many revolutions while the local
-    thrust ratio `a r^2` is below `HANDOVER`, then the fast engine's stepper to the
+    thrust ratio `a r^2` is below `HANDOVER`, then the `direct` engine's stepper to the
     target.
 
     Macro steps are taken from circular starts with eps below `MACRO_BELOW`; every
-    other trajectory is integrated directly from the start, exactly as by the fast
-    engine. `rtol`/`atol` govern the direct part and `macro_tol` the macro steps. With
-    `accuracy`: in the seed's case the tolerance law on the revolutions left at the
-    hand-over, otherwise the problem's law from the start; the macro tolerance is
-    `accuracy / 10`.
+    other trajectory is integrated directly from the start, exactly as by `direct` (a
+    group with no macro step is handed to it, `for_group`). `direct`'s tolerances
+    govern the direct part and `macro_tol` the macro steps. With `direct.accuracy`: in
+    the seed's case the tolerance law on the revolutions left at the hand-over,
+    otherwise the problem's law from the start; the macro tolerance is `accuracy / 10`.
     """
 
+    direct: FastEngine
     macro_tol: float = eqx.field(static=True, default=DEFAULT_MACRO_TOL)
+    fusable = True
 
     def __call__(self, problem):
         check_known(problem)
+        d = self.direct
         if problem.is_seed:
             eps = problem.eps
-            if self.accuracy is None:
-                return multirev_solve(
-                    eps, self.rtol, self.atol, self.max_steps, self.macro_tol, self.method
-                )
-            accuracy = self.accuracy
+            if d.accuracy is None:
+                return multirev_solve(eps, d.rtol, d.atol, d.max_steps, self.macro_tol, d.method)
+            accuracy = d.accuracy
 
             def tol(eps, radius):  # the law on the revolutions left after the hand-over
                 left = 1.0 / (8.0 * jnp.pi * eps * radius * radius)
                 return jax.lax.stop_gradient(tolerance_for_accuracy(eps, accuracy, left))
 
-            return multirev_solve(eps, tol, tol, self.max_steps, accuracy / 10.0, self.method)
-        rtol, atol = self.tolerances(problem)
-        macro_tol = self.macro_tol if self.accuracy is None else self.accuracy / 10.0
+            return multirev_solve(eps, tol, tol, d.max_steps, accuracy / 10.0, d.method)
+        rtol, atol = d.tolerances(problem)
+        macro_tol = self.macro_tol if d.accuracy is None else d.accuracy / 10.0
         rows = tuple(problem.full(n) for n in Energy.parameters)
         return multirev_general(
-            rows, rtol, atol, self.max_steps, jax.lax.stop_gradient(macro_tol), self.method
+            rows, rtol, atol, d.max_steps, jax.lax.stop_gradient(macro_tol), d.method
         )
 
     def estimated_steps(self, problem):
         if problem.is_seed:
             return estimated_steps_multirev(problem.eps)
-        direct = super().estimated_steps(problem)
+        direct = self.direct.estimated_steps(problem)
         return jnp.where(_takes_macro(problem), 2.0 * estimated_steps_multirev(problem.eps), direct)
 
     def for_group(self, problem):
-        # No macro step in the group: the fast engine gives the same results, and is a
+        # No macro step in the group: the direct engine gives the same results, and is a
         # smaller function to trace and compile.
         takes = np.asarray(_takes_macro(problem)) if problem.e0 is not None else None
         none = concrete_min(problem.eps) >= MACRO_BELOW or (takes is not None and not takes.any())
-        return self.direct() if none else self
-
-    def direct(self) -> FastEngine:
-        """The fast engine that gives the same results where no macro step is taken."""
-        return FastEngine(
-            self.rtol, self.atol, self.max_steps, self.method, self.accuracy, self.ceiling
-        )
+        return self.direct if none else self
 
 
 def _takes_macro(problem):

@@ -16,6 +16,7 @@ from .._core.bodies import MU_EARTH
 from .._core.fields import OUTPUTS, QUANTITIES
 from .._core.inputs import as_si
 from .._core.result import EscapeResult, relative_error
+from .._core.tables import dataset
 from .._physics.battin import battin
 from .._solve import solve
 from .fit import corrected
@@ -68,8 +69,6 @@ class Comparison(eqx.Module):
         As `EscapeResult.to_xarray`; the inputs `a`, `r0`, `mu` become variables unless
         `coords` gives them.
         """
-        from .._core.tables import dataset
-
         shape = jnp.shape(self.numeric.eps)
         dims = tuple(f"dim_{i}" for i in range(len(shape))) if dims is None else tuple(dims)
         if len(dims) != len(shape):

@@ -155,7 +155,7 @@ def figures(
     out: Path, fmt: str, seed, sweep_a, found, grid, eps_min: float, real: dict | None = None
 ) -> list[str]:
     """Every figure of the study, written to `out`; returns the file names."""
-    import matplotlib.pyplot as plt
+    import matplotlib.pyplot as plt  # matplotlib loads only when figures are drawn
 
     from .. import plots
 
