@@ -53,13 +53,13 @@ _MODULES = {
     "design": "_workflows.design",
     "DesignResult": "_workflows.design",
     "corrected": "_workflows.fit",
-    "Corrections": "_workflows.fit",
-    "default_corrections": "_workflows.fit",
+    "Corrections": "_workflows.forms",
+    "default_corrections": "_workflows.corrections",
     "fit_corrections": "_workflows.fit",
     "FitResult": "_workflows.fit",
-    "default_kappa_corrections": "_workflows.fit_kappa",
+    "default_kappa_corrections": "_workflows.corrections",
     "fit_kappa_corrections": "_workflows.fit_kappa",
-    "KappaCorrections": "_workflows.fit_kappa",
+    "KappaCorrections": "_workflows.forms",
     "KappaFitResult": "_workflows.fit_kappa",
     "fit_model": "_workflows.fit_model",
     "ModelFit": "_workflows.fit_model",
@@ -144,26 +144,30 @@ if TYPE_CHECKING:  # what the lazy names are, for type checkers and documentatio
         compare as compare,
         Comparison as Comparison,
     )
+    from ._workflows.corrections import (
+        default_corrections as default_corrections,
+        default_kappa_corrections as default_kappa_corrections,
+    )
     from ._workflows.design import (
         design as design,
         DesignResult as DesignResult,
     )
     from ._workflows.fit import (
         corrected as corrected,
-        Corrections as Corrections,
-        default_corrections as default_corrections,
         fit_corrections as fit_corrections,
         FitResult as FitResult,
     )
     from ._workflows.fit_kappa import (
-        default_kappa_corrections as default_kappa_corrections,
         fit_kappa_corrections as fit_kappa_corrections,
-        KappaCorrections as KappaCorrections,
         KappaFitResult as KappaFitResult,
     )
     from ._workflows.fit_model import (
         fit_model as fit_model,
         ModelFit as ModelFit,
+    )
+    from ._workflows.forms import (
+        Corrections as Corrections,
+        KappaCorrections as KappaCorrections,
     )
     from ._workflows.sensitivity import (
         Sensitivities as Sensitivities,

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 import escape_jax as ej
-from escape_jax._workflows.fit import user_corrections_path
+from escape_jax._workflows.corrections import user_corrections_path
 from escape_jax.cli import main
 
 
@@ -94,7 +94,7 @@ def test_the_user_data_file_is_used_when_it_exists(tmp_path, monkeypatch):
     shipped = json.loads(SHIPPED.read_text())
     assert coefficients(ej.default_corrections()) == shipped["coefficients"]  # no user file
 
-    from escape_jax._workflows.fit import save_user_corrections
+    from escape_jax._workflows.corrections import save_user_corrections
 
     mine = json.loads(SHIPPED.read_text())
     mine["coefficients"]["phase"][0] += 1.0

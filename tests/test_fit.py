@@ -8,7 +8,8 @@ import optax
 import pytest
 
 import escape_jax as ej
-from escape_jax._workflows.fit import sample_eps, worst_errors
+from escape_jax._workflows.fit import worst_errors
+from escape_jax._workflows.fit_model import sample_eps
 from escape_jax.cli import main
 
 

@@ -16,8 +16,9 @@ import numpy as np
 import pytest
 
 import escape_jax as ej
-from escape_jax._workflows.fit_kappa import kappa_worst_errors, moment
+from escape_jax._workflows.fit_kappa import kappa_worst_errors
 from escape_jax._workflows.fit_model import exhaust_velocity_of, sample_pairs
+from escape_jax._workflows.forms import moment
 from escape_jax.cli import main
 
 

@@ -39,18 +39,8 @@ from .._core.defaults import (
 from .._core.inputs import as_float_array, as_inputs, as_si, eps_of, seed_case
 from .._core.result import closed_form_result, EscapeResult, QUANTITIES, Status
 from .._io.progress import logger
-from .corrections import (
-    CORRECTIONS_ENV as CORRECTIONS_ENV,
-    default_corrections,
-    default_kappa_corrections,
-    save_user_corrections as save_user_corrections,
-    user_corrections_path as user_corrections_path,
-)
-from .fit_model import (
-    exact,
-    optimiser_step as optimiser_step,
-    sample_eps as sample_eps,
-)
+from .corrections import default_corrections, default_kappa_corrections
+from .fit_model import exact
 from .fitting import (
     check_integers,
     check_samples,

@@ -38,12 +38,6 @@ from .._core.defaults import (
 )
 from .._core.result import QUANTITIES
 from .._io.progress import logger
-from .corrections import (
-    default_kappa_corrections as default_kappa_corrections,
-    KAPPA_CORRECTIONS_FILE as KAPPA_CORRECTIONS_FILE,
-    KAPPA_ENV as KAPPA_ENV,
-    shipped_kappa_corrections as shipped_kappa_corrections,
-)
 from .fit_model import checked_range, exact, ModelFit, sample_pairs
 from .fitting import (
     check_integers,
@@ -54,10 +48,7 @@ from .fitting import (
 )
 from .forms import (
     KAPPA_FITTED,
-    kappa_of as kappa_of,
-    KAPPA_OUTPUTS as KAPPA_OUTPUTS,
     KappaCorrections,
-    moment as moment,
     smooth_revolutions,
 )
 

@@ -120,7 +120,8 @@ def run(args) -> int:
     import optax
 
     from .._io.files import atomic_write, check_output
-    from .._workflows.fit import fit_corrections, save_user_corrections, user_corrections_path
+    from .._workflows.corrections import save_user_corrections, user_corrections_path
+    from .._workflows.fit import fit_corrections
 
     kappa = args.kappa
     # Before the fit (minutes): a file that cannot be written would lose it.

@@ -147,7 +147,7 @@ def run(args) -> int:
     print()
     with_mass = is_kappa_case(**case)
     if with_mass:
-        from .._workflows.fit_kappa import default_kappa_corrections
+        from .._workflows.corrections import default_kappa_corrections
 
         k = default_kappa_corrections()
         (lo, hi), (klo, khi) = k.eps_range, k.kappa_range
