@@ -208,3 +208,29 @@ def test_design_quantities_and_target_units_are_designs():
     assert output_units("time") == {"s": 1.0, "min": 60.0, "h": 3600.0, "d": 86400.0}
     assert output_units("propellant_fraction") == {"%": 0.01}
     assert output_units("revolutions") == {}
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["solve", "--a", "1e-3"],
+        ["design", "--quantity", "speed", "--target", "1"],
+        ["fit", "--degree", "three"],
+        ["nope"],
+    ],
+)
+def test_argument_errors_do_not_import_jax(argv):
+    code = (
+        "import sys\n"
+        "from escape_jax.cli import main\n"
+        "try:\n"
+        "    main(sys.argv[1:])\n"
+        "finally:\n"
+        "    heavy = sorted(m for m in sys.modules if m.split('.')[0] in ('jax', 'numpy'))\n"
+        "    print('heavy:', *heavy, file=sys.stderr)\n"
+    )
+    proc = subprocess.run([sys.executable, "-c", code, *argv], capture_output=True, text=True)
+    assert proc.returncode == 2
+    error, heavy = proc.stderr.splitlines()
+    assert error.startswith("escape-jax") and ": error: " in error
+    assert heavy == "heavy:"
