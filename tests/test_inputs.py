@@ -188,3 +188,26 @@ def test_sweeps_take_quantities_and_masks(tmp_path):
     table = run_sweep(masked, tmp_path / "m.csv", progress=False)
     assert list(table["status"]) == [ej.Status.invalid_input, 0]
     assert table["radius"][1] == float(ej.solve(a[1], r0[1]).radius)
+
+
+def test_an_empty_array_for_a_further_parameter_takes_part_in_the_broadcast():
+    # An empty array is not "at its default everywhere": it broadcasts like any other
+    # (to an empty result beside a scalar, and refused beside two elements), never
+    # dropped in favour of the constant-acceleration answer.
+    for name in ("exhaust_velocity", "v_inf", "eccentricity", "true_anomaly"):
+        empty = ej.solve(0.005, 7e6, **{name: np.zeros(0)}, throw=False)
+        assert empty.shape == (0,), name
+        with pytest.raises(ValueError, match="must broadcast to one shape"):
+            ej.solve(np.array([0.005, 0.006]), 7e6, **{name: np.zeros(0)})
+
+
+def test_a_perigee_inside_the_body_is_refused_with_the_perigee():
+    # From apogee of an orbit of eccentricity 0.999 about Earth at r0 = 42,164 km the
+    # perigee is r0 (1 - e)/(1 + e) = 21.1 km from the centre, inside the Earth.
+    with pytest.raises(ValueError, match=r"perigee of the start orbit, 21.0925 km .* inside Earth"):
+        ej.solve(0.005, 42164e3, eccentricity=0.999, true_anomaly=np.pi)
+    r = ej.solve(0.005, 42164e3, eccentricity=np.array([0.999, 0.5]), true_anomaly=np.pi)
+    assert r.status.tolist() == [ej.Status.inside_body, ej.Status.ok]
+    assert np.isnan(r.delta_v[0]) and np.isfinite(r.delta_v[1])
+    # About a body escape_jax does not know (mu = 1), nothing is inside.
+    assert ej.solve(1e-2, 1.0, 1.0, eccentricity=0.9, true_anomaly=np.pi, throw=False).ok

@@ -310,7 +310,8 @@ _CHECKS = {
 
 
 def _at_default(x, value) -> bool:
-    if isinstance(x, jax.core.Tracer):
+    # An empty array is not "the default everywhere": it takes part in the broadcast.
+    if isinstance(x, jax.core.Tracer) or np.size(x) == 0:
         return False
     try:
         return bool(np.all(np.asarray(x) == value))
@@ -370,7 +371,30 @@ def all_inputs(a, r0, mu, others: dict, *, throw: bool | None):
                 "0 <= eccentricity < 1)"
             )
         code = jnp.where((code == Status.ok) & unbound, Status.no_escape_needed, code)
+        code = _check_perigee(r0, mu, e0, given.get("true_anomaly", 0.0), code, raise_now, concrete)
     return a, r0, mu, given, code
+
+
+def _check_perigee(r0, mu, e0, nu0, code, raise_now: bool, concrete: bool):
+    """`Status.inside_body` where the start orbit's perigee, `r0 (1 + e cos nu)/(1 + e)`,
+    is below the mean radius of the body whose `mu` it is (r0 itself is checked with
+    `a` and `mu`)."""
+    perigee = r0 * (1.0 + e0 * jnp.cos(nu0)) / (1.0 + e0)
+    radius = _body_radius(mu)
+    inside = (code == Status.ok) & (perigee < radius)
+    if raise_now and concrete and bool(np.any(np.asarray(inside))):
+        i = int(np.argmax(np.asarray(inside).reshape(-1)))
+        rp, rv, mv = (float(np.asarray(x).reshape(-1)[i]) for x in (perigee, r0, mu))
+        e, nu = (
+            float(np.broadcast_to(np.asarray(x), np.shape(r0)).reshape(-1)[i]) for x in (e0, nu0)
+        )
+        name = next(n for n, value in BODIES.items() if value == mv)
+        raise ValueError(
+            f"the perigee of the start orbit, {rp / 1e3:,.6g} km from the centre (r0 = "
+            f"{rv / 1e3:,.6g} km, eccentricity={e!r}, true_anomaly={nu!r}), is inside "
+            f"{name.capitalize()}, radius {RADII[name] / 1e3:,.6g} km"
+        )
+    return jnp.where(inside, Status.inside_body, code)
 
 
 def seed_case(a, r0, mu, code, exhaust_velocity, v_inf, eccentricity, true_anomaly):
