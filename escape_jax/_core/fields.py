@@ -231,7 +231,8 @@ _MESSAGES = {
     ),
     Status.masked_input: "an input is masked (numpy.ma): no value to solve for",
     Status.inside_body: (
-        "r0 is inside the body whose gravitational parameter mu is (below its mean radius)"
+        "r0, or the perigee of the start orbit, is inside the body whose gravitational "
+        "parameter mu is (below its mean radius)"
     ),
     Status.no_escape_needed: (
         "the initial orbit is not bound (eccentricity >= 1) and already has the target "
