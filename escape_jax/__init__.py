@@ -70,6 +70,11 @@ _MODULES = {
     "Cartesian": "_physics.cartesian",
     "Energy": "_physics.energy",
     "Problem": "_core.problem",
+    "AbstractSteering": "_core.steering",
+    "Tangential": "_core.steering",
+    "Circumferential": "_core.steering",
+    "Radial": "_core.steering",
+    "FixedAngle": "_core.steering",
     "EscapeResult": "_core.result",
     "FIELDS": "_core.result",
     "QUANTITIES": "_core.result",
@@ -115,6 +120,13 @@ if TYPE_CHECKING:  # what the lazy names are, for type checkers and documentatio
         QUANTITIES as QUANTITIES,
         relative_error as relative_error,
         Status as Status,
+    )
+    from ._core.steering import (
+        AbstractSteering as AbstractSteering,
+        Circumferential as Circumferential,
+        FixedAngle as FixedAngle,
+        Radial as Radial,
+        Tangential as Tangential,
     )
     from ._engines.base import AbstractEngine as AbstractEngine, EpsEngine as EpsEngine
     from ._physics.arclength import ArcLength as ArcLength

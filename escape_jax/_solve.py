@@ -20,9 +20,10 @@ from ._core.defaults import (
     DEFAULT_RTOL as DEFAULT_RTOL,
     MIN_TOL as MIN_TOL,
 )
-from ._core.inputs import all_inputs, ORBIT_DEFAULTS
+from ._core.inputs import all_inputs, ORBIT_DEFAULTS, steering_inputs
 from ._core.problem import Problem
 from ._core.result import EscapeResult, EscapeSolveError, Status
+from ._core.steering import AbstractSteering
 from ._engines.base import AbstractEngine
 from ._engines.derivative import dimensionless, OnRows
 from ._engines.diffrax import DiffraxEngine
@@ -133,7 +134,7 @@ def _check_settings(rtol, atol, max_steps) -> None:
 
 def _describe(problem: Problem, i: int) -> str:
     """`eps=0.001` (and the other active parameters) of element `i`."""
-    return ", ".join(f"{n}={float(getattr(problem, n)[i]):.6g}" for n in problem.active)
+    return ", ".join(f"{n}={float(x[i]):.6g}" for n, x in problem.columns.items())
 
 
 def _element(problem: Problem, i: int) -> Problem:
@@ -183,7 +184,7 @@ def _prepare(problem, bad, run, max_steps):
     skip = flat_bad | over  # solved cheaply (eps = 1, the defaults), then discarded
     if problem.is_seed:
         return over, jnp.where(skip, 1.0, problem.eps)
-    dummy = jnp.array([1.0] + [0.0] * (len(problem.active) - 1))
+    dummy = jnp.array([1.0] + [0.0] * (problem.layout.width - 1))
     return over, jnp.where(skip[:, None], dummy, problem.rows())
 
 
@@ -257,6 +258,7 @@ def solve(
     eccentricity: ArrayLike = 0.0,
     true_anomaly: ArrayLike = 0.0,
     max_propellant_fraction: ArrayLike = 1.0,
+    steering: AbstractSteering | None = None,
 ) -> EscapeResult:
     """Escape conditions of the tangential-thrust spiral from a circular orbit.
 
@@ -318,6 +320,13 @@ def solve(
       `Status.no_escape_needed`.
     - `max_propellant_fraction`: the largest fraction of the initial mass that may be
       spent (default 1); beyond it, `Status.propellant_exhausted`.
+    - `steering`: how the thrust is pointed: `Tangential()` (default, along the
+      velocity), `Circumferential()`, `Radial()`, `FixedAngle(alpha)` or a law of one's
+      own (`AbstractSteering`); its parameters broadcast with `a` and `r0` and are
+      differentiable. A law whose energy rises (`energy_rises`) runs on the fast
+      engine's energy system; the others (`Radial()`) on the diffrax engine in time
+      (`Cartesian()`). Where a law cannot reach the target (radial thrust below eps =
+      1/8 at constant acceleration, a fixed angle of 90 degrees or more): `Status.no_escape`.
 
     All five broadcast with `a` and `r0`. Those at their default everywhere are
     inactive: with none given, the seed's case runs (the arc-length system, bit for bit
@@ -343,6 +352,9 @@ def solve(
         "max_propellant_fraction": max_propellant_fraction,
     }
     a, r0, mu, given, input_code = all_inputs(a, r0, mu, others, throw=throw)
+    steering, a, r0, mu, given, input_code = steering_inputs(
+        steering, a, r0, mu, given, input_code, throw=throw
+    )
     bad = input_code != Status.ok
     raise_now = throw if throw is not None else a.shape == ()
     _check_settings(rtol, atol, max_steps)
@@ -354,8 +366,8 @@ def solve(
         raise ValueError(f"bucket_size must be a positive integer, got bucket_size={bucket_size!r}")
     max_pf = given.pop("max_propellant_fraction", None)
 
-    problem = _problem(a, r0, mu, given)
-    form = _propellant_bound(formulation, max_pf, input_code)
+    problem = _problem(a, r0, mu, given, steering)
+    form = _propellant_bound(formulation.for_problem(problem), max_pf, input_code)
     run = _engine(engine, problem, form, solver, controller, rtol, atol, max_steps, accuracy)
     over, work = _prepare(problem, bad, run, max_steps)
     concrete = not isinstance(work, jax.core.Tracer)
@@ -369,9 +381,9 @@ def solve(
     else:
 
         def key_of(rows):
-            return 1.0 / run.estimated_steps(Problem.from_rows(jnp.asarray(rows), problem.active))
+            return 1.0 / run.estimated_steps(Problem.from_rows(jnp.asarray(rows), problem.layout))
 
-    out = dimensionless(work, OnRows(run, problem.active), bucket_size, devices, key_of, progress)
+    out = dimensionless(work, OnRows(run, problem.layout), bucket_size, devices, key_of, progress)
 
     status = _status(out, bad, input_code, over, 1.0 if max_pf is None else max_pf)
     ok = status == Status.ok
@@ -403,8 +415,11 @@ def estimated_cost(a: ArrayLike, r0: ArrayLike, mu: ArrayLike = MU_EARTH, **opti
     get = options.get
     others = {n: get(n, default) for n, default in ORBIT_DEFAULTS.items()}
     a, r0, mu, given, code = all_inputs(a, r0, mu, others, throw=False)
+    steering, a, r0, mu, given, code = steering_inputs(
+        get("steering"), a, r0, mu, given, code, throw=False
+    )
     given.pop("max_propellant_fraction", None)
-    problem = _problem(a, r0, mu, given)
+    problem = _problem(a, r0, mu, given, steering)
     run = _engine(
         get("engine", "auto"),
         problem,

@@ -182,6 +182,8 @@ def test_the_public_names_are_those_of_before():
         # Added with the one design: the problem description, the energy formulation and
         # the adapter for an engine of the seed's case alone.
         *("Problem", "Energy", "EpsEngine"),
+        # The steering laws.
+        *("AbstractSteering", "Tangential", "Circumferential", "Radial", "FixedAngle"),
     }
 
 

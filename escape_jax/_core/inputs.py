@@ -7,6 +7,7 @@ converted is refused with a message naming the argument and the unit. A unit is 
 dropped. NumPy masked arrays keep their mask: masked elements get their own status.
 """
 
+import dataclasses
 import functools
 import os
 import sys
@@ -20,6 +21,7 @@ from . import x64 as _x64  # switches JAX to 64-bit floats (see _x64)
 from .bodies import BODIES, RADII
 from .fields import SI_UNITS
 from .result import Status
+from .steering import AbstractSteering, Tangential
 
 
 _NAMES = ("a", "r0", "mu")
@@ -121,9 +123,10 @@ def _from_attrs(name: str, value, units: str, si: str):
     return np.asarray(value.values) * factor
 
 
-def as_float_array(name: str, value) -> tuple[Array, np.ndarray | None]:
-    """`value` in SI as a float64 array, and its mask if it is a NumPy masked array."""
-    value = as_si(name, value)
+def as_float_array(name: str, value, unit: str | None = None) -> tuple[Array, np.ndarray | None]:
+    """`value` in SI (or in `unit`) as a float64 array, and its mask if it is a NumPy
+    masked array."""
+    value = as_si(name, value, unit)
     mask = None
     if isinstance(value, np.ma.MaskedArray):
         mask = np.ma.getmaskarray(value)
@@ -411,3 +414,66 @@ def seed_case(a, r0, mu, code, exhaust_velocity, v_inf, eccentricity, true_anoma
     shape = jnp.broadcast_shapes(a.shape, seed.shape)
     a, r0, mu, code, seed = (jnp.broadcast_to(x, shape) for x in (a, r0, mu, code, seed))
     return a, r0, mu, code, seed
+
+
+def steering_inputs(steering, a, r0, mu, given: dict, code, *, throw: bool | None):
+    """The steering law of a solve, its parameters in SI (angles in rad) and broadcast
+    with the other inputs (which are broadcast to them in turn).
+
+    `None` (or `Tangential()`) stays `None`: thrust along the velocity, the problem as
+    without a law. A parameter that is not finite is `Status.invalid_input`, and where
+    the law can never escape (`never_escapes`) the status is `Status.no_escape`.
+
+    **Returns:** `(steering, a, r0, mu, given, code)`.
+    """
+    if steering is None or type(steering) is Tangential:
+        return None, a, r0, mu, given, code
+    if not isinstance(steering, AbstractSteering):
+        raise ValueError(
+            "steering must be a steering law (escape_jax.Tangential(), Circumferential(), "
+            f"Radial(), FixedAngle(alpha) or an AbstractSteering of one's own), got "
+            f"steering={steering!r}"
+        )
+    units = {f.name: f.metadata.get("unit", "1") for f in dataclasses.fields(steering)}
+    paths, treedef = jax.tree_util.tree_flatten_with_path(steering)
+    leaves = []
+    for path, leaf in paths:
+        key = jax.tree_util.keystr(path).lstrip(".")
+        name = f"steering.{key}"
+        leaves.append(as_float_array(name, leaf, units.get(key.split("[")[0], "1"))[0])
+    try:
+        shape = jnp.broadcast_shapes(a.shape, *(x.shape for x in leaves))
+    except ValueError:
+        shapes = ", ".join(f"{k}{tuple(x.shape)}" for (k, _), x in zip(paths, leaves))
+        raise ValueError(
+            f"the steering law's parameters must broadcast with a and r0, got "
+            f"a{tuple(a.shape)} and {shapes}"
+        ) from None
+    a, r0, mu, code = (jnp.broadcast_to(x, shape) for x in (a, r0, mu, code))
+    given = {n: jnp.broadcast_to(x, shape) for n, x in given.items()}
+    leaves = [jnp.broadcast_to(x, shape) for x in leaves]
+    raise_now = throw if throw is not None else shape == ()
+    concrete = not any(isinstance(x, jax.core.Tracer) for x in leaves)
+    for (path, _), x in zip(paths, leaves):
+        bad = ~jnp.isfinite(x)
+        if raise_now and concrete and bool(np.any(np.asarray(bad))):
+            i = int(np.argmax(np.asarray(bad).reshape(-1)))
+            name = f"steering.{jax.tree_util.keystr(path).lstrip('.')}"
+            value = np.asarray(x).reshape(-1)[i].item()
+            raise ValueError(f"{name} must be finite, got {_where(name, shape, i)}={value!r}")
+        code = jnp.where((code == Status.ok) & bad, Status.invalid_input, code)
+    steering = jax.tree_util.tree_unflatten(treedef, leaves)
+    hopeless = jnp.broadcast_to(steering.never_escapes(), shape) & (code == Status.ok)
+    if raise_now and concrete and bool(np.any(np.asarray(hopeless))):
+        i = int(np.argmax(np.asarray(hopeless).reshape(-1)))
+        values = ", ".join(
+            f"{jax.tree_util.keystr(k).lstrip('.')}={np.asarray(x).reshape(-1)[i].item()!r}"
+            for (k, _), x in zip(paths, leaves)
+        )
+        raise ValueError(
+            f"steering={type(steering).__name__}({values}) never escapes: its thrust has no "
+            "component along the velocity to raise the energy (for a fixed angle, |alpha| "
+            "must be below pi/2)"
+        )
+    code = jnp.where(hopeless, Status.no_escape, code)
+    return steering, a, r0, mu, given, code

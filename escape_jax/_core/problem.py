@@ -14,11 +14,22 @@ field is `None`, so the structure of a `Problem` (a pytree) says which parameter
 solve has, at trace time. The seed's case is `Problem(eps)`, with one active column:
 its engines run the arc-length system, and its derivative is one tangent solve. A new
 parameter is a field here, with its default, and an entry in `PARAMETERS`.
+
+How the thrust is pointed is a component of the problem too: `steering`, a steering law
+(`escape_jax._core.steering`) whose parameters are `[n]` arrays, or `None` for thrust
+along the velocity (`Tangential()`, the seed's law). The law's parameters are further
+columns of `rows` after the active parameters; `layout` (static) says how to rebuild a
+problem from its rows.
 """
 
+from typing import NamedTuple
+
 import equinox as eqx
+import jax
 import jax.numpy as jnp
 from jaxtyping import Array, Float
+
+from .steering import AbstractSteering
 
 
 PARAMETERS = ("eps", "kappa", "lam", "e0", "nu0")
@@ -36,6 +47,21 @@ ARGUMENTS = {
 """The SI argument of `solve` behind each parameter beyond `eps`."""
 
 
+class Layout(NamedTuple):
+    """The static structure of a `Problem`: its active parameters and, where it has a
+    steering law, the law's tree structure (its parameters the last columns of `rows`)."""
+
+    active: tuple[str, ...]
+    # `()`, or the law's tree structure alone in a tuple (a PyTreeDef does not compare
+    # with None, and compiled functions compare layouts).
+    steering: tuple[jax.tree_util.PyTreeDef, ...] = ()
+
+    @property
+    def width(self) -> int:
+        """The number of columns of `Problem.rows`."""
+        return len(self.active) + sum(s.num_leaves for s in self.steering)
+
+
 class Problem(eqx.Module):
     """Dimensionless parameters, each a `[n]` array, or `None` where inactive.
 
@@ -48,6 +74,7 @@ class Problem(eqx.Module):
     lam: Float[Array, " n"] | None = None
     e0: Float[Array, " n"] | None = None
     nu0: Float[Array, " n"] | None = None
+    steering: AbstractSteering | None = None
 
     @property
     def active(self) -> tuple[str, ...]:
@@ -56,9 +83,26 @@ class Problem(eqx.Module):
 
     @property
     def is_seed(self) -> bool:
-        """Whether this is the seed's case: constant acceleration from a circular orbit
-        to zero energy, `eps` the only parameter."""
-        return self.active == ("eps",)
+        """Whether this is the seed's case: constant acceleration along the velocity from
+        a circular orbit to zero energy, `eps` the only parameter."""
+        return self.active == ("eps",) and self.steering is None
+
+    @property
+    def layout(self) -> Layout:
+        """The static structure that `from_rows` rebuilds the problem from."""
+        if self.steering is None:
+            return Layout(self.active)
+        return Layout(self.active, (jax.tree_util.tree_structure(self.steering),))
+
+    @property
+    def columns(self) -> dict[str, Float[Array, " n"]]:
+        """Every column of `rows` by name: the active parameters, then the steering
+        law's parameters (by their paths in the law, e.g. `alpha`)."""
+        out = {name: getattr(self, name) for name in self.active}
+        if self.steering is not None:
+            paths = jax.tree_util.tree_flatten_with_path(self.steering)[0]
+            out.update((jax.tree_util.keystr(k).lstrip("."), x) for k, x in paths)
+        return out
 
     def value(self, name: str):
         """The parameter `name`: its array, or its default (a float) where inactive."""
@@ -71,13 +115,16 @@ class Problem(eqx.Module):
         return jnp.full_like(self.eps, DEFAULTS[name]) if x is None else x
 
     def rows(self) -> Float[Array, "n p"]:
-        """The active parameters as columns, in the order of `active`."""
-        return jnp.stack([getattr(self, name) for name in self.active], axis=-1)
+        """The active parameters as columns, in the order of `active`, then the
+        steering law's parameters."""
+        return jnp.stack(list(self.columns.values()), axis=-1)
 
     @classmethod
-    def from_si(cls, a, r0, mu, given: dict) -> "Problem":
+    def from_si(cls, a, r0, mu, given: dict, steering: AbstractSteering | None = None):
         """The problem of SI inputs (flattened to `[n]`); `given` holds the SI arguments
-        of the active parameters by their names in `ARGUMENTS` (the others inactive)."""
+        of the active parameters by their names in `ARGUMENTS` (the others inactive),
+        `steering` a law whose parameters are broadcast to the inputs' shape already
+        (angles in rad), or `None` for tangential thrust."""
         eps = (a * r0**2 / mu).reshape(-1)
         v0 = jnp.sqrt(mu / r0)
         values = {
@@ -87,9 +134,18 @@ class Problem(eqx.Module):
             "nu0": lambda: given["true_anomaly"],
         }
         active = {n: f().reshape(-1) for n, f in values.items() if ARGUMENTS[n] in given}
-        return cls(eps=eps, **active)
+        if steering is not None:
+            steering = jax.tree.map(lambda x: jnp.asarray(x, jnp.float64).reshape(-1), steering)
+        return cls(eps=eps, **active, steering=steering)
 
     @classmethod
-    def from_rows(cls, rows: Float[Array, "n p"], active: tuple[str, ...]) -> "Problem":
-        """The problem whose active parameters `active` are the columns of `rows`."""
-        return cls(**{name: rows[..., i] for i, name in enumerate(active)})
+    def from_rows(cls, rows: Float[Array, "n p"], layout: Layout | tuple[str, ...]) -> "Problem":
+        """The problem of `layout` (or of the active parameters `layout`) whose
+        parameters are the columns of `rows`."""
+        layout = layout if isinstance(layout, Layout) else Layout(tuple(layout))
+        p = len(layout.active)
+        fields = {name: rows[..., i] for i, name in enumerate(layout.active)}
+        for structure in layout.steering:
+            leaves = [rows[..., p + i] for i in range(structure.num_leaves)]
+            fields["steering"] = jax.tree_util.tree_unflatten(structure, leaves)
+        return cls(**fields)

@@ -18,7 +18,7 @@ import numpy as np
 from jaxtyping import Array, Float
 
 from .._core import x64 as _x64  # noqa: F401 (switches JAX to 64-bit floats; see _x64)
-from .._core.problem import Problem
+from .._core.problem import Layout, Problem
 from .._io.progress import progress_bar
 from .._physics.formulation import WIDTH
 from .base import AbstractEngine
@@ -27,10 +27,10 @@ from .schedule import run_sorted
 
 class OnRows(eqx.Module):
     """An engine on the scheduler's arrays: a `[n]` eps in the seed's case, else a
-    `[n, p]` matrix of the active parameters (`Problem.rows`)."""
+    `[n, p]` matrix of the active parameters and the steering law's (`Problem.rows`)."""
 
     engine: AbstractEngine
-    active: tuple[str, ...] = eqx.field(static=True)
+    layout: Layout = eqx.field(static=True)
 
     @property
     def width(self) -> int:
@@ -43,17 +43,17 @@ class OnRows(eqx.Module):
     def problem(self, work) -> Problem:
         if work.ndim == 1:
             return Problem(eps=work)
-        return Problem.from_rows(work, self.active)
+        return Problem.from_rows(work, self.layout)
 
     def for_group(self, chunk: np.ndarray) -> "OnRows":
-        return OnRows(self.engine.for_group(self.problem(chunk)), self.active)
+        return OnRows(self.engine.for_group(self.problem(chunk)), self.layout)
 
     def __call__(self, work) -> Float[Array, "bucket 9"]:
         return self.engine(self.problem(work))
 
 
 class WithTangents(eqx.Module):
-    """An engine's outputs and their derivatives along each active parameter.
+    """An engine's outputs and their derivatives along each column of the rows.
 
     Columns: the outputs, then the Jacobian row-major (`WIDTH` outputs by `p`
     parameters; in the seed's case, one tangent column per output).
@@ -63,7 +63,7 @@ class WithTangents(eqx.Module):
 
     @property
     def width(self) -> int:
-        return WIDTH * (1 + len(self.run.active))
+        return WIDTH * (1 + self.run.layout.width)
 
     @property
     def fusable(self) -> bool:

@@ -14,7 +14,13 @@ from jaxtyping import Array, Float
 from .._core import x64 as _x64  # noqa: F401 (switches JAX to 64-bit floats; see _x64)
 from .._core.problem import Problem
 from .._physics.arclength import arc_length_outputs, arc_length_parts, ArcLength
-from .._physics.energy import Energy, energy_field_batched, energy_outputs, initial_energy
+from .._physics.energy import (
+    Energy,
+    energy_field_batched,
+    energy_outputs,
+    initial_energy,
+    steered_field_batched,
+)
 from .._physics.estimates import problem_steps, problem_tolerance
 from .._physics.formulation import CODE_FAILED, CODE_MAX_STEPS, CODE_OK
 from .base import AbstractEngine
@@ -42,7 +48,8 @@ def fast_general(
 
     `rtol`, `atol` scalars or one per trajectory. The state is `energy_field_batched`'s,
     five components (the delta-v, the time and the propellant from its `x` at the end):
-    the error norm is over those five.
+    the error norm is over those five. A steering law (whose energy rises) runs
+    `steered_field_batched` on the same state.
     """
     eps = problem.eps
     kappa, lam, e0, nu0 = (problem.full(n) for n in ("kappa", "lam", "e0", "nu0"))
@@ -51,13 +58,17 @@ def fast_general(
     zero = jnp.zeros_like(eps)
     y0 = (zero + 1.0, zero, gamma0, zero, zero)
     args = (eps, kappa, energy0, span)
-    y, done, steps = integrate(energy_field_batched, zero, y0, args, rtol, atol, max_steps, method)
+    field = energy_field_batched
+    if problem.steering is not None:
+        args, field = (*args, problem.steering), steered_field_batched
+    y, done, steps = integrate(field, zero, y0, args, rtol, atol, max_steps, method)
     return energy_outputs(eps, kappa, y, done, steps)
 
 
 def check_known(problem: Problem) -> None:
-    """Refuse a problem with a parameter the arc-length and energy systems do not know
-    (one that only another formulation integrates, through the diffrax engine)."""
+    """Refuse a problem with a parameter or a steering law the arc-length and energy
+    systems do not know (one that only another formulation integrates, through the
+    diffrax engine)."""
     Energy().for_problem(problem)
 
 

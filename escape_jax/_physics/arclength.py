@@ -14,6 +14,7 @@ import jax
 import jax.numpy as jnp
 
 from .._core import x64 as _x64  # noqa: F401 (switches JAX to 64-bit floats; see _x64)
+from .cartesian import Cartesian
 from .energy import Energy
 from .formulation import AbstractBatchedFormulation, code_of, integrate_from_zero, pack
 
@@ -89,8 +90,9 @@ def arc_length_vector_field(sigma, state, eps):
 class ArcLength(AbstractBatchedFormulation):
     """The seed's arc-length system on the fixed interval up to `S = 1/(2 eps)`.
 
-    For a problem with more parameters than `eps` it stands for `Energy()`
-    (`for_problem`), the formulation of the generalised problem.
+    For a problem with more parameters than `eps`, or another steering law, it stands
+    for `Energy()` (`for_problem`), the formulation of the generalised problem, and for
+    `Cartesian()` where the law does not keep the energy rising.
     """
 
     # Measured with Dopri8 at rtol = atol = 1e-13: about 10 steps per revolution at
@@ -99,7 +101,11 @@ class ArcLength(AbstractBatchedFormulation):
     parameters = ("eps",)
 
     def for_problem(self, problem):
-        return self if self.supports(problem) else Energy().for_problem(problem)
+        if self.supports(problem):
+            return self
+        # A steering law whose energy may fall (radial thrust, one's own law): in time.
+        energy = Energy()
+        return energy if energy.supports(problem) else Cartesian().for_problem(problem)
 
     def integrate(self, problem, solver, controller, max_steps, saveat=dfx.SaveAt(t1=True)):
         y0 = jnp.array([1.0, 0.0, 0.0, 0.0])

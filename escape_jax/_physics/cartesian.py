@@ -11,7 +11,7 @@ import jax.numpy as jnp
 import optimistix as optx
 
 from .._core import x64 as _x64  # noqa: F401 (switches JAX to 64-bit floats; see _x64)
-from .energy import initial_energy
+from .energy import initial_energy, steering_efficiency
 from .formulation import (
     AbstractFormulation,
     CODE_NO_ESCAPE,
@@ -30,21 +30,30 @@ _DV_BOUND = 6.0
 
 
 def cartesian_vector_field(t, state, args):
-    """Planar two-body motion with `a = eps/(1 - eps kappa t)` along the velocity.
+    """Planar two-body motion with `a = eps/(1 - eps kappa t)` along the velocity, or
+    as a steering law points it.
 
     `state = (x, y, vx, vy, s, theta)`; `s` is the arc length and `theta` the polar
-    angle, both integrated as quadratures. `args = (eps, kappa, target energy)`.
+    angle, both integrated as quadratures. `args = (eps, kappa, target energy)`, and a
+    steering law after them where the thrust is not along the velocity.
     """
-    eps, kappa, _ = args
-    x, y, vx, vy, _, _ = state
+    eps, kappa, _, *steering = args
+    x, y, vx, vy, _, theta = state
     r2 = x * x + y * y
     r = jnp.sqrt(r2)
     v = jnp.sqrt(vx * vx + vy * vy)
     k = -1.0 / (r2 * r)
     acc = eps / (1.0 - eps * kappa * t)
-    return jnp.stack(
-        [vx, vy, k * x + acc * vx / v, k * y + acc * vy / v, v, (x * vy - y * vx) / r2]
-    )
+    if steering:
+        # The thrust at `alpha` from the velocity, toward its outward normal `(vy, -vx)/v`
+        # (the motion is counter-clockwise).
+        rv = r * v
+        sin_g, cos_g = (x * vx + y * vy) / rv, (x * vy - y * vx) / rv
+        cos_a, sin_a = steering[0].relative(r, theta, v, sin_g, cos_g)
+        ux, uy = (cos_a * vx + sin_a * vy) / v, (cos_a * vy - sin_a * vx) / v
+    else:
+        ux, uy = vx / v, vy / v
+    return jnp.stack([vx, vy, k * x + acc * ux, k * y + acc * uy, v, (x * vy - y * vx) / r2])
 
 
 def specific_energy(t, y, args, **kwargs):
@@ -55,11 +64,13 @@ def specific_energy(t, y, args, **kwargs):
 
 
 class Cartesian(AbstractFormulation):
-    """Time-domain Cartesian integration, stopped by an event at the target energy.
+    """Time-domain Cartesian integration, stopped by an event at the target energy:
+    every problem and every steering law.
 
     The time bound: in the seed's case `1/eps` (the characteristic velocity to escape
     is below `v0`, so escape always happens before it); otherwise where the
-    characteristic velocity reaches 6 `v0` or the propellant fraction
+    characteristic velocity reaches 6 `v0` (over the law's `efficiency`, a steering
+    law's) or the propellant fraction
     `max_propellant_fraction` (before the mass runs out at `t = 1/(eps kappa)`). No
     event by then gives `Status.propellant_exhausted` if the propellant bound came
     first, else `Status.no_escape`.
@@ -77,14 +88,19 @@ class Cartesian(AbstractFormulation):
         # exhaustion if the bound came first.
         return Cartesian(bound, self.root_finder)
 
+    def steers(self, steering):
+        return True
+
     def _bounds(self, problem):
         eps, kappa = problem.eps, problem.value("kappa")
         if problem.is_seed:
             return 1.0 / eps, False
-        frac_dv = -jnp.expm1(-kappa * _DV_BOUND)
+        # A law that spends part of its thrust off the velocity needs more delta-v.
+        bound = _DV_BOUND / steering_efficiency(problem.steering)
+        frac_dv = -jnp.expm1(-kappa * bound)
         frac = jnp.minimum(frac_dv, self.max_propellant_fraction)
         flow = eps * kappa
-        t1 = jnp.where(kappa > 0, frac / jnp.where(kappa > 0, flow, 1.0), _DV_BOUND / eps)
+        t1 = jnp.where(kappa > 0, frac / jnp.where(kappa > 0, flow, 1.0), bound / eps)
         by_propellant = (kappa > 0) & (self.max_propellant_fraction < frac_dv)
         return t1, by_propellant
 
@@ -95,6 +111,8 @@ class Cartesian(AbstractFormulation):
         y0 = jnp.stack([1.0, 0.0, speed * jnp.sin(gamma0), speed * jnp.cos(gamma0), 0.0, 0.0])
         t1, _ = self._bounds(problem)
         args = (problem.eps, problem.value("kappa"), 0.5 * lam * lam)
+        if problem.steering is not None:
+            args = (*args, problem.steering)
         event = dfx.Event(specific_energy, self.root_finder, direction=True)
         return integrate_from_zero(
             cartesian_vector_field, y0, args, t1, solver, controller, max_steps, saveat, event
@@ -113,5 +131,8 @@ class Cartesian(AbstractFormulation):
         code = code_of(sol.result)
         missed = (code == CODE_OK) & ~sol.event_mask
         code = jnp.where(missed, jnp.where(by_propellant, CODE_PROPELLANT, CODE_NO_ESCAPE), code)
-        gamma = jnp.arcsin((x * vx + y * vy) / (r * v))
+        if problem.steering is None:
+            gamma = jnp.arcsin((x * vx + y * vy) / (r * v))
+        else:  # a law can turn the velocity past the vertical (`v_theta < 0`)
+            gamma = jnp.arctan2(x * vx + y * vy, x * vy - y * vx)
         return pack(path, r, t, delta_v, theta, gamma, propellant, sol.stats["num_steps"], code)

@@ -43,15 +43,29 @@ def initial_energy(e0, nu0):
     return -(1.0 - e0 * e0) / (2.0 * p), jnp.arctan2(e0 * jnp.sin(nu0), p)
 
 
+def steering_efficiency(steering):
+    """The fraction of the thrust that raises the energy, about (`efficiency`): 1 for
+    thrust along the velocity (`None`)."""
+    return 1.0 if steering is None else steering.efficiency()
+
+
 def energy_vector_field(sigma, state, args):
-    """The system in `sigma = (E - E0)/(E1 - E0)`; `state = (r, theta, gamma, w, t, s)`."""
-    eps, kappa, energy0, span = args
-    r, _, gamma, w, _, _ = state
+    """The system in `sigma = (E - E0)/(E1 - E0)`; `state = (r, theta, gamma, w, t, s)`.
+
+    `args = (eps, kappa, E0, E1 - E0)`, and a steering law after them where the thrust
+    is not along the velocity (`steered_terms`).
+    """
+    eps, kappa, energy0, span, *steering = args
+    r, theta, gamma, w, _, _ = state
     energy = energy0 + span * sigma
     inv_r = 1.0 / r
     v2 = 2.0 * (energy + inv_r)
     inv_v = jax.lax.rsqrt(v2)
     inv_a = jnp.exp(-kappa * w) / eps  # 1/a = m/(eps m0) = exp(-kappa w)/eps
+    if steering:
+        sin_cos = jnp.sin(gamma), jnp.cos(gamma)
+        g = steered_terms(steering[0], r, theta, sin_cos, inv_r, inv_v, inv_a)
+        return span * jnp.stack(g)
     cos_g = jnp.cos(gamma)
     return span * jnp.stack(
         [
@@ -65,13 +79,31 @@ def energy_vector_field(sigma, state, args):
     )
 
 
+def steered_terms(steering, r, theta, sin_cos, inv_r, inv_v, inv_a):
+    """`d(r, theta, gamma, w, t, s)/dE` with the thrust at `alpha` from the velocity
+    (`steering.relative`): `dE/dt = a v cos(alpha)`, and the thrust's normal part `a
+    sin(alpha)` turns the velocity, `v dgamma/dt = a sin(alpha) + (v^2/r - 1/r^2)
+    cos(gamma)`. For tangential thrust, the energy system's own equations. `sin_cos`
+    is `(sin(gamma), cos(gamma))`."""
+    sin_g, cos_g = sin_cos
+    cos_a, sin_a = steering.relative(r, theta, 1.0 / inv_v, sin_g, cos_g)
+    per = inv_a / cos_a  # dt/dE times v: 1/(a cos(alpha))
+    inv_v2 = inv_v * inv_v
+    turn = inv_r * (1.0 - inv_r * inv_v2) * cos_g * per + sin_a / cos_a * inv_v2
+    return sin_g * per, cos_g * per * inv_r, turn, inv_v / cos_a, per * inv_v, per
+
+
 class Energy(AbstractBatchedFormulation):
-    """Energy as the independent variable, from `E0` to `E1 = lam^2/2`: every problem."""
+    """Energy as the independent variable, from `E0` to `E1 = lam^2/2`: every problem
+    whose energy rises monotonically (every steering law with `energy_rises`)."""
 
     # Measured with Dopri8 at rtol = atol = 1e-13 (tests/test_general.py checks the
     # budget estimate against the step counts over a sample of the parameter space).
     steps_per_revolution = 16.0
     parameters = ("eps", "kappa", "lam", "e0", "nu0")
+
+    def steers(self, steering):
+        return steering is None or steering.energy_rises
 
     def integrate(self, problem, solver, controller, max_steps, saveat=dfx.SaveAt(t1=True)):
         eps, kappa, lam = (problem.value(n) for n in ("eps", "kappa", "lam"))
@@ -79,6 +111,8 @@ class Energy(AbstractBatchedFormulation):
         span = 0.5 * lam * lam - energy0
         y0 = jnp.stack([1.0, 0.0, gamma0, 0.0, 0.0, 0.0])
         args = (eps, kappa, energy0, span)
+        if problem.steering is not None:
+            args = (*args, problem.steering)
         return integrate_from_zero(
             energy_vector_field, y0, args, 1.0, solver, controller, max_steps, saveat
         )
@@ -277,6 +311,24 @@ def _energy_field_batched_jvp(primals, tangents):
 
 
 energy_field_batched.defjvp(_energy_field_batched_jvp, symbolic_zeros=True)
+
+
+def steered_field_batched(sigma, state, args):
+    """`energy_field_batched`'s system, on its state `(r, theta, gamma, x, s)`, for a
+    steering law (`args = (eps, kappa, E0, E1 - E0, steering)`, the law's parameters
+    `[B]`): `steered_terms`, differentiated by JAX (the tangential law keeps the
+    hand-written tangent of `energy_field_batched`). The flight-path angle's sine and
+    cosine are XLA's, not `sincos`'s: a law can turn the velocity past the vertical
+    (a fixed angle of 1 rad from an eccentric start ends at `gamma = 2.0`)."""
+    eps, kappa, energy0, span, steering = args
+    r, theta, gamma, x, _ = state
+    inv_r = 1.0 / r
+    inv_v = jax.lax.rsqrt(2.0 * (energy0 + span * sigma + inv_r))
+    grow = 1.0 + kappa * x
+    sin_cos = jnp.sin(gamma), jnp.cos(gamma)
+    g = steered_terms(steering, r, theta, sin_cos, inv_r, inv_v, 1.0 / (eps * grow))
+    # dx/dE = (m0/m) dw/dE: `x = (m0/m - 1)/kappa`, `d(m0/m)/dw = kappa m0/m`.
+    return tuple(span * gi for gi in (g[0], g[1], g[2], grow * g[3], g[5]))
 
 
 # Below this `kappa x` (or `kappa w`), the series of `from_growth`'s delta-v and of

@@ -9,7 +9,7 @@ from jaxtyping import Array, ArrayLike
 from .._core import x64 as _x64  # noqa: F401 (switches JAX to 64-bit floats; see _x64)
 from .._core.problem import Problem
 from .arclength import ArcLength
-from .energy import Energy, initial_energy
+from .energy import Energy, initial_energy, steering_efficiency
 from .formulation import AbstractFormulation
 
 
@@ -105,7 +105,7 @@ def problem_revolutions(problem: Problem) -> Array:
     """`estimated_revolutions` of each trajectory of `problem`, whatever is active."""
     if problem.is_seed:
         return estimated_revolutions(problem.eps)
-    return estimated_revolutions_general(*(problem.value(n) for n in _LAW))
+    return estimated_revolutions_general(*_law(problem))
 
 
 def problem_steps(problem: Problem, formulation: AbstractFormulation) -> Array:
@@ -113,7 +113,7 @@ def problem_steps(problem: Problem, formulation: AbstractFormulation) -> Array:
     the default tolerances (checked against `max_steps` before solving)."""
     if problem.is_seed:
         return estimated_steps(problem.eps, formulation)
-    return estimated_steps_general(*(problem.value(n) for n in _LAW), formulation)
+    return estimated_steps_general(*_law(problem), formulation)
 
 
 def problem_tolerance(problem: Problem, accuracy, ceiling=1e-6) -> Array:
@@ -122,8 +122,13 @@ def problem_tolerance(problem: Problem, accuracy, ceiling=1e-6) -> Array:
     `ceiling`)."""
     if problem.is_seed:
         return tolerance_for_accuracy(problem.eps, accuracy)
-    return tolerance_for_accuracy_general(*(problem.value(n) for n in _LAW), accuracy, ceiling)
+    return tolerance_for_accuracy_general(*_law(problem), accuracy, ceiling)
 
 
-# The parameters the generalised laws are written in, in their order.
-_LAW = Energy.parameters
+def _law(problem: Problem) -> tuple:
+    # The parameters the generalised laws are written in, in their order, with eps the
+    # part of the thrust along the velocity (about) where a steering law turns it.
+    eps, *rest = (problem.value(n) for n in Energy.parameters)
+    if problem.steering is not None:
+        eps = eps * steering_efficiency(problem.steering)
+    return eps, *rest
