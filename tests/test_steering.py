@@ -73,7 +73,9 @@ def test_tangential_is_the_seed_bit_for_bit():
     seed = ej.solve(a, 7e6)
     tangential = ej.solve(a, 7e6, steering=ej.Tangential())
     for name in (*QUANTITIES, "flight_path_angle", "num_steps", "status"):
-        assert np.array_equal(np.asarray(getattr(seed, name)), np.asarray(getattr(tangential, name)))
+        assert np.array_equal(
+            np.asarray(getattr(seed, name)), np.asarray(getattr(tangential, name))
+        )
 
 
 def test_radial_thrust_against_its_exact_solution():
