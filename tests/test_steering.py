@@ -215,3 +215,18 @@ def test_angle_quantity_and_broadcast():
     np.testing.assert_allclose(float(deg.delta_v), np.asarray(rad.delta_v), rtol=1e-15)
     with pytest.raises(ValueError, match="steering.alpha has unit"):
         ej.solve(0.05, 1.0, 1.0, steering=ej.FixedAngle(3.0 * u.m))
+
+
+def test_compare_and_trajectory_take_a_law():
+    law = ej.FixedAngle(0.3)
+    c = ej.compare(0.05, 1.0, 1.0, steering=law)
+    # The closed forms describe thrust along the velocity: not applicable.
+    assert int(c.battin.status) == int(c.corrected.status) == ej.Status.outside_validity
+    assert np.isnan(float(c.battin.delta_v)) and np.isfinite(float(c.numeric.delta_v))
+    # The dense spiral (in time, the Cartesian formulation) ends where solve's does.
+    r = ej.solve(0.05, 7e6, steering=law)
+    t = ej.trajectory(0.05, 7e6, steering=law)
+    np.testing.assert_allclose(t["r"][-1], float(r.radius), rtol=1e-9)
+    np.testing.assert_allclose(t["s"][-1], float(r.path), rtol=1e-9)
+    np.testing.assert_allclose(t["theta"][-1] / (2 * np.pi), float(r.revolutions), rtol=1e-9)
+    assert np.all(np.diff(t["t"]) > 0) and t["t"][0] == 0.0

@@ -21,7 +21,7 @@ from . import x64 as _x64  # switches JAX to 64-bit floats (see _x64)
 from .bodies import BODIES, RADII
 from .fields import SI_UNITS
 from .result import Status
-from .steering import AbstractSteering, Tangential
+from .steering import AbstractSteering, is_tangential
 
 
 _NAMES = ("a", "r0", "mu")
@@ -426,7 +426,7 @@ def steering_inputs(steering, a, r0, mu, given: dict, code, *, throw: bool | Non
 
     **Returns:** `(steering, a, r0, mu, given, code)`.
     """
-    if steering is None or type(steering) is Tangential:
+    if is_tangential(steering):
         return None, a, r0, mu, given, code
     if not isinstance(steering, AbstractSteering):
         raise ValueError(

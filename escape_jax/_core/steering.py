@@ -160,6 +160,12 @@ class FixedAngle(AbstractSteering):
         return jnp.clip(jnp.cos(self.alpha), 1e-3, 1.0)
 
 
+def is_tangential(steering) -> bool:
+    """Whether `steering` (a law, or `None`) points the thrust along the velocity: the
+    law of the seed's case and of the closed forms."""
+    return steering is None or type(steering) is Tangential
+
+
 STEERING = {
     "tangential": Tangential,
     "circumferential": Circumferential,

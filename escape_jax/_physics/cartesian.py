@@ -104,7 +104,11 @@ class Cartesian(AbstractFormulation):
         by_propellant = (kappa > 0) & (self.max_propellant_fraction < frac_dv)
         return t1, by_propellant
 
-    def integrate(self, problem, solver, controller, max_steps, saveat=dfx.SaveAt(t1=True)):
+    def integrate(
+        self, problem, solver, controller, max_steps, saveat=dfx.SaveAt(t1=True), until=None
+    ):
+        """As every formulation's; with `until` (a time), up to that time and not to the
+        target energy (dense output up to a known escape time)."""
         lam = problem.value("lam")
         energy0, gamma0 = initial_energy(problem.value("e0"), problem.value("nu0"))
         speed = jnp.sqrt(2.0 * (energy0 + 1.0))
@@ -114,6 +118,8 @@ class Cartesian(AbstractFormulation):
         if problem.steering is not None:
             args = (*args, problem.steering)
         event = dfx.Event(specific_energy, self.root_finder, direction=True)
+        if until is not None:
+            t1, event = until, None
         return integrate_from_zero(
             cartesian_vector_field, y0, args, t1, solver, controller, max_steps, saveat, event
         )

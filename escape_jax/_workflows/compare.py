@@ -16,6 +16,7 @@ from .._core.bodies import MU_EARTH
 from .._core.fields import OUTPUTS, QUANTITIES
 from .._core.inputs import as_si
 from .._core.result import EscapeResult, relative_error
+from .._core.steering import AbstractSteering
 from .._core.tables import dataset
 from .._physics.battin import battin
 from .._solve import solve
@@ -89,6 +90,7 @@ def compare(
     v_inf: ArrayLike = 0.0,
     eccentricity: ArrayLike = 0.0,
     true_anomaly: ArrayLike = 0.0,
+    steering: AbstractSteering | None = None,
     **solve_kwargs,
 ) -> Comparison:
     """Solve (unless `numeric` is given) and compare with the closed forms.
@@ -98,7 +100,7 @@ def compare(
     - `a`, `r0`, `mu`: as for `escape_jax.solve` (quantities with units are converted).
     - `numeric`: an `EscapeResult` already solved at these inputs (a sweep's chunks).
     - `with_corrected`: also evaluate the corrected closed forms (`escape_jax.corrected`).
-    - `exhaust_velocity`, `v_inf`, `eccentricity`, `true_anomaly`: as for `solve`;
+    - `exhaust_velocity`, `v_inf`, `eccentricity`, `true_anomaly`, `steering`: as for `solve`;
       passed to the solve and to the closed forms (which give NaN with
       `Status.outside_validity` away from the seed's case: not applicable there).
     - `solve_kwargs`: passed to `escape_jax.solve`.
@@ -111,6 +113,7 @@ def compare(
         "v_inf": v_inf,
         "eccentricity": eccentricity,
         "true_anomaly": true_anomaly,
+        "steering": steering,
     }
     num = solve(a, r0, mu, **new, **solve_kwargs) if numeric is None else numeric
     bat = battin(a, r0, mu, **new)
