@@ -75,6 +75,9 @@ _MODULES = {
     "Circumferential": "_core.steering",
     "Radial": "_core.steering",
     "FixedAngle": "_core.steering",
+    "AbstractThrottle": "_core.throttle",
+    "Continuous": "_core.throttle",
+    "PerigeeArcs": "_core.throttle",
     "EscapeResult": "_core.result",
     "FIELDS": "_core.result",
     "QUANTITIES": "_core.result",
@@ -127,6 +130,11 @@ if TYPE_CHECKING:  # what the lazy names are, for type checkers and documentatio
         FixedAngle as FixedAngle,
         Radial as Radial,
         Tangential as Tangential,
+    )
+    from ._core.throttle import (
+        AbstractThrottle as AbstractThrottle,
+        Continuous as Continuous,
+        PerigeeArcs as PerigeeArcs,
     )
     from ._engines.base import AbstractEngine as AbstractEngine, EpsEngine as EpsEngine
     from ._physics.arclength import ArcLength as ArcLength

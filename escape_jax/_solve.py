@@ -20,10 +20,11 @@ from ._core.defaults import (
     DEFAULT_RTOL as DEFAULT_RTOL,
     MIN_TOL as MIN_TOL,
 )
-from ._core.inputs import all_inputs, ORBIT_DEFAULTS, steering_inputs
+from ._core.inputs import all_inputs, law_inputs, ORBIT_DEFAULTS
 from ._core.problem import Problem
 from ._core.result import EscapeResult, EscapeSolveError, Status
 from ._core.steering import AbstractSteering
+from ._core.throttle import AbstractThrottle
 from ._engines.base import AbstractEngine
 from ._engines.derivative import dimensionless, OnRows
 from ._engines.diffrax import DiffraxEngine
@@ -259,6 +260,7 @@ def solve(
     true_anomaly: ArrayLike = 0.0,
     max_propellant_fraction: ArrayLike = 1.0,
     steering: AbstractSteering | None = None,
+    throttle: AbstractThrottle | None = None,
 ) -> EscapeResult:
     """Escape conditions of the tangential-thrust spiral from a circular orbit.
 
@@ -352,8 +354,8 @@ def solve(
         "max_propellant_fraction": max_propellant_fraction,
     }
     a, r0, mu, given, input_code = all_inputs(a, r0, mu, others, throw=throw)
-    steering, a, r0, mu, given, input_code = steering_inputs(
-        steering, a, r0, mu, given, input_code, throw=throw
+    laws, a, r0, mu, given, input_code = law_inputs(
+        {"steering": steering, "throttle": throttle}, a, r0, mu, given, input_code, throw=throw
     )
     bad = input_code != Status.ok
     raise_now = throw if throw is not None else a.shape == ()
@@ -366,7 +368,7 @@ def solve(
         raise ValueError(f"bucket_size must be a positive integer, got bucket_size={bucket_size!r}")
     max_pf = given.pop("max_propellant_fraction", None)
 
-    problem = _problem(a, r0, mu, given, steering)
+    problem = _problem(a, r0, mu, given, laws)
     form = _propellant_bound(formulation.for_problem(problem), max_pf, input_code)
     run = _engine(engine, problem, form, solver, controller, rtol, atol, max_steps, accuracy)
     over, work = _prepare(problem, bad, run, max_steps)
@@ -393,7 +395,9 @@ def solve(
         raise EscapeSolveError(
             _failure_message(problem, i, Status(int(flat_status[i])), formulation, max_steps)
         )
-    result = _assemble(out, a, r0, mu, bad, status, problem.kappa is None)
+    # Constant acceleration, the engine always on: the delta-v is `a t` exactly.
+    constant = problem.kappa is None and problem.throttle is None
+    result = _assemble(out, a, r0, mu, bad, status, constant)
     if raise_now and not concrete:
         # Under jit the status is known only at run time; the error names it. It guards
         # the returned arrays themselves, so that XLA cannot drop the check where it
@@ -415,11 +419,10 @@ def estimated_cost(a: ArrayLike, r0: ArrayLike, mu: ArrayLike = MU_EARTH, **opti
     get = options.get
     others = {n: get(n, default) for n, default in ORBIT_DEFAULTS.items()}
     a, r0, mu, given, code = all_inputs(a, r0, mu, others, throw=False)
-    steering, a, r0, mu, given, code = steering_inputs(
-        get("steering"), a, r0, mu, given, code, throw=False
-    )
+    laws = {"steering": get("steering"), "throttle": get("throttle")}
+    laws, a, r0, mu, given, code = law_inputs(laws, a, r0, mu, given, code, throw=False)
     given.pop("max_propellant_fraction", None)
-    problem = _problem(a, r0, mu, given, steering)
+    problem = _problem(a, r0, mu, given, laws)
     run = _engine(
         get("engine", "auto"),
         problem,

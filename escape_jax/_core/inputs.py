@@ -12,6 +12,7 @@ import functools
 import os
 import sys
 
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -22,6 +23,7 @@ from .bodies import BODIES, RADII
 from .fields import SI_UNITS
 from .result import Status
 from .steering import AbstractSteering, is_tangential
+from .throttle import AbstractThrottle, is_continuous
 
 
 _NAMES = ("a", "r0", "mu")
@@ -416,64 +418,96 @@ def seed_case(a, r0, mu, code, exhaust_velocity, v_inf, eccentricity, true_anoma
     return a, r0, mu, code, seed
 
 
-def steering_inputs(steering, a, r0, mu, given: dict, code, *, throw: bool | None):
-    """The steering law of a solve, its parameters in SI (angles in rad) and broadcast
-    with the other inputs (which are broadcast to them in turn).
+_LAWS = {
+    # name: (base class, whether a value stands for no law, what it must be, why a law
+    # that never escapes does not)
+    "steering": (
+        AbstractSteering,
+        is_tangential,
+        "a steering law (escape_jax.Tangential(), Circumferential(), Radial(), "
+        "FixedAngle(alpha) or an AbstractSteering of one's own)",
+        "its thrust has no component along the velocity to raise the energy (for a "
+        "fixed angle, |alpha| must be below pi/2)",
+    ),
+    "throttle": (
+        AbstractThrottle,
+        is_continuous,
+        "a throttle law (escape_jax.Continuous(), PerigeeArcs(half_width) or an "
+        "AbstractThrottle of one's own)",
+        "its engine never fires (a half-width must be positive)",
+    ),
+}
 
-    `None` (or `Tangential()`) stays `None`: thrust along the velocity, the problem as
-    without a law. A parameter that is not finite is `Status.invalid_input`, and where
-    the law can never escape (`never_escapes`) the status is `Status.no_escape`.
 
-    **Returns:** `(steering, a, r0, mu, given, code)`.
+def law_inputs(laws: dict, a, r0, mu, given: dict, code, *, throw: bool | None):
+    """The laws of a solve (`steering`, `throttle`: the values given, by name), their
+    parameters in SI (angles in rad) and broadcast with the other inputs (which are
+    broadcast to them in turn).
+
+    A law that stands for none (`None`, `Tangential()`, `Continuous()`) is dropped: the
+    problem is as without it. A parameter that is not finite is `Status.invalid_input`,
+    and where a law can never escape (`never_escapes`) the status is `Status.no_escape`.
+
+    **Returns:** `(laws, a, r0, mu, given, code)`, `laws` those that remain by name.
     """
-    if is_tangential(steering):
-        return None, a, r0, mu, given, code
-    if not isinstance(steering, AbstractSteering):
-        raise ValueError(
-            "steering must be a steering law (escape_jax.Tangential(), Circumferential(), "
-            f"Radial(), FixedAngle(alpha) or an AbstractSteering of one's own), got "
-            f"steering={steering!r}"
-        )
-    units = {f.name: f.metadata.get("unit", "1") for f in dataclasses.fields(steering)}
-    paths, treedef = jax.tree_util.tree_flatten_with_path(steering)
-    leaves = []
-    for path, leaf in paths:
-        key = jax.tree_util.keystr(path).lstrip(".")
-        name = f"steering.{key}"
-        leaves.append(as_float_array(name, leaf, units.get(key.split("[")[0], "1"))[0])
+    out = {}
+    for kind, law in laws.items():
+        base, stands_for_none, what, _ = _LAWS[kind]
+        if stands_for_none(law):
+            continue
+        if not isinstance(law, base):
+            raise ValueError(f"{kind} must be {what}, got {kind}={law!r}")
+        units = {f.name: f.metadata.get("unit", "1") for f in dataclasses.fields(law)}
+        for field in dataclasses.fields(law):  # a list is an array, as for every input
+            value = getattr(law, field.name)
+            if isinstance(value, (list, tuple)):
+                law = eqx.tree_at(lambda x, n=field.name: getattr(x, n), law, np.asarray(value))
+        paths, treedef = jax.tree_util.tree_flatten_with_path(law)
+        names = [f"{kind}{jax.tree_util.keystr(k)}" for k, _ in paths]
+        leaves = [
+            as_float_array(n, leaf, units.get(n.split(".")[1].split("[")[0], "1"))[0]
+            for n, (_, leaf) in zip(names, paths)
+        ]
+        out[kind] = (treedef, names, leaves)
+    if not out:
+        return {}, a, r0, mu, given, code
+    everything = [x for _, _, leaves in out.values() for x in leaves]
     try:
-        shape = jnp.broadcast_shapes(a.shape, *(x.shape for x in leaves))
+        shape = jnp.broadcast_shapes(a.shape, *(x.shape for x in everything))
     except ValueError:
-        shapes = ", ".join(f"{k}{tuple(x.shape)}" for (k, _), x in zip(paths, leaves))
+        shapes = ", ".join(
+            f"{n}{tuple(x.shape)}"
+            for _, names, leaves in out.values()
+            for n, x in zip(names, leaves)
+        )
         raise ValueError(
-            f"the steering law's parameters must broadcast with a and r0, got "
-            f"a{tuple(a.shape)} and {shapes}"
+            f"a law's parameters must broadcast with a and r0, got a{tuple(a.shape)} and {shapes}"
         ) from None
     a, r0, mu, code = (jnp.broadcast_to(x, shape) for x in (a, r0, mu, code))
     given = {n: jnp.broadcast_to(x, shape) for n, x in given.items()}
-    leaves = [jnp.broadcast_to(x, shape) for x in leaves]
     raise_now = throw if throw is not None else shape == ()
-    concrete = not any(isinstance(x, jax.core.Tracer) for x in leaves)
-    for (path, _), x in zip(paths, leaves):
-        bad = ~jnp.isfinite(x)
-        if raise_now and concrete and bool(np.any(np.asarray(bad))):
-            i = int(np.argmax(np.asarray(bad).reshape(-1)))
-            name = f"steering.{jax.tree_util.keystr(path).lstrip('.')}"
-            value = np.asarray(x).reshape(-1)[i].item()
-            raise ValueError(f"{name} must be finite, got {_where(name, shape, i)}={value!r}")
-        code = jnp.where((code == Status.ok) & bad, Status.invalid_input, code)
-    steering = jax.tree_util.tree_unflatten(treedef, leaves)
-    hopeless = jnp.broadcast_to(steering.never_escapes(), shape) & (code == Status.ok)
-    if raise_now and concrete and bool(np.any(np.asarray(hopeless))):
-        i = int(np.argmax(np.asarray(hopeless).reshape(-1)))
-        values = ", ".join(
-            f"{jax.tree_util.keystr(k).lstrip('.')}={np.asarray(x).reshape(-1)[i].item()!r}"
-            for (k, _), x in zip(paths, leaves)
-        )
-        raise ValueError(
-            f"steering={type(steering).__name__}({values}) never escapes: its thrust has no "
-            "component along the velocity to raise the energy (for a fixed angle, |alpha| "
-            "must be below pi/2)"
-        )
-    code = jnp.where(hopeless, Status.no_escape, code)
-    return steering, a, r0, mu, given, code
+    concrete = not any(isinstance(x, jax.core.Tracer) for x in everything)
+    result = {}
+    for kind, (treedef, names, leaves) in out.items():
+        leaves = [jnp.broadcast_to(x, shape) for x in leaves]
+        for name, x in zip(names, leaves):
+            bad = ~jnp.isfinite(x)
+            if raise_now and concrete and bool(np.any(np.asarray(bad))):
+                i = int(np.argmax(np.asarray(bad).reshape(-1)))
+                value = np.asarray(x).reshape(-1)[i].item()
+                raise ValueError(f"{name} must be finite, got {_where(name, shape, i)}={value!r}")
+            code = jnp.where((code == Status.ok) & bad, Status.invalid_input, code)
+        law = jax.tree_util.tree_unflatten(treedef, leaves)
+        hopeless = jnp.broadcast_to(law.never_escapes(), shape) & (code == Status.ok)
+        if raise_now and concrete and bool(np.any(np.asarray(hopeless))):
+            i = int(np.argmax(np.asarray(hopeless).reshape(-1)))
+            values = ", ".join(
+                f"{n.split('.', 1)[1]}={np.asarray(x).reshape(-1)[i].item()!r}"
+                for n, x in zip(names, leaves)
+            )
+            raise ValueError(
+                f"{kind}={type(law).__name__}({values}) never escapes: {_LAWS[kind][3]}"
+            )
+        code = jnp.where(hopeless, Status.no_escape, code)
+        result[kind] = law
+    return result, a, r0, mu, given, code

@@ -15,11 +15,12 @@ solve has, at trace time. The seed's case is `Problem(eps)`, with one active col
 its engines run the arc-length system, and its derivative is one tangent solve. A new
 parameter is a field here, with its default, and an entry in `PARAMETERS`.
 
-How the thrust is pointed is a component of the problem too: `steering`, a steering law
-(`escape_jax._core.steering`) whose parameters are `[n]` arrays, or `None` for thrust
-along the velocity (`Tangential()`, the seed's law). The law's parameters are further
-columns of `rows` after the active parameters; `layout` (static) says how to rebuild a
-problem from its rows.
+How the thrust is pointed and when it is on are components of the problem too:
+`steering`, a steering law (`escape_jax._core.steering`), or `None` for thrust along the
+velocity (`Tangential()`, the seed's law); `throttle`, a throttle law
+(`escape_jax._core.throttle`), or `None` for the engine always on. Their parameters are
+`[n]` arrays, further columns of `rows` after the active parameters; `layout` (static)
+says how to rebuild a problem from its rows.
 """
 
 from typing import NamedTuple
@@ -30,6 +31,7 @@ import jax.numpy as jnp
 from jaxtyping import Array, Float
 
 from .steering import AbstractSteering
+from .throttle import AbstractThrottle
 
 
 PARAMETERS = ("eps", "kappa", "lam", "e0", "nu0")
@@ -46,20 +48,24 @@ ARGUMENTS = {
 }
 """The SI argument of `solve` behind each parameter beyond `eps`."""
 
+COMPONENTS = ("steering", "throttle")
+"""The laws a problem may have, in the order of their columns in `Problem.rows`."""
+
 
 class Layout(NamedTuple):
-    """The static structure of a `Problem`: its active parameters and, where it has a
-    steering law, the law's tree structure (its parameters the last columns of `rows`)."""
+    """The static structure of a `Problem`: its active parameters and the tree
+    structure of each law it has, by name (their parameters the last columns of `rows`,
+    in the order of `COMPONENTS`)."""
 
     active: tuple[str, ...]
-    # `()`, or the law's tree structure alone in a tuple (a PyTreeDef does not compare
-    # with None, and compiled functions compare layouts).
-    steering: tuple[jax.tree_util.PyTreeDef, ...] = ()
+    # Pairs `(name, structure)`: a PyTreeDef does not compare with None, and compiled
+    # functions compare layouts.
+    components: tuple[tuple[str, jax.tree_util.PyTreeDef], ...] = ()
 
     @property
     def width(self) -> int:
         """The number of columns of `Problem.rows`."""
-        return len(self.active) + sum(s.num_leaves for s in self.steering)
+        return len(self.active) + sum(s.num_leaves for _, s in self.components)
 
 
 class Problem(eqx.Module):
@@ -75,6 +81,7 @@ class Problem(eqx.Module):
     e0: Float[Array, " n"] | None = None
     nu0: Float[Array, " n"] | None = None
     steering: AbstractSteering | None = None
+    throttle: AbstractThrottle | None = None
 
     @property
     def active(self) -> tuple[str, ...]:
@@ -83,25 +90,30 @@ class Problem(eqx.Module):
 
     @property
     def is_seed(self) -> bool:
-        """Whether this is the seed's case: constant acceleration along the velocity from
-        a circular orbit to zero energy, `eps` the only parameter."""
-        return self.active == ("eps",) and self.steering is None
+        """Whether this is the seed's case: constant acceleration along the velocity, the
+        engine always on, from a circular orbit to zero energy, `eps` the only
+        parameter."""
+        return self.active == ("eps",) and self.steering is None and self.throttle is None
+
+    @property
+    def laws(self) -> dict:
+        """The laws this problem has, by name (of `COMPONENTS`)."""
+        return {n: getattr(self, n) for n in COMPONENTS if getattr(self, n) is not None}
 
     @property
     def layout(self) -> Layout:
         """The static structure that `from_rows` rebuilds the problem from."""
-        if self.steering is None:
-            return Layout(self.active)
-        return Layout(self.active, (jax.tree_util.tree_structure(self.steering),))
+        tree = jax.tree_util.tree_structure
+        return Layout(self.active, tuple((n, tree(law)) for n, law in self.laws.items()))
 
     @property
     def columns(self) -> dict[str, Float[Array, " n"]]:
-        """Every column of `rows` by name: the active parameters, then the steering
-        law's parameters (by their paths in the law, e.g. `alpha`)."""
+        """Every column of `rows` by name: the active parameters, then the laws'
+        parameters (by their paths, e.g. `steering.alpha`)."""
         out = {name: getattr(self, name) for name in self.active}
-        if self.steering is not None:
-            paths = jax.tree_util.tree_flatten_with_path(self.steering)[0]
-            out.update((jax.tree_util.keystr(k).lstrip("."), x) for k, x in paths)
+        for name, law in self.laws.items():
+            paths = jax.tree_util.tree_flatten_with_path(law)[0]
+            out.update((f"{name}{jax.tree_util.keystr(k)}", x) for k, x in paths)
         return out
 
     def value(self, name: str):
@@ -115,16 +127,16 @@ class Problem(eqx.Module):
         return jnp.full_like(self.eps, DEFAULTS[name]) if x is None else x
 
     def rows(self) -> Float[Array, "n p"]:
-        """The active parameters as columns, in the order of `active`, then the
-        steering law's parameters."""
+        """The active parameters as columns, in the order of `active`, then the laws'
+        parameters."""
         return jnp.stack(list(self.columns.values()), axis=-1)
 
     @classmethod
-    def from_si(cls, a, r0, mu, given: dict, steering: AbstractSteering | None = None):
+    def from_si(cls, a, r0, mu, given: dict, laws: dict | None = None) -> "Problem":
         """The problem of SI inputs (flattened to `[n]`); `given` holds the SI arguments
         of the active parameters by their names in `ARGUMENTS` (the others inactive),
-        `steering` a law whose parameters are broadcast to the inputs' shape already
-        (angles in rad), or `None` for tangential thrust."""
+        `laws` the laws by name (`steering`, `throttle`), their parameters broadcast to
+        the inputs' shape already (angles in rad)."""
         eps = (a * r0**2 / mu).reshape(-1)
         v0 = jnp.sqrt(mu / r0)
         values = {
@@ -134,9 +146,9 @@ class Problem(eqx.Module):
             "nu0": lambda: given["true_anomaly"],
         }
         active = {n: f().reshape(-1) for n, f in values.items() if ARGUMENTS[n] in given}
-        if steering is not None:
-            steering = jax.tree.map(lambda x: jnp.asarray(x, jnp.float64).reshape(-1), steering)
-        return cls(eps=eps, **active, steering=steering)
+        for name, law in (laws or {}).items():
+            active[name] = jax.tree.map(lambda x: jnp.asarray(x, jnp.float64).reshape(-1), law)
+        return cls(eps=eps, **active)
 
     @classmethod
     def from_rows(cls, rows: Float[Array, "n p"], layout: Layout | tuple[str, ...]) -> "Problem":
@@ -145,7 +157,8 @@ class Problem(eqx.Module):
         layout = layout if isinstance(layout, Layout) else Layout(tuple(layout))
         p = len(layout.active)
         fields = {name: rows[..., i] for i, name in enumerate(layout.active)}
-        for structure in layout.steering:
+        for name, structure in layout.components:
             leaves = [rows[..., p + i] for i in range(structure.num_leaves)]
-            fields["steering"] = jax.tree_util.tree_unflatten(structure, leaves)
+            fields[name] = jax.tree_util.tree_unflatten(structure, leaves)
+            p += structure.num_leaves
         return cls(**fields)

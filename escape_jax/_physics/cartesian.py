@@ -7,6 +7,7 @@ delta-v and the propellant follow from the time by the rocket equation.
 """
 
 import diffrax as dfx
+import jax
 import jax.numpy as jnp
 import optimistix as optx
 
@@ -14,6 +15,7 @@ from .._core import x64 as _x64  # noqa: F401 (switches JAX to 64-bit floats; se
 from .energy import initial_energy, steering_efficiency
 from .formulation import (
     AbstractFormulation,
+    CODE_MAX_STEPS,
     CODE_NO_ESCAPE,
     code_of,
     CODE_OK,
@@ -39,21 +41,36 @@ def cartesian_vector_field(t, state, args):
     """
     eps, kappa, _, *steering = args
     x, y, vx, vy, _, theta = state
+    acc = eps / (1.0 - eps * kappa * t)
+    return _motion(state, acc, steering[0] if steering else None)
+
+
+def _motion(state, acc, steering):
+    # d(x, y, vx, vy, s, theta)/dt with the thrust acceleration `acc` along the velocity,
+    # or at `alpha` from it toward its outward normal `(vy, -vx)/v` (the motion is
+    # counter-clockwise) as `steering` points it.
+    x, y, vx, vy, _, theta = state[:6]
     r2 = x * x + y * y
     r = jnp.sqrt(r2)
     v = jnp.sqrt(vx * vx + vy * vy)
     k = -1.0 / (r2 * r)
-    acc = eps / (1.0 - eps * kappa * t)
-    if steering:
-        # The thrust at `alpha` from the velocity, toward its outward normal `(vy, -vx)/v`
-        # (the motion is counter-clockwise).
+    if steering is not None:
         rv = r * v
         sin_g, cos_g = (x * vx + y * vy) / rv, (x * vy - y * vx) / rv
-        cos_a, sin_a = steering[0].relative(r, theta, v, sin_g, cos_g)
+        cos_a, sin_a = steering.relative(r, theta, v, sin_g, cos_g)
         ux, uy = (cos_a * vx + sin_a * vy) / v, (cos_a * vy - sin_a * vx) / v
     else:
         ux, uy = vx / v, vy / v
     return jnp.stack([vx, vy, k * x + acc * ux, k * y + acc * uy, v, (x * vy - y * vx) / r2])
+
+
+def coast_vector_field(t, state, args):
+    """`cartesian_vector_field` with the engine on (`on = 1`) or off (`on = 0`), and the
+    burn time `tau` as a seventh component: `a = on eps/(1 - eps kappa tau)`.
+    `args = (eps, kappa, target energy, on, throttle, steering or None)`."""
+    eps, kappa, _, on, _, steering = args
+    acc = on * eps / (1.0 - eps * kappa * state[6])
+    return jnp.concatenate([_motion(state, acc, steering), on[None]])
 
 
 def specific_energy(t, y, args, **kwargs):
@@ -61,6 +78,18 @@ def specific_energy(t, y, args, **kwargs):
     # diffrax calls event functions with keyword arguments `t, y, args`.
     x, y, vx, vy, _, _ = y
     return 0.5 * (vx * vx + vy * vy) - 1.0 / jnp.sqrt(x * x + y * y) - args[2]
+
+
+def _energy_reached(t, y, args, **kwargs):
+    # Rising through zero at the target energy, while the engine is on (a coast keeps
+    # its energy: never).
+    return jnp.where(args[3] > 0, specific_energy(t, y[:6], args), -1.0)
+
+
+def _switch(t, y, args, **kwargs):
+    # Falling through zero at the throttle's next switch.
+    s = args[4].switching(y[0], y[1], y[2], y[3])
+    return jnp.where(args[3] > 0, s, -s)
 
 
 class Cartesian(AbstractFormulation):
@@ -78,6 +107,11 @@ class Cartesian(AbstractFormulation):
 
     max_propellant_fraction: float = 1.0
     root_finder: optx.AbstractRootFinder = optx.Newton(rtol=1e-14, atol=1e-14)
+    # The ends of the arcs of a throttle law. Newton converges quadratically: an
+    # iterate whose step is below 1e-10 of the time is exact to rounding (the same root
+    # to every digit as at 1e-14, which the switching function's rounding, about 1e-14,
+    # can keep from ever terminating).
+    arc_root_finder: optx.AbstractRootFinder = optx.Newton(rtol=1e-10, atol=1e-10)
     # Measured with Dopri8 at rtol = atol = 1e-13: about 53 steps per revolution at
     # eps = 1e-5 (209,544 steps).
     steps_per_revolution = 80.0
@@ -86,10 +120,82 @@ class Cartesian(AbstractFormulation):
     def with_propellant_bound(self, bound):
         # The run stops at the batch's largest bound: no event by then is a propellant
         # exhaustion if the bound came first.
-        return Cartesian(bound, self.root_finder)
+        return Cartesian(bound, self.root_finder, self.arc_root_finder)
 
     def steers(self, steering):
         return True
+
+    def throttles(self, throttle):
+        return True
+
+    def solve_one(self, problem, solver, controller, max_steps):
+        if problem.throttle is None:
+            return super().solve_one(problem, solver, controller, max_steps)
+        return self._solve_arcs(problem, solver, controller, max_steps)
+
+    def _solve_arcs(self, problem, solver, controller, max_steps):
+        # Arc by arc: each a diffeqsolve with the engine on or off, stopped by the next
+        # switch (a zero of the throttle's switching function, located by the root
+        # finder) or, on a thrust arc, by the target energy or the burn-time bound. A
+        # coast lasts less than a period of its (fixed) orbit; one that is unbound never
+        # returns to periapsis: `Status.no_escape`. `max_steps` bounds the steps of
+        # all arcs together.
+        eps, kappa, lam = problem.eps, problem.value("kappa"), problem.value("lam")
+        energy0, gamma0 = initial_energy(problem.value("e0"), problem.value("nu0"))
+        speed = jnp.sqrt(2.0 * (energy0 + 1.0))
+        vx0, vy0 = speed * jnp.sin(gamma0), speed * jnp.cos(gamma0)
+        y0 = jnp.stack([1.0, 0.0, vx0, vy0, 0.0, 0.0, 0.0])
+        burn_bound, by_propellant = self._bounds(problem)
+        throttle, target = problem.throttle, 0.5 * lam * lam
+        event = dfx.Event((_energy_reached, _switch), self.arc_root_finder, direction=(True, False))
+        on0 = jnp.where(throttle.switching(1.0, 0.0, vx0, vy0) >= 0.0, 1.0, 0.0)
+
+        def arc(carry):
+            t, y, on, steps, _, _ = carry
+            energy = specific_energy(t, y[:6], (0.0, 0.0, 0.0))
+            bound = energy < 0.0
+            period = 2.0 * jnp.pi / jnp.where(bound, -2.0 * energy, 1.0) ** 1.5
+            coast_end = jnp.where(bound, t + 1.01 * period, t)
+            t1 = jnp.where(on > 0, t + (burn_bound - y[6]), coast_end)
+            args = (eps, kappa, target, on, throttle, problem.steering)
+            sol = dfx.diffeqsolve(
+                dfx.ODETerm(coast_vector_field),
+                solver,
+                t0=t,
+                t1=t1,
+                dt0=None,
+                y0=y,
+                args=args,
+                saveat=dfx.SaveAt(t1=True),
+                stepsize_controller=controller,
+                event=event,
+                max_steps=max_steps,
+                adjoint=dfx.ForwardMode(),
+                throw=False,
+            )
+            code = code_of(sol.result)
+            reached, switched = sol.event_mask
+            good = code == CODE_OK
+            escaped = good & reached
+            ended = good & ~reached & ~switched  # the bound of the arc, no event
+            steps = steps + sol.stats["num_steps"]
+            stop_code = jnp.where(ended & (on > 0) & by_propellant, CODE_PROPELLANT, CODE_NO_ESCAPE)
+            code = jnp.where(escaped, CODE_OK, jnp.where(ended, stop_code, code))
+            done = escaped | ended | ~good
+            over = ~done & (steps >= max_steps)
+            code = jnp.where(over, CODE_MAX_STEPS, code)
+            on = jnp.where(good & switched & ~reached, 1.0 - on, on)
+            return sol.ts[-1], sol.ys[-1], on, steps, done | over, code
+
+        start = (jnp.zeros(()), y0, on0, jnp.zeros((), jnp.int32), jnp.array(False), CODE_OK)
+        t, y, _, steps, _, code = jax.lax.while_loop(lambda c: ~c[4], arc, start)
+        x, yy, vx, vy, path, theta, tau = y
+        propellant = eps * kappa * tau
+        safe = jnp.where(kappa > 0, kappa, 1.0)
+        delta_v = jnp.where(kappa > 0, -jnp.log1p(-propellant) / safe, eps * tau)
+        gamma = jnp.arctan2(x * vx + yy * vy, x * vy - yy * vx)
+        r = jnp.sqrt(x * x + yy * yy)
+        return pack(path, r, t, delta_v, theta, gamma, propellant, steps, jnp.asarray(code))
 
     def _bounds(self, problem):
         eps, kappa = problem.eps, problem.value("kappa")

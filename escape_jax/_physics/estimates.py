@@ -127,8 +127,11 @@ def problem_tolerance(problem: Problem, accuracy, ceiling=1e-6) -> Array:
 
 def _law(problem: Problem) -> tuple:
     # The parameters the generalised laws are written in, in their order, with eps the
-    # part of the thrust along the velocity (about) where a steering law turns it.
+    # part of the thrust along the velocity (about) where a steering law turns it, and
+    # of the time the engine is on where a throttle law coasts.
     eps, *rest = (problem.value(n) for n in Energy.parameters)
     if problem.steering is not None:
         eps = eps * steering_efficiency(problem.steering)
+    if problem.throttle is not None:  # and the part of the time the engine is on
+        eps = eps * problem.throttle.duty(problem.value("e0"))
     return eps, *rest

@@ -103,17 +103,23 @@ class AbstractFormulation(eqx.Module):
     def supports(self, problem: Problem) -> bool:
         """Whether this formulation integrates `problem`: whether it knows every active
         parameter (`parameters`) and its steering law (`steers`)."""
-        return set(problem.active) <= set(self.parameters) and self.steers(problem.steering)
+        known = set(problem.active) <= set(self.parameters)
+        return known and self.steers(problem.steering) and self.throttles(problem.throttle)
 
     def steers(self, steering) -> bool:
         """Whether this formulation integrates the steering law `steering` (`None`:
         thrust along the velocity); by default that law alone."""
         return steering is None
 
+    def throttles(self, throttle) -> bool:
+        """Whether this formulation integrates the throttle law `throttle` (`None`: the
+        engine always on); by default that law alone."""
+        return throttle is None
+
     def for_problem(self, problem: Problem) -> "AbstractFormulation":
         """The formulation to run `problem` with: this one where it is supported."""
         if not self.supports(problem):
-            law = "" if problem.steering is None else f" and steering={problem.steering!r}"
+            law = "".join(f" and {n}={x!r}" for n, x in problem.laws.items())
             raise ValueError(
                 f"formulation={self!r} does not integrate a problem with the parameters "
                 f"{', '.join(problem.active)}{law}"

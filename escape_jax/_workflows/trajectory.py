@@ -9,7 +9,7 @@ import numpy as np
 from .._core import x64 as _x64  # noqa: F401 (switches JAX to 64-bit floats; see _x64)
 from .._core.bodies import MU_EARTH
 from .._core.defaults import DEFAULT_ATOL, DEFAULT_MAX_STEPS, DEFAULT_RTOL
-from .._core.inputs import as_inputs, eps_of, steering_inputs
+from .._core.inputs import as_inputs, eps_of, law_inputs
 from .._core.problem import Problem
 from .._physics.arclength import ArcLength
 from .._physics.cartesian import Cartesian
@@ -51,9 +51,9 @@ def trajectory(
     a, r0, mu, code = as_inputs(a, r0, mu, throw=True)
     if a.shape != ():
         raise ValueError(f"trajectory takes one (a, r0, mu), got shape {a.shape}")
-    law, *_ = steering_inputs(steering, a, r0, mu, {}, code, throw=True)
-    if law is not None:
-        return _steered(a, r0, mu, law, steering, points_per_revolution)
+    laws, *_ = law_inputs({"steering": steering}, a, r0, mu, {}, code, throw=True)
+    if laws:
+        return _steered(a, r0, mu, laws, steering, points_per_revolution)
     eps = eps_of(a, r0, mu)
     n = int(min(2_000_000, max(400, points_per_revolution * float(estimated_revolutions(eps)))))
     sigma = jnp.linspace(0.0, 1.0, n)
@@ -74,12 +74,12 @@ def trajectory(
     }
 
 
-def _steered(a, r0, mu, law, steering, points_per_revolution):
+def _steered(a, r0, mu, laws, steering, points_per_revolution):
     end = solve(a, r0, mu, steering=steering)  # raises where the law does not escape
     r0f, v0 = float(r0), float(jnp.sqrt(mu / r0))
     n = int(min(2_000_000, max(400, points_per_revolution * float(end.revolutions))))
     ts = jnp.linspace(0.0, float(end.time) * v0 / r0f, n)
-    problem = jax.tree.map(lambda x: x[0], Problem.from_si(a, r0, mu, {}, law))
+    problem = jax.tree.map(lambda x: x[0], Problem.from_si(a, r0, mu, {}, laws))
     ys, ok = _dense_in_time(problem, ts, DEFAULT_MAX_STEPS)
     if not bool(ok):
         raise RuntimeError(f"trajectory integration failed for {steering!r}")

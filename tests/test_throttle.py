@@ -1,0 +1,138 @@
+"""Throttle laws: thrust on arcs around periapsis, coasting elsewhere.
+
+References: an independent integration of the same piecewise problem with SciPy's
+DOP853 and its own event location; continuous thrust (to which `PerigeeArcs(pi)`
+reduces); the continuity of the answer as the start orbit approaches a circle (where
+the true anomaly is not defined); central differences for the derivative in the
+half-width.
+"""
+
+import jax
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+
+import escape_jax as ej
+
+
+def perigee_arcs_reference(eps, e0, half_width, kappa=0.0, lam=0.0):
+    """Tangential thrust on `|nu| <= half_width`, from the periapsis of an orbit of
+    eccentricity `e0` (`r = 1` there, `mu = 1`), to the energy `lam^2/2`: DOP853 at
+    rtol = atol = 1e-12, arc by arc, each switch located by SciPy's event finder."""
+
+    def switching(y):
+        x, yy, vx, vy = y[:4]
+        r = np.hypot(x, yy)
+        c = vx * vx + vy * vy - 1.0 / r
+        rv = x * vx + yy * vy
+        ex, ey = c * x - rv * vx, c * yy - rv * vy
+        return (ex * x + ey * yy) / r - np.hypot(ex, ey) * np.cos(half_width)
+
+    def energy(y):
+        return 0.5 * (y[2] ** 2 + y[3] ** 2) - 1.0 / np.hypot(y[0], y[1])
+
+    def field(on):
+        def f(t, y):
+            x, yy, vx, vy, _, _, tau = y
+            r = np.hypot(x, yy)
+            v = np.hypot(vx, vy)
+            acc = on * eps / (1.0 - eps * kappa * tau)
+            return [vx, vy, -x / r**3 + acc * vx / v, -yy / r**3 + acc * vy / v, v,
+                    (x * vy - yy * vx) / r**2, on]  # fmt: skip
+
+        return f
+
+    y = np.array([1.0, 0.0, 0.0, np.sqrt(1.0 + e0), 0.0, 0.0, 0.0])
+    t, on = 0.0, 1.0
+    for _ in range(100_000):
+        if on:
+            ends = [lambda t, y: energy(y) - 0.5 * lam * lam, lambda t, y: switching(y)]
+            ends[0].direction, ends[1].direction = 1, -1
+        else:
+            ends = [lambda t, y: -switching(y)]
+            ends[0].direction = -1
+        for e in ends:
+            e.terminal = True
+        # Skip the switch just located at the start of the arc.
+        sol = solve_ivp(field(on), (t, t + 1e7), y, method="DOP853", rtol=1e-12, atol=1e-12,
+                        events=ends, first_step=1e-6)  # fmt: skip
+        t, y = sol.t[-1], sol.y[:, -1]
+        if on and sol.t_events[0].size:
+            x, yy, vx, vy, s, theta, tau = y
+            r = np.hypot(x, yy)
+            delta_v = eps * tau if kappa == 0 else -np.log1p(-eps * kappa * tau) / kappa
+            gamma = np.arctan2(x * vx + yy * vy, x * vy - yy * vx)
+            return {"path": s, "radius": r, "time": t, "delta_v": delta_v,
+                    "revolutions": theta / (2 * np.pi), "flight_path_angle": gamma}  # fmt: skip
+        on = 1.0 - on
+    raise AssertionError("no escape")
+
+
+def _columns(r):
+    return {q: np.asarray(getattr(r, q)) for q in (*ej.QUANTITIES, "flight_path_angle")}
+
+
+def test_perigee_arcs_against_an_independent_integration():
+    eps, e0 = np.array([2e-2, 1e-2]), np.array([0.7, 0.5])
+    hw = np.array([2.0, 1.0])
+    kappa = np.array([0.0, 1.0])
+    c = np.where(kappa > 0, 1.0 / np.where(kappa > 0, kappa, 1.0), np.inf)
+    r = ej.solve(eps, 1.0, 1.0, eccentricity=e0, exhaust_velocity=c,
+                 throttle=ej.PerigeeArcs(hw))  # fmt: skip
+    assert np.all(np.asarray(r.status) == ej.Status.ok)
+    got = _columns(r)
+    for i in range(2):
+        ref = perigee_arcs_reference(eps[i], e0[i], hw[i], kappa[i])
+        for q, value in ref.items():
+            tol = dict(rtol=0, atol=1e-8) if q == "flight_path_angle" else dict(rtol=1e-8)
+            np.testing.assert_allclose(got[q][i], value, **tol, err_msg=q)
+    # Coasting around apoapsis saves propellant: less delta-v than continuous thrust.
+    continuous = ej.solve(eps, 1.0, 1.0, eccentricity=e0, exhaust_velocity=c)
+    assert np.all(np.asarray(r.delta_v) < np.asarray(continuous.delta_v))
+    assert np.all(np.asarray(r.time) > np.asarray(continuous.time))
+
+
+def test_half_width_pi_is_continuous_thrust():
+    kw = dict(eccentricity=0.6, exhaust_velocity=2.0)
+    arcs = ej.solve(2e-2, 1.0, 1.0, throttle=ej.PerigeeArcs(np.pi), **kw)
+    cont = ej.solve(2e-2, 1.0, 1.0, engine="diffrax", formulation=ej.Cartesian(), **kw)
+    for q, x in _columns(arcs).items():
+        np.testing.assert_allclose(x, _columns(cont)[q], rtol=1e-12, atol=1e-12, err_msg=q)
+
+
+def test_well_posed_as_the_orbit_approaches_a_circle():
+    # On a circle the true anomaly is not defined; the switching function is (zero:
+    # the engine on). The answer from e0 = 1e-9 is that from e0 = 0, to first order.
+    r = ej.solve(2e-2, 1.0, 1.0, eccentricity=[0.0, 1e-9], throttle=ej.PerigeeArcs(1.5))
+    assert np.all(np.asarray(r.status) == ej.Status.ok)
+    for q, x in _columns(r).items():
+        np.testing.assert_allclose(x[1], x[0], rtol=1e-6, atol=1e-6, err_msg=q)
+
+
+def test_derivative_in_the_half_width():
+    # Smooth while escape stays on the same arc: against central differences.
+    def delta_v(hw):
+        return ej.solve(2e-2, 1.0, 1.0, eccentricity=0.7, throttle=ej.PerigeeArcs(hw)).delta_v
+
+    g = jax.grad(delta_v)(2.0)
+    h = 1e-4  # the results' rounding, about 2e-13, is 1e-6 of a difference at h = 1e-6
+    np.testing.assert_allclose(g, (delta_v(2.0 + h) - delta_v(2.0 - h)) / (2 * h), rtol=1e-6)
+
+
+def test_statuses_and_refusals():
+    r = ej.solve(2e-2, 1.0, 1.0, eccentricity=0.5, throttle=ej.PerigeeArcs([1.0, 0.0, np.nan]),
+                 throw=False)  # fmt: skip
+    assert list(np.asarray(r.status)) == [
+        ej.Status.ok,
+        ej.Status.no_escape,
+        ej.Status.invalid_input,
+    ]
+    with pytest.raises(ValueError, match=r"throttle=PerigeeArcs\(half_width=-1.0\) never escapes"):
+        ej.solve(2e-2, 1.0, 1.0, throttle=ej.PerigeeArcs(-1.0))
+    with pytest.raises(ValueError, match=r"throttle must be a throttle law.*throttle=0.5"):
+        ej.solve(2e-2, 1.0, 1.0, throttle=0.5)
+    with pytest.raises(ValueError, match="engine='fast'"):
+        ej.solve(2e-2, 1.0, 1.0, throttle=ej.PerigeeArcs(1.0), engine="fast")
+    # Continuous() is no law at all: the seed's case, bit for bit.
+    seed, cont = ej.solve(5e-3, 7e6), ej.solve(5e-3, 7e6, throttle=ej.Continuous())
+    assert np.array_equal(np.asarray(seed.delta_v), np.asarray(cont.delta_v))
