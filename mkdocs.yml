@@ -7,6 +7,9 @@ site_dir: site
 # The site is built from the repository's own files alone; no page fetches anything at
 # build time.
 strict: true
+# The hook is build code, not a page or a file of the site.
+exclude_docs: |
+  /hooks/
 
 theme:
   name: material
@@ -70,9 +73,12 @@ markdown_extensions:
   - pymdownx.inlinehilite
   - pymdownx.superfences
 
-extra_javascript:
-  - javascripts/mathjax.js
-  - https://cdn.jsdelivr.net/npm/mathjax@3/es5/tex-mml-chtml.js
+# Formulas: arithmatex marks them, and docs/hooks/mathml.py renders each to MathML when
+# the site is built (the reasons are in that file); the site loads no script for math.
+hooks:
+  - docs/hooks/mathml.py
+extra_css:
+  - stylesheets/extra.css
 
 plugins:
   - search

@@ -4,18 +4,28 @@ Strict mode turns every warning into an error: a link to a missing page or ancho
 page left out of the navigation, an API object mkdocstrings cannot find. The tests build
 the real site into a temporary folder and check its pages, that every public name of
 `escape_jax/__init__.py` has its entry in the API reference, and that the notebooks are
-rendered with their outputs; then they break copies of the docs and check that the same
-strict build fails, naming what broke.
+rendered with their outputs, that the site asks nothing of the network (its formulas are
+MathML made at build time, its search index is built in); then they break copies of the
+docs and check that the same strict build fails, naming what broke.
+
+What a browser shows of the built site (formulas laid out, images loaded, no raw markup,
+the search answering) is checked by `make docs-check` (tests/docs_browser.py, headless
+Chromium, installed by that target): Chromium is a system package, not one `make test`
+installs.
 """
 
 import ast
+import importlib.util
+import json
 import os
+import re
 import shutil
 import subprocess
 import sys
 from pathlib import Path
 
 import pytest
+from mkdocs.exceptions import PluginError
 
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -86,6 +96,68 @@ def test_figures_are_referenced_and_copied(site):
         assert f"figures/{png.name}" in study, png.name
 
 
+def pages(site: Path) -> dict[str, str]:
+    return {str(p.relative_to(site)): p.read_text() for p in sorted(site.rglob("*.html"))}
+
+
+def test_the_site_asks_nothing_of_the_network(site):
+    # Scripts, style sheets, images and fonts come from the site itself (links to other
+    # sites, `<a href>`, are fine: they are followed only when clicked).
+    loads = re.compile(r'<(?:script|link|img|iframe|source)\b[^>]*\b(?:src|href)="([^"]*)"')
+    outside = {
+        name: urls
+        for name, text in pages(site).items()
+        if (urls := [u for u in loads.findall(text) if re.match(r"(https?:)?//", u)])
+    }
+    assert not outside, outside
+    for css in site.rglob("*.css"):
+        assert not re.search(r"url\(\s*['\"]?(https?:)?//", css.read_text()), css.name
+    # No formula waits for a script (mkdocs-jupyter's template keeps an empty, inert
+    # `<script src="">` where it would load MathJax).
+    scripts = re.findall(r'<script\b[^>]*\bsrc="([^"]*)"', "".join(pages(site).values()))
+    assert not [s for s in scripts if "mathjax" in s.lower()]
+
+
+def test_every_formula_is_mathml(site):
+    counts = {}
+    for name, text in pages(site).items():
+        formulas = re.findall(r'<(span|div) class="arithmatex">(<math\b)?', text)
+        counts[name] = len(formulas)
+        assert all(math for _, math in formulas), f"{name}: a formula left as TeX"
+        # What a reader sees: no TeX delimiters outside code and the formulas' annotations.
+        shown = re.sub(r"<(pre|code|annotation|script)\b.*?</\1>", "", text, flags=re.DOTALL)
+        assert not re.search(r"\\[(\[]|\$\$", shown), name
+    # The pages' formulas as written (docs/physics.md has over 100), all of them MathML.
+    assert counts["physics/index.html"] > 100 and counts["method/index.html"] > 100
+    physics = (site / "physics" / "index.html").read_text()
+    assert (
+        '<annotation encoding="application/x-tex">\\varepsilon = \\frac{a\\, r_0^2}{\\mu},'
+        in physics
+    )
+
+
+def test_the_search_index_is_built(site):
+    index = json.loads((site / "search" / "search_index.json").read_text())
+    locations = {doc["location"].split("#")[0] for doc in index["docs"]}
+    assert {"physics/", "method/", "performance/", "notebooks/01_seed_study/"} <= locations
+    assert any("Battin" in doc["text"] for doc in index["docs"])
+
+
+def test_the_math_hook_refuses_what_it_cannot_read():
+    spec = importlib.util.spec_from_file_location("mathml", ROOT / "docs" / "hooks" / "mathml.py")
+    hook = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(hook)
+    page = type("Page", (), {"file": type("File", (), {"src_uri": "x.md"})})()
+    good = hook.on_page_content(
+        '<p><span class="arithmatex">\\(\\frac{1}{2} &lt; x\\)</span></p>', page
+    )
+    assert "<mfrac><mrow><mn>1</mn></mrow><mrow><mn>2</mn></mrow></mfrac>" in good
+    assert "<mo>&#x0003C;</mo>" in good and "\\(" not in good
+    for tex in (r"\frac{1}", r"\nosuchmacro x", "x^"):
+        with pytest.raises(PluginError, match=re.escape(repr(tex))):
+            hook.on_page_content(f'<span class="arithmatex">\\({tex}\\)</span>', page)
+
+
 BREAKAGES = {
     "link to a missing page": (
         "study.md",
@@ -98,6 +170,7 @@ BREAKAGES = {
         "no-such-section",
     ),
     "missing API object": ("api.md", "\n::: escape_jax.no_such_function\n", "no_such_function"),
+    "unreadable formula": ("physics.md", "\nSee \\(\\nosuchmacro x\\).\n", "nosuchmacro"),
 }
 
 
