@@ -96,6 +96,35 @@ def test_figures_are_referenced_and_copied(site):
         assert f"figures/{png.name}" in study, png.name
 
 
+def test_the_notebooks_use_only_public_names():
+    public = set(public_names()) | {"plots", "cli"}
+    used = {}
+    for name in NOTEBOOKS:
+        nb = json.loads((ROOT / "notebooks" / f"{name}.ipynb").read_text())
+        for cell in nb["cells"]:
+            if cell["cell_type"] != "code":
+                continue
+            tree = ast.parse("".join(cell["source"]))
+            for node in ast.walk(tree):
+                if isinstance(node, ast.ImportFrom) and (node.module or "").startswith(
+                    "escape_jax"
+                ):
+                    names = [f"{node.module}.{a.name}" for a in node.names]
+                elif isinstance(node, ast.Import):
+                    names = [a.name for a in node.names if a.name.startswith("escape_jax")]
+                elif isinstance(node, ast.Attribute) and getattr(node.value, "id", "") == "ej":
+                    names = [f"escape_jax.{node.attr}"]
+                else:
+                    continue
+                used.setdefault(name, set()).update(names)
+    assert "escape_jax.solve" in used["01_seed_study"]
+    private = {
+        nb: sorted(n for n in names if n != "escape_jax" and n.split(".")[1] not in public)
+        for nb, names in used.items()
+    }
+    assert not any(private.values()), private
+
+
 def pages(site: Path) -> dict[str, str]:
     return {str(p.relative_to(site)): p.read_text() for p in sorted(site.rglob("*.html"))}
 
