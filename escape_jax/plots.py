@@ -31,11 +31,42 @@ def _figure(ax, **kwargs):
 
 
 def plot_trajectory(traj: dict, *, title: str | None = None, ax=None):
-    """(i) The spiral in the orbit plane, km, with start and escape points."""
-    fig, ax = _figure(ax, figsize=(6.5, 6.5))
-    x, y = traj["x"] / 1e3, traj["y"] / 1e3
-    ax.plot(x, y, lw=0.6, color="C0", label="trajectory")
-    ax.plot(x[0], y[0], "o", color="C2", ms=7, label="start (circular orbit)")
+    """(i) The spiral in the orbit plane, km, with start and escape points.
+
+    The line's colour gives the revolution count: the inner turns lie closer together
+    than a line is wide at this scale (the radius grows by about 1% a turn at the start),
+    so only the colour tells them apart there. Without `ax`, two panels beside the spiral
+    show them: a zoom where the turns cross the +x axis, one line a turn, and the radius
+    against the revolution count.
+    """
+    from matplotlib.collections import LineCollection
+    from matplotlib.patches import Rectangle
+
+    if ax is None:
+        fig, axes = plt.subplot_mosaic(
+            [["spiral", "zoom"], ["spiral", "radius"]],
+            figsize=(12.5, 6.6),
+            width_ratios=(1.25, 1),
+            layout="constrained",
+        )
+        ax = axes["spiral"]
+    else:
+        fig, axes = ax.figure, None
+    x, y, r = traj["x"] / 1e3, traj["y"] / 1e3, np.asarray(traj["r"]) / 1e3
+    revolutions = (np.asarray(traj["theta"]) - traj["theta"][0]) / (2 * np.pi)
+
+    def spiral(into, lw):
+        points = np.column_stack([x, y])
+        line = LineCollection(np.stack([points[:-1], points[1:]], axis=1), cmap="viridis", lw=lw)
+        line.set_array(revolutions[:-1])
+        line.set_clim(0, revolutions[-1])
+        into.add_collection(line)
+        into.autoscale_view()
+        return line
+
+    line = spiral(ax, 0.6)
+    fig.colorbar(line, ax=ax, label="revolutions since the start", shrink=0.7)
+    ax.plot(x[0], y[0], "o", color="C3", mec="w", ms=7, label="start (circular orbit)")
     ax.plot(x[-1], y[-1], "*", color="C3", ms=14, label="escape: $v = \\sqrt{2\\mu/r}$")
     ax.plot(0, 0, "o", color="k", ms=4)
     ax.set_aspect("equal")
@@ -43,7 +74,34 @@ def plot_trajectory(traj: dict, *, title: str | None = None, ax=None):
     ax.set_ylabel("y, km")
     ax.grid(alpha=0.3)
     ax.legend(loc="upper left", fontsize=9)
-    ax.set_title(title or "Escape spiral under tangential thrust")
+    if axes is None:
+        ax.set_title(title or "Escape spiral under tangential thrust")
+        return fig
+    # The zoom: from the start out to the radius of three quarters of the turns, about
+    # the +x axis, where each turn crosses once.
+    outer = float(np.interp(0.75 * revolutions[-1], revolutions, r))
+    x0, x1 = 0.98 * r[0], 1.02 * outer
+    half = 0.2 * (x1 - x0)
+    zoom = axes["zoom"]
+    spiral(zoom, 0.8)
+    zoom.plot(x[0], y[0], "o", color="C3", mec="w", ms=7)
+    zoom.set_xlim(x0, x1)
+    zoom.set_ylim(-half, half)
+    zoom.set_xlabel("x, km")
+    zoom.set_ylabel("y, km")
+    zoom.set_title(
+        f"zoom: each line one turn, {0.75 * revolutions[-1]:.0f} of them within {outer:,.0f} km",
+        fontsize=10,
+    )
+    ax.add_patch(Rectangle((x0, -half), x1 - x0, 2 * half, fill=False, color="C3", lw=1))
+    side = axes["radius"]
+    side.plot(revolutions, r, color="C0", lw=1)
+    side.plot(revolutions[-1], r[-1], "*", color="C3", ms=14)
+    side.set_yscale("log")
+    side.set_xlabel("revolutions since the start")
+    side.set_ylabel("radius $r$, km")
+    side.grid(alpha=0.3, which="both")
+    fig.suptitle(title or "Escape spiral under tangential thrust")
     return fig
 
 
@@ -92,9 +150,14 @@ def plot_relative_errors(eps, numeric: EscapeResult, approximations: dict, *, ax
     """|relative error| of every quantity against eps, for each approximation given.
 
     `approximations` maps a label (`"Battin"`, `"corrected"`) to an `EscapeResult`.
+    A log axis has no place for an error of exactly 0 (the corrected path is exact):
+    such points are drawn as markers on a dotted floor line a decade below the smallest
+    nonzero error, and a curve that is 0 throughout says so in the legend, which sits
+    below the axes.
     """
-    fig, ax = _figure(ax, figsize=(7.5, 5))
+    fig, ax = _figure(ax, figsize=(7.5, 6.2), layout="constrained")
     styles = ["-", "--", ":"]
+    series = []
     for (label, approx), style in zip(approximations.items(), styles):
         rel = {q: np.abs(np.asarray(v)) for q, v in relative_error(numeric, approx).items()}
         # delta_v = a t on both sides, so their relative errors coincide: draw one line.
@@ -103,21 +166,40 @@ def plot_relative_errors(eps, numeric: EscapeResult, approximations: dict, *, ax
             if same and q == "time":
                 continue
             name = "delta_v and time" if same and q == "delta_v" else q
-            ax.loglog(eps, rel[q], style, color=COLORS[q], label=f"{name} ({label})")
+            series.append((f"{name} ({label})", rel[q], style, COLORS[q]))
+    nonzero = np.concatenate([r[np.isfinite(r) & (r > 0)] for _, r, _, _ in series])
+    floor = 10 ** (np.floor(np.log10(nonzero.min())) - 1) if nonzero.size else 1e-16
+    for name, rel, style, color in series:
+        zero = rel == 0
+        if zero.any():
+            step = max(1, zero.sum() // 12)
+            on_floor = (eps[zero][::step], np.full(zero.sum(), floor)[::step])
+            marks = {"color": color, "marker": "v", "ms": 6, "ls": "none"}
+            if zero[np.isfinite(rel)].all():  # nothing for the log axis: markers stand in
+                ax.plot(*on_floor, **marks, label=f"{name}: exactly 0, on the floor")
+                continue
+            ax.plot(*on_floor, **marks)
+        ax.plot(eps, np.where(zero, np.nan, rel), style, color=color, label=name)
+    if any((rel == 0).any() for _, rel, _, _ in series):
+        ax.axhline(floor, color="grey", lw=0.8, ls=":")
+        ax.set_ylim(bottom=floor / 3)
+    ax.set_xscale("log")
+    ax.set_yscale("log")
     ax.axvline(1 / np.sqrt(20), color="grey", lw=0.8, ls="-.")
     ax.text(
         1 / np.sqrt(20),
-        0.97,
-        r"$1/\sqrt{20}$ ",
+        0.45,
+        r"$\varepsilon = 1/\sqrt{20}$ ",
         color="grey",
         ha="right",
-        va="top",
+        va="center",
+        rotation=90,
         transform=ax.get_xaxis_transform(),
     )
     ax.set_xlabel(field("eps").axis_label())
     ax.set_ylabel("|relative error|")
     ax.grid(alpha=0.3, which="both")
-    ax.legend(fontsize=8, ncol=2, loc="lower right")
+    ax.legend(fontsize=8, ncol=2, loc="upper center", bbox_to_anchor=(0.5, -0.12))
     ax.set_title("How far the closed forms are from the numeric solution")
     return fig
 
