@@ -238,26 +238,33 @@ def plot_boundary(
     `boundaries` maps a label (e.g. `"delta_v 5%"`) to a list of eps intervals; each
     interval's ends become lines of slope -2 in log-log, and the band where Battin's form
     is within the tolerance is shaded. An interval that starts at `eps_min` (the lower end
-    of the search) is drawn down to the bottom of the plot: it extends below.
+    of the search) is shaded down to the search's lower end, itself a line of slope -2
+    (dotted): below it nothing was searched.
     """
     fig, ax = _figure(ax, figsize=(7.5, 5.5))
     r0 = np.asarray(r0, float)
     k = mu / r0**2
-    floor = None
+    searched_below = False
     for i, (label, intervals) in enumerate(boundaries.items()):
         color = f"C{i}"
         if not intervals:
             ax.plot([], [], color=color, ls=":", label=f"{label}: nowhere in range")
         for j, (lo, hi) in enumerate(intervals):
             open_below = eps_min is not None and lo <= eps_min
-            if floor is None:
-                floor = 0.1 * min(iv[1] for ivs in boundaries.values() for iv in ivs) * k.min()
-            ax.fill_between(
-                r0 / 1e3, floor if open_below else lo * k, hi * k, color=color, alpha=0.12
-            )
+            searched_below |= open_below
+            ax.fill_between(r0 / 1e3, lo * k, hi * k, color=color, alpha=0.12, lw=0)
             ax.plot(r0 / 1e3, hi * k, color=color, label=label if j == 0 else None)
             if not open_below:
                 ax.plot(r0 / 1e3, lo * k, color=color, lw=0.8, ls="--")
+    if searched_below:
+        ax.plot(
+            r0 / 1e3,
+            eps_min * k,
+            color="k",
+            lw=1,
+            ls=":",
+            label=f"lower end of the search, $\\varepsilon$ = {eps_min:.0e}: not searched below",
+        )
     ax.set_xscale("log")
     ax.set_yscale("log")
     ax.set_xlabel(R0_LABEL)
@@ -330,10 +337,22 @@ def plot_v_inf_study(a, r0: float, mu: float, results: dict, *, ax=None):
     return fig
 
 
-def plot_start_comparison(a, results: dict, *, axes=None):
-    """Delta-v and time to escape against a, a curve per start (label -> result)."""
+def plot_start_comparison(a, results: dict, *, zoom: tuple | None = None, axes=None):
+    """Delta-v and time to escape against a, a curve per start (label -> result).
+
+    `zoom`: `(a_zoom, results_zoom)`, the same starts sampled finely over a narrow range
+    of a, drawn as a third panel: each start's delta-v less its value at `a_zoom[0]` (the
+    zoom's range shaded on the first panel). A start
+    from an ellipse wiggles: each wiggle is one revolution fewer before the energy
+    reaches zero, at another phase on the orbit, and where the wiggles are narrower than
+    the spacing of `a` they are aliased; the zoom shows them resolved.
+    `axes`: two Axes (three with `zoom`), if given.
+    """
     if axes is None:
-        fig, axes = plt.subplots(1, 2, figsize=(12, 4.8), sharex=True, layout="constrained")
+        if zoom is None:
+            fig, axes = plt.subplots(1, 2, figsize=(12, 4.8), sharex=True, layout="constrained")
+        else:
+            fig, axes = plt.subplots(1, 3, figsize=(16, 4.8), layout="constrained")
     fig = axes[0].figure
     panels = (("delta_v", "km/s", 1e-3, "linear"), ("time", "days", 1 / 86400, "log"))
     for ax, (q, unit, scale, yscale) in zip(axes, panels):
@@ -345,9 +364,25 @@ def plot_start_comparison(a, results: dict, *, axes=None):
         ax.set_ylabel(field(q).axis_label(unit))
         ax.grid(alpha=0.3, which="both")
     axes[0].legend(fontsize=9)
-    fig.suptitle(
-        "Escape from a GTO (from perigee) and from a circular orbit at its perigee\n"
-        "the GTO's wiggles are real: the phase on the orbit where the energy reaches zero "
-        "shifts by a revolution from one wiggle to the next"
-    )
+    title = "Escape from a GTO (from perigee) and from a circular orbit at its perigee"
+    if zoom is not None:
+        a_zoom, results_zoom = zoom
+        a_zoom = np.asarray(a_zoom)
+        ax = axes[2]
+        for i, (label, r) in enumerate(results_zoom.items()):
+            dv = np.asarray(r.delta_v)
+            ax.plot(a_zoom, dv - dv[0], ".-", color=f"C{i}", ms=2, lw=0.8)
+        ax.set_xlabel(A_LABEL)
+        ax.set_ylabel(f"{field('delta_v').label} from its value at a = {a_zoom[0]:.2g}, m/s")
+        ax.grid(alpha=0.3, which="both")
+        ax.set_title(
+            f"zoom: a = {a_zoom[0]:.2g} to {a_zoom[-1]:.2g} m/s$^2$, {a_zoom.size} points",
+            fontsize=10,
+        )
+        axes[0].axvspan(a_zoom[0], a_zoom[-1], color="grey", alpha=0.25, lw=0)
+        title += (
+            "\nthe GTO's wiggles are real, a revolution fewer from one to the next: at low "
+            "thrust they are narrower than the sampling (left, aliased), resolved in the zoom"
+        )
+    fig.suptitle(title)
     return fig

@@ -53,6 +53,7 @@ REAL_ISP = (1000.0, 1600.0, 3000.0, math.inf)
 REAL_V_INF = (0.0, 1000.0, 2000.0, 3000.0)
 GTO_PERIGEE, GTO_APOGEE = 6678e3, 42164e3
 GTO_ECCENTRICITY = (GTO_APOGEE - GTO_PERIGEE) / (GTO_APOGEE + GTO_PERIGEE)
+GTO_ZOOM_A = (1.0e-3, 1.3e-3)  # m/s^2: figure 13's zoom on the GTO's wiggles
 
 
 def seed_case() -> Comparison:
@@ -87,13 +88,19 @@ def real_spacecraft(points: int) -> dict:
     r0 = 7000 km; Isp = inf is constant acceleration), `v_inf` (v_inf -> result at
     7000 km, constant acceleration), `starts` (`"GTO"` and `"circular"` -> result from
     r0 = 6678 km, the GTO at its perigee, over `a_starts`: `5 * points` values), and
-    `seed` (the same cases at the seed's
-    a = 0.005 m/s^2, for the summary).
+    `a_zoom` and `zoom` (the two starts over `8 * points` values of a from 1.0e-3 to
+    1.3e-3 m/s^2, where the GTO's wiggles are narrow), and `seed` (the same cases at the
+    seed's a = 0.005 m/s^2, for the summary).
     """
     a = np.geomspace(*REAL_A, points)
     # From the GTO, delta-v wiggles with the phase on the orbit where the energy reaches
-    # zero (thrust adds energy fastest at perigee): 5x the points resolve the wiggles.
+    # zero (thrust adds energy fastest at perigee), a wiggle each time the spiral takes
+    # one revolution less. A wiggle spans 23% of a at a = 1e-2 m/s^2, 3.3% at 1e-3 and
+    # 0.3% at 1e-4: 5x the points (3.5% apart) resolve them above about 6e-3, and the
+    # zoom's 8x the points over a = 1.0e-3 to 1.3e-3 (0.08% apart) those there, about 40
+    # points a wiggle; elsewhere below 6e-3 they are aliased.
     a_starts = np.geomspace(*REAL_A, 5 * points)
+    a_zoom = np.geomspace(*GTO_ZOOM_A, 8 * points)
 
     def cases(a, a_starts):
         isp = {
@@ -108,7 +115,15 @@ def real_spacecraft(points: int) -> dict:
         return {"isp": isp, "v_inf": v_inf, "starts": starts}
 
     seed = np.array([SEED_A])
-    return {"a": a, "a_starts": a_starts, **cases(a, a_starts), "seed": cases(seed, seed)}
+    zoom = cases(seed, a_zoom)["starts"]
+    return {
+        "a": a,
+        "a_starts": a_starts,
+        **cases(a, a_starts),
+        "a_zoom": a_zoom,
+        "zoom": zoom,
+        "seed": cases(seed, seed),
+    }
 
 
 def real_spacecraft_tables(real: dict) -> dict[str, dict[str, np.ndarray]]:
@@ -213,13 +228,13 @@ def figures(
         save(plots.plot_isp_study(a, SEED_R0, MU_EARTH, isp), "11_real_isp")
         v_inf = {_v_inf_label(v): r for v, r in real["v_inf"].items()}
         save(plots.plot_v_inf_study(a, SEED_R0, MU_EARTH, v_inf), "12_real_v_inf")
-        starts = {
-            f"GTO {GTO_PERIGEE / 1e3:.0f} x {GTO_APOGEE / 1e3:.0f} km, from perigee": real[
-                "starts"
-            ]["GTO"],
-            f"circular, r$_0$ = {GTO_PERIGEE / 1e3:.0f} km": real["starts"]["circular"],
+        labels = {
+            "GTO": f"GTO {GTO_PERIGEE / 1e3:.0f} x {GTO_APOGEE / 1e3:.0f} km, from perigee",
+            "circular": f"circular, r$_0$ = {GTO_PERIGEE / 1e3:.0f} km",
         }
-        save(plots.plot_start_comparison(real["a_starts"], starts), "13_real_gto")
+        starts = {labels[k]: r for k, r in real["starts"].items()}
+        zoom = (real["a_zoom"], {labels[k]: r for k, r in real["zoom"].items()})
+        save(plots.plot_start_comparison(real["a_starts"], starts, zoom=zoom), "13_real_gto")
     return files
 
 
