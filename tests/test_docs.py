@@ -6,7 +6,10 @@ the real site into a temporary folder and check its pages, that every public nam
 `escape_jax/__init__.py` has its entry in the API reference, and that the notebooks are
 rendered with their outputs, that the site asks nothing of the network (its formulas are
 MathML made at build time, its search index is built in); then they break copies of the
-docs and check that the same strict build fails, naming what broke.
+docs and check that the same strict build fails, naming what broke. The last tests check
+the study's figures that the docs show, on small inputs: each defect once seen in them
+(a curve of exactly 0 errors invisible on a log axis, a legend over the curves, shading
+down to an invented floor, turns or wiggles too close to be seen) against its numbers.
 
 What a browser shows of the built site (formulas laid out, images loaded, no raw markup,
 the search answering) is checked by `make docs-check` (tests/docs_browser.py, headless
@@ -24,6 +27,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 from mkdocs.exceptions import PluginError
 
@@ -216,3 +220,101 @@ def test_a_broken_doc_fails_the_build(tmp_path, case):
     result = build(tmp_path / "mkdocs.yml", tmp_path / "site")
     assert result.returncode != 0, f"{case}: the strict build passed"
     assert named in result.stderr, result.stderr
+
+
+# The study's figures (escape_jax.plots, drawn by `escape-jax study`).
+
+
+@pytest.fixture(scope="module")
+def plt():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    yield plt
+    plt.close("all")
+
+
+def test_an_error_of_exactly_zero_is_drawn_and_the_legend_clears_the_curves(plt):
+    import escape_jax as ej
+    from escape_jax import plots
+
+    eps = np.geomspace(1e-5, 0.2, 24)
+    numeric = ej.solve(eps, 1.0, 1.0)
+    approx = {"Battin": ej.battin(eps, 1.0, 1.0), "corrected": ej.corrected(eps, 1.0, 1.0)}
+    fig = plots.plot_relative_errors(eps, numeric, approx)
+    ax = fig.axes[0]
+    # The corrected path is the exact 1/(2 eps): its error is 0 wherever it is defined.
+    path = np.asarray(ej.relative_error(numeric, approx["corrected"])["path"])
+    assert np.all(path[np.isfinite(path)] == 0) and np.isfinite(path).sum() > 10
+    lines = {ln.get_label(): ln for ln in ax.get_lines() if not ln.get_label().startswith("_")}
+    zero = lines["path (corrected): exactly 0, on the floor"]
+    others = np.concatenate(
+        [np.asarray(ln.get_ydata(), float) for n, ln in lines.items() if n != zero.get_label()]
+    )
+    smallest = np.nanmin(others[others > 0])
+    floor = 10 ** (np.floor(np.log10(smallest)) - 1)
+    # Markers on the floor line, a decade below the smallest error drawn, inside the axes.
+    np.testing.assert_array_equal(zero.get_ydata(), floor)
+    assert len(zero.get_xdata()) >= 6 and ax.get_ylim()[0] < floor
+    fig.canvas.draw()
+    legend = ax.get_legend().get_window_extent()
+    assert not legend.overlaps(ax.get_window_extent())  # below the axes, off the curves
+    label = [t for t in ax.texts if "sqrt{20}" in t.get_text()][0]
+    assert label.get_rotation() == 90
+
+
+def test_a_band_open_below_ends_at_the_search_limit(plt):
+    from escape_jax import plots
+
+    r0, mu, eps_min = np.geomspace(7e6, 4e7, 9), 3.986004418e14, 1e-6
+    fig = plots.plot_boundary(r0, {"path 5%": [(eps_min, 5.6e-4)]}, mu=mu, eps_min=eps_min)
+    ax = fig.axes[0]
+    (band,) = ax.collections
+    vertices = band.get_paths()[0].vertices
+    # The lower edge of the band is eps_min mu / r0^2 (slope -2), not a constant floor.
+    bottom = np.array([min(y for x, y in vertices if np.isclose(x, xr)) for xr in r0 / 1e3])
+    np.testing.assert_allclose(bottom, eps_min * mu / r0**2, rtol=1e-12)
+    (limit,) = [ln for ln in ax.get_lines() if "lower end of the search" in ln.get_label()]
+    np.testing.assert_allclose(limit.get_ydata(), eps_min * mu / r0**2, rtol=1e-12)
+
+
+def test_the_gto_zoom_resolves_the_wiggles():
+    # One wiggle of the GTO's delta-v per revolution fewer (the phase of escape moves
+    # once round the orbit): over the zoom's range, how many, and how many points each.
+    import escape_jax as ej
+    from escape_jax._core.defaults import DEFAULT_STUDY_REAL_POINTS
+    from escape_jax._workflows import study
+
+    ends = ej.solve(
+        np.array(study.GTO_ZOOM_A),
+        study.GTO_PERIGEE,
+        ej.MU_EARTH,
+        eccentricity=study.GTO_ECCENTRICITY,
+        true_anomaly=0.0,
+    )
+    wiggles = float(ends.revolutions[0] - ends.revolutions[1])
+    assert 5 < wiggles < 12
+    assert 8 * DEFAULT_STUDY_REAL_POINTS / wiggles >= 20
+
+
+def test_the_spiral_zoom_shows_each_turn(plt):
+    import escape_jax as ej
+    from escape_jax import plots
+
+    traj = ej.trajectory(0.05, 7e6)
+    fig = plots.plot_trajectory(traj)
+    spiral, zoom, radius = fig.axes[:3]
+    turns = (traj["theta"][-1] - traj["theta"][0]) / (2 * np.pi)
+    # The zoom covers the +x axis from the start out to 3/4 of the turns, as its title
+    # says: each of them crosses it once inside (y changes sign upwards).
+    x0, x1 = zoom.get_xlim()
+    x, y = traj["x"] / 1e3, traj["y"] / 1e3
+    up = (y[:-1] < 0) & (y[1:] >= 0) & (x[1:] > x0) & (x[1:] < x1)
+    assert up.sum() == round(0.75 * turns) == 5  # 6.59 turns
+    assert "each line one turn, 5 of them" in zoom.get_title()
+    assert zoom.get_ylim()[0] < 0 < zoom.get_ylim()[1]
+    assert radius.get_yscale() == "log" and radius.get_lines()[0].get_ydata()[-1] == (
+        traj["r"][-1] / 1e3
+    )
