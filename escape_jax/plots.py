@@ -31,11 +31,42 @@ def _figure(ax, **kwargs):
 
 
 def plot_trajectory(traj: dict, *, title: str | None = None, ax=None):
-    """(i) The spiral in the orbit plane, km, with start and escape points."""
-    fig, ax = _figure(ax, figsize=(6.5, 6.5))
-    x, y = traj["x"] / 1e3, traj["y"] / 1e3
-    ax.plot(x, y, lw=0.6, color="C0", label="trajectory")
-    ax.plot(x[0], y[0], "o", color="C2", ms=7, label="start (circular orbit)")
+    """(i) The spiral in the orbit plane, km, with start and escape points.
+
+    The line's colour gives the revolution count: the inner turns lie closer together
+    than a line is wide at this scale (the radius grows by about 1% a turn at the start),
+    so only the colour tells them apart there. Without `ax`, two panels beside the spiral
+    show them: a zoom where the turns cross the +x axis, one line a turn, and the radius
+    against the revolution count.
+    """
+    from matplotlib.collections import LineCollection
+    from matplotlib.patches import Rectangle
+
+    if ax is None:
+        fig, axes = plt.subplot_mosaic(
+            [["spiral", "zoom"], ["spiral", "radius"]],
+            figsize=(12.5, 6.6),
+            width_ratios=(1.25, 1),
+            layout="constrained",
+        )
+        ax = axes["spiral"]
+    else:
+        fig, axes = ax.figure, None
+    x, y, r = traj["x"] / 1e3, traj["y"] / 1e3, np.asarray(traj["r"]) / 1e3
+    revolutions = (np.asarray(traj["theta"]) - traj["theta"][0]) / (2 * np.pi)
+
+    def spiral(into, lw):
+        points = np.column_stack([x, y])
+        line = LineCollection(np.stack([points[:-1], points[1:]], axis=1), cmap="viridis", lw=lw)
+        line.set_array(revolutions[:-1])
+        line.set_clim(0, revolutions[-1])
+        into.add_collection(line)
+        into.autoscale_view()
+        return line
+
+    line = spiral(ax, 0.6)
+    fig.colorbar(line, ax=ax, label="revolutions since the start", shrink=0.7)
+    ax.plot(x[0], y[0], "o", color="C3", mec="w", ms=7, label="start (circular orbit)")
     ax.plot(x[-1], y[-1], "*", color="C3", ms=14, label="escape: $v = \\sqrt{2\\mu/r}$")
     ax.plot(0, 0, "o", color="k", ms=4)
     ax.set_aspect("equal")
@@ -43,7 +74,34 @@ def plot_trajectory(traj: dict, *, title: str | None = None, ax=None):
     ax.set_ylabel("y, km")
     ax.grid(alpha=0.3)
     ax.legend(loc="upper left", fontsize=9)
-    ax.set_title(title or "Escape spiral under tangential thrust")
+    if axes is None:
+        ax.set_title(title or "Escape spiral under tangential thrust")
+        return fig
+    # The zoom: from the start out to the radius of three quarters of the turns, about
+    # the +x axis, where each turn crosses once.
+    outer = float(np.interp(0.75 * revolutions[-1], revolutions, r))
+    x0, x1 = 0.98 * r[0], 1.02 * outer
+    half = 0.2 * (x1 - x0)
+    zoom = axes["zoom"]
+    spiral(zoom, 0.8)
+    zoom.plot(x[0], y[0], "o", color="C3", mec="w", ms=7)
+    zoom.set_xlim(x0, x1)
+    zoom.set_ylim(-half, half)
+    zoom.set_xlabel("x, km")
+    zoom.set_ylabel("y, km")
+    zoom.set_title(
+        f"zoom: each line one turn, {0.75 * revolutions[-1]:.0f} of them within {outer:,.0f} km",
+        fontsize=10,
+    )
+    ax.add_patch(Rectangle((x0, -half), x1 - x0, 2 * half, fill=False, color="C3", lw=1))
+    side = axes["radius"]
+    side.plot(revolutions, r, color="C0", lw=1)
+    side.plot(revolutions[-1], r[-1], "*", color="C3", ms=14)
+    side.set_yscale("log")
+    side.set_xlabel("revolutions since the start")
+    side.set_ylabel("radius $r$, km")
+    side.grid(alpha=0.3, which="both")
+    fig.suptitle(title or "Escape spiral under tangential thrust")
     return fig
 
 
@@ -92,9 +150,14 @@ def plot_relative_errors(eps, numeric: EscapeResult, approximations: dict, *, ax
     """|relative error| of every quantity against eps, for each approximation given.
 
     `approximations` maps a label (`"Battin"`, `"corrected"`) to an `EscapeResult`.
+    A log axis has no place for an error of exactly 0 (the corrected path is exact):
+    such points are drawn as markers on a dotted floor line a decade below the smallest
+    nonzero error, and a curve that is 0 throughout says so in the legend, which sits
+    below the axes.
     """
-    fig, ax = _figure(ax, figsize=(7.5, 5))
+    fig, ax = _figure(ax, figsize=(7.5, 6.2), layout="constrained")
     styles = ["-", "--", ":"]
+    series = []
     for (label, approx), style in zip(approximations.items(), styles):
         rel = {q: np.abs(np.asarray(v)) for q, v in relative_error(numeric, approx).items()}
         # delta_v = a t on both sides, so their relative errors coincide: draw one line.
@@ -103,21 +166,40 @@ def plot_relative_errors(eps, numeric: EscapeResult, approximations: dict, *, ax
             if same and q == "time":
                 continue
             name = "delta_v and time" if same and q == "delta_v" else q
-            ax.loglog(eps, rel[q], style, color=COLORS[q], label=f"{name} ({label})")
+            series.append((f"{name} ({label})", rel[q], style, COLORS[q]))
+    nonzero = np.concatenate([r[np.isfinite(r) & (r > 0)] for _, r, _, _ in series])
+    floor = 10 ** (np.floor(np.log10(nonzero.min())) - 1) if nonzero.size else 1e-16
+    for name, rel, style, color in series:
+        zero = rel == 0
+        if zero.any():
+            step = max(1, zero.sum() // 12)
+            on_floor = (eps[zero][::step], np.full(zero.sum(), floor)[::step])
+            marks = {"color": color, "marker": "v", "ms": 6, "ls": "none"}
+            if zero[np.isfinite(rel)].all():  # nothing for the log axis: markers stand in
+                ax.plot(*on_floor, **marks, label=f"{name}: exactly 0, on the floor")
+                continue
+            ax.plot(*on_floor, **marks)
+        ax.plot(eps, np.where(zero, np.nan, rel), style, color=color, label=name)
+    if any((rel == 0).any() for _, rel, _, _ in series):
+        ax.axhline(floor, color="grey", lw=0.8, ls=":")
+        ax.set_ylim(bottom=floor / 3)
+    ax.set_xscale("log")
+    ax.set_yscale("log")
     ax.axvline(1 / np.sqrt(20), color="grey", lw=0.8, ls="-.")
     ax.text(
         1 / np.sqrt(20),
-        0.97,
-        r"$1/\sqrt{20}$ ",
+        0.45,
+        r"$\varepsilon = 1/\sqrt{20}$ ",
         color="grey",
         ha="right",
-        va="top",
+        va="center",
+        rotation=90,
         transform=ax.get_xaxis_transform(),
     )
     ax.set_xlabel(field("eps").axis_label())
     ax.set_ylabel("|relative error|")
     ax.grid(alpha=0.3, which="both")
-    ax.legend(fontsize=8, ncol=2, loc="lower right")
+    ax.legend(fontsize=8, ncol=2, loc="upper center", bbox_to_anchor=(0.5, -0.12))
     ax.set_title("How far the closed forms are from the numeric solution")
     return fig
 
@@ -156,26 +238,33 @@ def plot_boundary(
     `boundaries` maps a label (e.g. `"delta_v 5%"`) to a list of eps intervals; each
     interval's ends become lines of slope -2 in log-log, and the band where Battin's form
     is within the tolerance is shaded. An interval that starts at `eps_min` (the lower end
-    of the search) is drawn down to the bottom of the plot: it extends below.
+    of the search) is shaded down to the search's lower end, itself a line of slope -2
+    (dotted): below it nothing was searched.
     """
     fig, ax = _figure(ax, figsize=(7.5, 5.5))
     r0 = np.asarray(r0, float)
     k = mu / r0**2
-    floor = None
+    searched_below = False
     for i, (label, intervals) in enumerate(boundaries.items()):
         color = f"C{i}"
         if not intervals:
             ax.plot([], [], color=color, ls=":", label=f"{label}: nowhere in range")
         for j, (lo, hi) in enumerate(intervals):
             open_below = eps_min is not None and lo <= eps_min
-            if floor is None:
-                floor = 0.1 * min(iv[1] for ivs in boundaries.values() for iv in ivs) * k.min()
-            ax.fill_between(
-                r0 / 1e3, floor if open_below else lo * k, hi * k, color=color, alpha=0.12
-            )
+            searched_below |= open_below
+            ax.fill_between(r0 / 1e3, lo * k, hi * k, color=color, alpha=0.12, lw=0)
             ax.plot(r0 / 1e3, hi * k, color=color, label=label if j == 0 else None)
             if not open_below:
                 ax.plot(r0 / 1e3, lo * k, color=color, lw=0.8, ls="--")
+    if searched_below:
+        ax.plot(
+            r0 / 1e3,
+            eps_min * k,
+            color="k",
+            lw=1,
+            ls=":",
+            label=f"lower end of the search, $\\varepsilon$ = {eps_min:.0e}: not searched below",
+        )
     ax.set_xscale("log")
     ax.set_yscale("log")
     ax.set_xlabel(R0_LABEL)
@@ -248,10 +337,22 @@ def plot_v_inf_study(a, r0: float, mu: float, results: dict, *, ax=None):
     return fig
 
 
-def plot_start_comparison(a, results: dict, *, axes=None):
-    """Delta-v and time to escape against a, a curve per start (label -> result)."""
+def plot_start_comparison(a, results: dict, *, zoom: tuple | None = None, axes=None):
+    """Delta-v and time to escape against a, a curve per start (label -> result).
+
+    `zoom`: `(a_zoom, results_zoom)`, the same starts sampled finely over a narrow range
+    of a, drawn as a third panel: each start's delta-v less its value at `a_zoom[0]` (the
+    zoom's range shaded on the first panel). A start
+    from an ellipse wiggles: each wiggle is one revolution fewer before the energy
+    reaches zero, at another phase on the orbit, and where the wiggles are narrower than
+    the spacing of `a` they are aliased; the zoom shows them resolved.
+    `axes`: two Axes (three with `zoom`), if given.
+    """
     if axes is None:
-        fig, axes = plt.subplots(1, 2, figsize=(12, 4.8), sharex=True, layout="constrained")
+        if zoom is None:
+            fig, axes = plt.subplots(1, 2, figsize=(12, 4.8), sharex=True, layout="constrained")
+        else:
+            fig, axes = plt.subplots(1, 3, figsize=(16, 4.8), layout="constrained")
     fig = axes[0].figure
     panels = (("delta_v", "km/s", 1e-3, "linear"), ("time", "days", 1 / 86400, "log"))
     for ax, (q, unit, scale, yscale) in zip(axes, panels):
@@ -263,9 +364,25 @@ def plot_start_comparison(a, results: dict, *, axes=None):
         ax.set_ylabel(field(q).axis_label(unit))
         ax.grid(alpha=0.3, which="both")
     axes[0].legend(fontsize=9)
-    fig.suptitle(
-        "Escape from a GTO (from perigee) and from a circular orbit at its perigee\n"
-        "the GTO's wiggles are real: the phase on the orbit where the energy reaches zero "
-        "shifts by a revolution from one wiggle to the next"
-    )
+    title = "Escape from a GTO (from perigee) and from a circular orbit at its perigee"
+    if zoom is not None:
+        a_zoom, results_zoom = zoom
+        a_zoom = np.asarray(a_zoom)
+        ax = axes[2]
+        for i, (label, r) in enumerate(results_zoom.items()):
+            dv = np.asarray(r.delta_v)
+            ax.plot(a_zoom, dv - dv[0], ".-", color=f"C{i}", ms=2, lw=0.8)
+        ax.set_xlabel(A_LABEL)
+        ax.set_ylabel(f"{field('delta_v').label} from its value at a = {a_zoom[0]:.2g}, m/s")
+        ax.grid(alpha=0.3, which="both")
+        ax.set_title(
+            f"zoom: a = {a_zoom[0]:.2g} to {a_zoom[-1]:.2g} m/s$^2$, {a_zoom.size} points",
+            fontsize=10,
+        )
+        axes[0].axvspan(a_zoom[0], a_zoom[-1], color="grey", alpha=0.25, lw=0)
+        title += (
+            "\nthe GTO's wiggles are real, a revolution fewer from one to the next: at low "
+            "thrust they are narrower than the sampling (left, aliased), resolved in the zoom"
+        )
+    fig.suptitle(title)
     return fig
