@@ -20,7 +20,7 @@ from ._core.defaults import (
     DEFAULT_RTOL as DEFAULT_RTOL,
     MIN_TOL as MIN_TOL,
 )
-from ._core.inputs import all_inputs, ORBIT_DEFAULTS, steering_inputs
+from ._core.inputs import all_inputs, ORBIT_DEFAULTS, steering_inputs, v_inf_of_c3
 from ._core.problem import Problem
 from ._core.result import EscapeResult, EscapeSolveError, Status
 from ._core.steering import AbstractSteering
@@ -259,6 +259,7 @@ def solve(
     true_anomaly: ArrayLike = 0.0,
     max_propellant_fraction: ArrayLike = 1.0,
     steering: AbstractSteering | None = None,
+    c3: ArrayLike | None = None,
 ) -> EscapeResult:
     """Escape conditions of the tangential-thrust spiral from a circular orbit.
 
@@ -327,6 +328,10 @@ def solve(
       engine's energy system; the others (`Radial()`) on the diffrax engine in time
       (`Cartesian()`). Where a law cannot reach the target (radial thrust below eps =
       1/8 at constant acceleration, a fixed angle of 90 degrees or more): `Status.no_escape`.
+    - `c3`: the target as a characteristic energy `C3 = v_inf^2`, m^2/s^2, instead of
+      `v_inf` (e.g. `1e6` for 1 km^2/s^2); a negative C3 is refused (an invalid
+      element in a batch). An initial orbit by its perigee and apogee: `Orbit`,
+      unpacked (`solve(a, **ej.Orbit(perigee=6678e3, apogee=42164e3))`).
 
     All five broadcast with `a` and `r0`. Those at their default everywhere are
     inactive: with none given, the seed's case runs (the arc-length system, bit for bit
@@ -344,6 +349,7 @@ def solve(
     Differentiable with `jax.grad`, `jax.jvp`, `jax.jacfwd` with respect to `a`, `r0`
     and `mu` (forward sensitivities through the integrator).
     """
+    v_inf = v_inf_of_c3(v_inf, c3, throw=throw)
     others = {
         "exhaust_velocity": exhaust_velocity,
         "v_inf": v_inf,

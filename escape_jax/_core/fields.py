@@ -148,6 +148,52 @@ _BASE = [
         "1",
         "1",
     ),
+    _f("c3", "target characteristic energy C3 = v_inf^2", "$C_3$", "m^2/s^2", "mu/r0", "C3"),
+    _f("perigee", "perigee radius of the initial orbit", "$r_p$", "m", "r0", "perigee radius"),
+    _f("apogee", "apogee radius of the initial orbit", "$r_a$", "m", "r0", "apogee radius"),
+    _f(
+        "perigee_altitude",
+        "perigee altitude of the initial orbit above the body's mean radius",
+        "$h_p$",
+        "m",
+        "r0",
+        "perigee altitude",
+    ),
+    _f(
+        "apogee_altitude",
+        "apogee altitude of the initial orbit above the body's mean radius",
+        "$h_a$",
+        "m",
+        "r0",
+        "apogee altitude",
+    ),
+    _f(
+        "start_speed",
+        "speed at the start of the spiral (vis-viva on the initial orbit)",
+        "$v_1$",
+        "m/s",
+        "sqrt(mu/r0)",
+        "start speed",
+    ),
+    _f("thrust", "thrust of the engine", "$T$", "N", "", "thrust"),
+    _f("mass", "initial mass of the spacecraft", "$m_0$", "kg", "", "initial mass"),
+    _f(
+        "sphere_of_influence",
+        "Laplace radius of the body, a (mu/mu_primary)^(2/5)",
+        r"$r_\mathrm{SOI}$",
+        "m",
+        "r0",
+        "sphere of influence",
+    ),
+    _f(
+        "beyond_sphere_of_influence",
+        "whether the end point lies beyond the body's sphere of influence (Laplace "
+        "radius): a note, the two-body answer stands",
+        "",
+        "",
+        "",
+        "beyond the sphere of influence",
+    ),
     _f("status", "status code of the element (0: ok)", "", "", "", "status"),
     _f("status_name", "status of the element, as text", "", "", "", "status"),
     _f("num_steps", "integrator steps taken", "", "1", "1", "integrator steps"),
@@ -173,6 +219,14 @@ SI_UNITS = {
         "eccentricity",
         "true_anomaly",
         "max_propellant_fraction",
+        "c3",
+        "perigee",
+        "apogee",
+        "perigee_altitude",
+        "apogee_altitude",
+        "thrust",
+        "mass",
+        "isp",
     )
 }
 """The SI unit in which each argument is taken (plain numbers are read in it)."""
@@ -189,7 +243,10 @@ constant acceleration)."""
 
 
 class Status(enum.IntEnum):
-    """Per-element status of a solve. `0` means the element holds a result."""
+    """Per-element status of a solve. `0` means the element holds a result.
+
+    An integer code (in arrays and files) that prints by name: `str(Status(8))` is
+    `"inside_body"`; `Status.inside_body.message` says what it means."""
 
     ok = 0
     max_steps_reached = 1
@@ -207,6 +264,15 @@ class Status(enum.IntEnum):
     @property
     def message(self) -> str:
         return _MESSAGES[self]
+
+    def __str__(self) -> str:
+        return self.name
+
+    def __format__(self, spec: str) -> str:
+        # By name (`f"{status}"`, `f"{status:>12}"`); a number format gives the code.
+        if spec and spec[-1] in "bcdnoxX":
+            return int.__format__(self, spec)
+        return format(self.name, spec)
 
 
 _MESSAGES = {

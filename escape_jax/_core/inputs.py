@@ -9,8 +9,10 @@ dropped. NumPy masked arrays keep their mask: masked elements get their own stat
 
 import dataclasses
 import functools
+import math
 import os
 import sys
+from collections.abc import Mapping
 
 import jax
 import jax.numpy as jnp
@@ -18,7 +20,7 @@ import numpy as np
 from jaxtyping import Array, ArrayLike, Float, Int
 
 from . import x64 as _x64  # switches JAX to 64-bit floats (see _x64)
-from .bodies import BODIES, RADII
+from .bodies import BODIES, body_mu, body_radius, RADII
 from .fields import SI_UNITS
 from .result import Status
 from .steering import AbstractSteering, is_tangential
@@ -29,10 +31,10 @@ _NAMES = ("a", "r0", "mu")
 
 # The same units as astropy and pint spell them.
 _ASTROPY = {"m/s^2": "m / s2", "m": "m", "m^3/s^2": "m3 / s2", "m/s": "m / s", "s": "s", "1": ""}
-_ASTROPY["rad"] = "rad"
+_ASTROPY.update({"rad": "rad", "m^2/s^2": "m2 / s2", "N": "N", "kg": "kg"})
 _PINT = {"m/s^2": "m / s**2", "m": "m", "m^3/s^2": "m**3 / s**2", "m/s": "m / s", "s": "s"}
 _PINT["1"] = "dimensionless"
-_PINT["rad"] = "radian"
+_PINT.update({"rad": "radian", "m^2/s^2": "m**2 / s**2", "N": "newton", "kg": "kilogram"})
 
 _TINY = float(np.finfo(np.float64).tiny)  # the smallest normal float64
 
@@ -477,3 +479,196 @@ def steering_inputs(steering, a, r0, mu, given: dict, code, *, throw: bool | Non
         )
     code = jnp.where(hopeless, Status.no_escape, code)
     return steering, a, r0, mu, given, code
+
+
+def v_inf_of_c3(v_inf, c3, *, throw: bool | None):
+    """The `v_inf` of a solve given as a C3: `sqrt(c3)`, or `v_inf` itself without one.
+
+    `c3` (m^2/s^2, or a quantity of specific energy) is the target's characteristic
+    energy `v_inf^2`; with it, `v_inf` must be left at 0. A negative or non-finite C3 is
+    refused (`throw=True`, or `throw=None` and a scalar `c3`) or gives NaN, hence
+    `Status.invalid_input`, for its elements alone.
+    """
+    if c3 is None:
+        return v_inf
+    given = c3
+    c3, mask = as_float_array("c3", c3)
+    if mask is not None:
+        raise ValueError("c3 is a masked array; masks are supported on a, r0, mu only")
+    if not _at_default(as_float_array("v_inf", v_inf)[0], 0.0):
+        raise ValueError(
+            f"give v_inf or c3 (= v_inf^2), not both: got v_inf={v_inf!r} and c3={given!r}"
+        )
+    bad = ~((c3 >= 0) & (c3 < jnp.inf))
+    raise_now = throw if throw is not None else c3.shape == ()
+    if raise_now and _is_concrete(c3) and bool(np.any(np.asarray(bad))):
+        i = int(np.argmax(np.asarray(bad).reshape(-1)))
+        value = np.asarray(c3).reshape(-1)[i].item()
+        raise ValueError(
+            f"c3 must be non-negative and finite (a negative C3 is a bound orbit, not a "
+            f"departure), got {_where('c3', c3.shape, i)}={value!r}"
+        )
+    return jnp.sqrt(jnp.where(bad, jnp.nan, c3))
+
+
+START_POINTS = ("perigee", "apogee")
+"""Where an `Orbit` given by its apsides starts the spiral (`start`)."""
+
+
+class Orbit(Mapping):
+    """The initial orbit as engineers state it, by its perigee and apogee (radii, or
+    altitudes above the body's mean radius), converted once into the `r0`,
+    `eccentricity` and `true_anomaly` of `solve`.
+
+    An `Orbit` is a mapping of those three (and of `mu` when a `body` is named), so that
+    every function that takes them takes it unpacked:
+
+    ```python
+    gto = ej.Orbit(perigee=6678e3, apogee=42164e3)          # a GTO, start at perigee
+    r = ej.solve(0.2 / 500, **gto, exhaust_velocity=1600 * 9.80665, c3=1e6)
+    ej.Orbit(perigee_altitude=300e3, apogee_altitude=35786e3, start="apogee")
+    ej.Orbit(perigee=3700e3, apogee=20000e3, body="mars")   # adds mu=Mars's
+    ```
+
+    **Arguments** (keywords; SI, or astropy/pint quantities):
+
+    - `perigee` or `perigee_altitude`, and `apogee` or `apogee_altitude`: each apsis
+      once, as a radius from the body's centre (m) or an altitude above its mean
+      radius (m; `RADII`). `perigee <= apogee`; equal apsides are a circle.
+    - `body`: the body by name (`BODIES`): its radius for the altitudes (default
+      Earth's) and for the check that the perigee is above the surface, and its `mu`,
+      which the mapping then carries.
+    - `start`: `"perigee"` (default; `r0` is the perigee radius, true anomaly 0) or
+      `"apogee"` (`r0` the apogee radius, true anomaly pi).
+    - `true_anomaly`: any other start point, rad (not with `start`); `r0` is then the
+      radius there, `p/(1 + e cos nu)` with `p = 2 r_a r_p/(r_a + r_p)`.
+    - `throw`: as for `solve`: `True` raises for any invalid element, `None` (default)
+      for scalar input only, `False` never (an invalid element gets NaN, so
+      `Status.invalid_input` in a solve; a perigee inside the body gets
+      `Status.inside_body` from the solve's own check).
+
+    **Attributes:** `r0`, `eccentricity` (`(r_a - r_p)/(r_a + r_p)`), `true_anomaly`
+    (float64 arrays of the broadcast shape), `perigee`, `apogee` (radii, m), `body` and
+    `mu` (None without a `body`).
+    """
+
+    def __init__(
+        self,
+        *,
+        perigee=None,
+        apogee=None,
+        perigee_altitude=None,
+        apogee_altitude=None,
+        body: str | None = None,
+        start: str | None = None,
+        true_anomaly=None,
+        throw: bool | None = None,
+    ):
+        if start is not None and start not in START_POINTS:
+            raise ValueError(f"start must be 'perigee' or 'apogee', got start={start!r}")
+        if start is not None and true_anomaly is not None:
+            raise ValueError(
+                f"give start or true_anomaly, not both (start={start!r} is true anomaly "
+                f"{0 if start == 'perigee' else 'pi'}; got true_anomaly={true_anomaly!r})"
+            )
+        altitudes = perigee_altitude is not None or apogee_altitude is not None
+        radius = body_radius(body) if body is not None else None
+        if radius is None and altitudes:
+            radius = RADII["earth"]
+        rp = self._apsis("perigee", perigee, perigee_altitude, radius)
+        ra = self._apsis("apogee", apogee, apogee_altitude, radius)
+        nu = None if true_anomaly is None else as_float_array("true_anomaly", true_anomaly)[0]
+        shape = jnp.broadcast_shapes(rp.shape, ra.shape, () if nu is None else nu.shape)
+        rp, ra = jnp.broadcast_to(rp, shape), jnp.broadcast_to(ra, shape)
+        bad = ~(_normal_positive(rp) & _normal_positive(ra) & (rp <= ra))
+        if nu is not None:
+            nu = jnp.broadcast_to(nu, shape)
+            bad = bad | ~jnp.isfinite(nu)
+        raise_now = throw if throw is not None else shape == ()
+        concrete = all(_is_concrete(x) for x in (rp, ra, nu))
+        if raise_now and concrete:
+            self._refuse(rp, ra, nu, radius, body)
+        e = (ra - rp) / (ra + rp)
+        if nu is None:
+            nu = jnp.full(shape, 0.0 if start != "apogee" else math.pi, jnp.float64)
+            r0 = ra if start == "apogee" else rp
+        else:
+            r0 = 2.0 * ra * rp / (ra + rp) / (1.0 + e * jnp.cos(nu))
+        self.r0 = jnp.where(bad, jnp.nan, r0)
+        self.eccentricity = jnp.where(bad, jnp.nan, e)
+        self.true_anomaly = nu
+        self.perigee, self.apogee = rp, ra
+        self.body = None if body is None else body.strip().lower()
+        self.mu = None if body is None else body_mu(body)
+
+    @staticmethod
+    def _apsis(name, r, h, radius):
+        if r is not None and h is not None:
+            raise ValueError(f"give {name} or {name}_altitude, not both")
+        if r is None and h is None:
+            raise ValueError(
+                f"the {name} is needed: {name}= (a radius from the body's centre) or "
+                f"{name}_altitude= (above its mean radius)"
+            )
+        if r is not None:
+            return as_float_array(name, r)[0]
+        return radius + as_float_array(f"{name}_altitude", h)[0]
+
+    @staticmethod
+    def _refuse(rp, ra, nu, radius, body):
+        """Raise for the first invalid element: the reason, the values, the names."""
+        rp_np, ra_np = np.asarray(rp), np.asarray(ra)
+        shape = rp_np.shape
+        for name, x in (("perigee", rp_np), ("apogee", ra_np)):
+            bad = ~(np.isfinite(x) & (x > 0))
+            if bad.any():
+                i = int(np.argmax(bad.reshape(-1)))
+                raise ValueError(
+                    f"the {name} radius must be positive and finite, got "
+                    f"{_where(name, shape, i)}={x.reshape(-1)[i].item()!r} m"
+                )
+        if nu is not None and not np.all(np.isfinite(np.asarray(nu))):
+            raise ValueError(f"true_anomaly must be finite, got true_anomaly={nu!r}")
+        above = rp_np > ra_np
+        if above.any():
+            i = int(np.argmax(above.reshape(-1)))
+            rp_i, ra_i = rp_np.reshape(-1)[i], ra_np.reshape(-1)[i]
+            raise ValueError(
+                f"the perigee must not be above the apogee, got {_where('perigee', shape, i)}"
+                f" = {rp_i / 1e3:,.6g} km > {_where('apogee', shape, i)} = {ra_i / 1e3:,.6g} km"
+            )
+        if radius is not None and np.any(rp_np < radius):
+            i = int(np.argmax((rp_np < radius).reshape(-1)))
+            name = (body or "earth").strip().capitalize()
+            raise ValueError(
+                f"the perigee, {rp_np.reshape(-1)[i] / 1e3:,.6g} km from the centre "
+                f"(altitude {(rp_np.reshape(-1)[i] - radius) / 1e3:,.6g} km), is inside "
+                f"{name}, radius {radius / 1e3:,.6g} km"
+            )
+
+    def _keys(self) -> tuple[str, ...]:
+        return ("r0", "eccentricity", "true_anomaly", *(() if self.mu is None else ("mu",)))
+
+    def __getitem__(self, key):
+        if key not in self._keys():
+            raise KeyError(key)
+        return getattr(self, key)
+
+    def __iter__(self):
+        return iter(self._keys())
+
+    def __len__(self) -> int:
+        return len(self._keys())
+
+    def __repr__(self) -> str:
+        if not all(_is_concrete(x) for x in (self.r0, self.eccentricity)):
+            return f"Orbit(<traced>, keys={list(self)})"
+        if np.shape(self.r0) != ():
+            return f"Orbit(shape {np.shape(self.r0)}, keys={list(self)})"
+        body = "" if self.body is None else f", {self.body.capitalize()}"
+        return (
+            f"Orbit(perigee {float(self.perigee) / 1e3:,.6g} km x apogee "
+            f"{float(self.apogee) / 1e3:,.6g} km{body}: r0={float(self.r0)!r} m, "
+            f"eccentricity={float(self.eccentricity)!r}, "
+            f"true_anomaly={float(self.true_anomaly)!r} rad)"
+        )

@@ -87,12 +87,83 @@ class EscapeResult(eqx.Module):
         frame.attrs["units"] = units(frame.columns)
         return frame
 
+    def __repr__(self) -> str:
+        """Values with their units and statuses by name: every element of a small result
+        (up to `_SHOWN` of them), the shape, the status counts and the range of each
+        field over the elements that hold a result for a larger one. Traced results
+        (inside `jax.jit`, `jax.vmap`) print as equinox prints any module."""
+        try:
+            fields = {name: np.asarray(getattr(self, name)) for name in _FIELDS}
+        except Exception:  # tracers, or leaves that are not arrays (a filtered pytree)
+            return super().__repr__()
+        return _describe(fields)
+
     def to_dict(self) -> dict[str, np.ndarray]:
         """Every field as a NumPy array (for CSV, JSON or pandas)."""
         return {
             name: np.asarray(getattr(self, name))
             for name in ("eps", *OUTPUTS, "status", "num_steps")
         }
+
+
+_FIELDS = ("eps", *OUTPUTS, "status", "num_steps")
+_SHOWN = 6  # a result of at most this many elements prints every element
+_DAY = 86400.0
+
+
+def _show(name: str, x: float) -> str:
+    """One value of field `name` with its unit, e.g. `248,118.3 km`, `15.25 d`."""
+    if not np.isfinite(x):
+        return "nan"
+    if name in ("path", "radius"):
+        return f"{x / 1e3:,.7g} km" if abs(x) >= 1e4 else f"{x:.7g} m"
+    if name == "time":
+        return f"{x:.6g} s ({x / _DAY:,.5g} d)" if x >= 3600 else f"{x:.6g} s"
+    if name == "delta_v":
+        return f"{x:,.7g} m/s"
+    if name == "flight_path_angle":
+        return f"{x:.6g} rad ({np.degrees(x):.4g} deg)"
+    if name == "propellant_fraction":
+        return f"{100 * x:.6g} %"
+    return f"{x:.7g}"
+
+
+def _describe(fields: dict[str, np.ndarray]) -> str:
+    status = fields["status"].astype(int)
+    shape, size = status.shape, status.size
+    counts = {Status(int(c)).name: int(n) for c, n in zip(*np.unique(status, return_counts=True))}
+    width = max(map(len, _FIELDS[:-2]))
+    if size == 1:
+        code = Status(int(status.reshape(-1)[0]))
+        head = f"status={code}" + ("" if code == Status.ok else f" ({code.message})")
+        head += f", num_steps={int(fields['num_steps'].reshape(-1)[0]):,}"
+        shown = "" if shape == () else f"shape={shape}, "
+        lines = [f"EscapeResult({shown}{head})"]
+        for name in _FIELDS[:-2]:
+            lines.append(f"  {name:<{width}} = {_show(name, float(fields[name].reshape(-1)[0]))}")
+        return "\n".join(lines)
+    tally = ", ".join(f"{n:,} {name}" for name, n in sorted(counts.items(), key=lambda x: -x[1]))
+    lines = [f"EscapeResult(shape={shape}, {size:,} elements: {tally})"]
+    if size == 0:
+        return lines[0]
+    if size <= _SHOWN:
+        for name in _FIELDS[:-2]:
+            values = ", ".join(_show(name, float(x)) for x in fields[name].reshape(-1))
+            lines.append(f"  {name:<{width}} = [{values}]")
+        names = ", ".join(Status(int(c)).name for c in status.reshape(-1))
+        lines.append(f"  {'status':<{width}} = [{names}]")
+        steps = ", ".join(f"{int(n):,}" for n in fields["num_steps"].reshape(-1))
+        lines.append(f"  {'num_steps':<{width}} = [{steps}]")
+        return "\n".join(lines)
+    ok = status == Status.ok
+    if not ok.any():
+        return lines[0]
+    for name in _FIELDS[:-2]:
+        values = fields[name][ok]
+        lo, hi = float(np.min(values)), float(np.max(values))
+        lines.append(f"  {name:<{width}} in [{_show(name, lo)}, {_show(name, hi)}]")
+    lines.append(f"  (ranges over the {int(ok.sum()):,} elements that hold a result)")
+    return "\n".join(lines)
 
 
 def closed_form_result(
