@@ -6,11 +6,12 @@ import math
 import re
 
 from .._core import defaults
-from .._core.bodies import body_mu, G0
+from .._core.bodies import body_mu, body_of_mu, G0
 from .._io.units import (
     ACCELERATION_UNITS,
     ANGLE_UNITS,
     FORCE_UNITS,
+    LENGTH_UNITS,
     MASS_UNITS,
     MU_UNITS,
     parse_quantity,
@@ -64,17 +65,29 @@ def add_tolerances(p: argparse.ArgumentParser, accuracy: bool = False) -> None:
         )
 
 
+# A characteristic energy C3 (a speed squared), as typed after `--c3`.
+SPECIFIC_ENERGY_UNITS = {"m^2/s^2": 1.0, "m2/s2": 1.0, "km^2/s^2": 1e6, "km2/s2": 1e6}
+
+_INFINITE = re.compile(r"^\s*\+?inf(inity)?\s*(?P<unit>\S*)\s*$", re.IGNORECASE)
+
+
 def add_problem_options(p: argparse.ArgumentParser) -> None:
     """The flags of the problem's scalar settings, spelt as on `solve`."""
     g = p.add_mutually_exclusive_group()
     g.add_argument(
         "--exhaust-velocity",
         dest="exhaust_velocity",
-        help="exhaust velocity, m/s or km/s (default: infinite, constant acceleration)",
+        help="exhaust velocity, m/s or km/s (default: inf, infinite: constant acceleration)",
     )
     g.add_argument("--isp", help="specific impulse, s (exhaust velocity = isp * 9.80665 m/s)")
-    p.add_argument(
+    g = p.add_mutually_exclusive_group()
+    g.add_argument(
         "--v-inf", dest="v_inf", help="target hyperbolic excess speed, m/s or km/s (default 0)"
+    )
+    g.add_argument(
+        "--c3",
+        help="target characteristic energy C3 = v_inf^2 instead of --v-inf: m^2/s^2 or "
+        "km^2/s^2 (1km^2/s^2)",
     )
     p.add_argument("--ecc", help="eccentricity of the initial orbit (default 0)")
     p.add_argument(
@@ -91,43 +104,202 @@ def mu_from_args(args) -> tuple[float, str]:
     return body_mu(name), name.strip().capitalize()
 
 
-def acceleration(args) -> float | None:
-    """`--a`, or `--thrust`/`--mass`, in m/s^2; None when neither is given."""
-    if args.a is not None and (args.thrust is not None or args.mass is not None):
-        raise ValueError("give either --a or --thrust with --mass, not both")
-    if args.a is not None:
-        return parse_quantity(args.a, ACCELERATION_UNITS, "a")
-    if args.thrust is not None and args.mass is not None:
-        thrust = parse_quantity(args.thrust, FORCE_UNITS, "thrust")
-        return thrust / parse_quantity(args.mass, MASS_UNITS, "mass")
-    return None
+def add_orbit_options(p: argparse.ArgumentParser, r0_help: str) -> None:
+    """`--r0` and the initial orbit by its apsides: radii or altitudes, and the start."""
+    p.add_argument("--r0", help=r0_help)
+    g = p.add_mutually_exclusive_group()
+    g.add_argument(
+        "--perigee", help="perigee radius from the body's centre, instead of --r0/--ecc (6678km)"
+    )
+    g.add_argument(
+        "--perigee-altitude",
+        dest="perigee_altitude",
+        help="perigee altitude above the body's mean radius, instead of --perigee (300km)",
+    )
+    g = p.add_mutually_exclusive_group()
+    g.add_argument("--apogee", help="apogee radius from the body's centre (42164km)")
+    g.add_argument(
+        "--apogee-altitude",
+        dest="apogee_altitude",
+        help="apogee altitude above the body's mean radius, instead of --apogee",
+    )
+    p.add_argument(
+        "--start",
+        choices=("perigee", "apogee"),
+        help="with --perigee/--apogee: where the spiral starts (default perigee; "
+        "--true-anomaly for any other point)",
+    )
 
 
-def thrust_args(args) -> dict:
-    """The acceleration and the thrust/orbit parameters of `escape-jax solve`, in SI."""
-    a = acceleration(args)
-    if a is None:
-        raise ValueError("the thrust acceleration is needed: --a, or --thrust with --mass")
-    return {"a": a, **problem_args(args)}
+_APSIDES = ("perigee", "perigee_altitude", "apogee", "apogee_altitude")
 
 
-def problem_args(args) -> dict:
-    """`--exhaust-velocity`/`--isp`, `--v-inf`, `--ecc`, `--true-anomaly` in SI (as `solve`)."""
-    c = math.inf
-    if args.exhaust_velocity is not None:
-        c = parse_quantity(args.exhaust_velocity, SPEED_UNITS, "exhaust_velocity")
-    elif args.isp is not None:
-        c = parse_quantity(args.isp, TIME_UNITS, "isp") * G0
-    out = {"exhaust_velocity": c, "v_inf": 0.0, "eccentricity": 0.0, "true_anomaly": 0.0}
-    if args.v_inf is not None:
-        out["v_inf"] = parse_quantity(args.v_inf, SPEED_UNITS, "v_inf", sign="non-negative")
+def _flag(name: str) -> str:
+    return "--" + name.replace("_", "-")
+
+
+def start_args(args, mu: float, required: bool = True) -> dict:
+    """The initial orbit in `solve`'s terms, `{"r0", "eccentricity", "true_anomaly"}`:
+    `--r0` with `--ecc` and `--true-anomaly`, or the apsides converted once (`Orbit`).
+
+    Without `required`, no `--r0` and no apsides give `{}` (design's `--solve-for r0`).
+    """
+    apsides = [n for n in _APSIDES if getattr(args, n) is not None]
+    start = getattr(args, "start", None)
+    if not apsides:
+        if start is not None:
+            raise ValueError(f"--start {start} needs the orbit's --perigee and --apogee")
+        if args.r0 is None:
+            if required:
+                raise ValueError(
+                    "the initial orbit is needed: --r0 (with --ecc), or --perigee and --apogee"
+                )
+            return {}
+        out = {"r0": parse_quantity(args.r0, LENGTH_UNITS, "r0")}
+        return {**out, **_orbit_shape(args)}
+    for other in ("r0", "ecc"):
+        if getattr(args, other) is not None:
+            raise ValueError(
+                f"give --r0/--ecc or the apsides, not both: {_flag(other)} with "
+                f"{_flag(apsides[0])} (the apsides fix the "
+                f"{'start radius' if other == 'r0' else 'eccentricity'})"
+            )
+    for which in ("perigee", "apogee"):
+        if getattr(args, which) is None and getattr(args, f"{which}_altitude") is None:
+            raise ValueError(
+                f"the orbit needs its {which} too: --{which} (a radius) or --{which}-altitude"
+            )
+    if start is not None and args.true_anomaly is not None:
+        raise ValueError(
+            f"give --start or --true-anomaly, not both (--start {start} is the true anomaly "
+            f"{'0' if start == 'perigee' else 'pi'})"
+        )
+    body = None
+    if any(n.endswith("_altitude") for n in apsides):
+        body = _body_of(args, mu)
+    elif args.body is not None:
+        body = args.body
+    kw = {n: parse_quantity(getattr(args, n), LENGTH_UNITS, n, sign=_SIGN[n]) for n in apsides}
+    if args.true_anomaly is not None:
+        kw["true_anomaly"] = parse_quantity(
+            args.true_anomaly, ANGLE_UNITS, "true_anomaly", sign="finite"
+        )
+    from .._core.inputs import Orbit
+
+    orbit = Orbit(**kw, body=body, start=start, throw=True)
+    return {k: float(orbit[k]) for k in ("r0", "eccentricity", "true_anomaly")}
+
+
+_SIGN = {
+    "perigee": "positive",
+    "apogee": "positive",
+    "perigee_altitude": "finite",
+    "apogee_altitude": "finite",
+}
+
+
+def _body_of(args, mu: float) -> str:
+    """The body whose mean radius the altitudes are above: `--body`, or the body whose
+    `--mu` it is."""
+    if args.body is not None:
+        return args.body
+    if args.mu is None:
+        return "earth"
+    name = body_of_mu(mu)
+    if name is None:
+        raise ValueError(
+            f"--perigee-altitude/--apogee-altitude are above a body's mean radius, and --mu "
+            f"{args.mu} is no known body's: give --body, or the radii (--perigee, --apogee)"
+        )
+    return name
+
+
+def _orbit_shape(args) -> dict:
+    out = {"eccentricity": 0.0, "true_anomaly": 0.0}
     if args.ecc is not None:
-        out["eccentricity"] = parse_quantity(args.ecc, {}, "eccentricity", sign="non-negative")
+        out["eccentricity"] = _pure_number(args.ecc, "eccentricity", "--ecc")
     if args.true_anomaly is not None:
         out["true_anomaly"] = parse_quantity(
             args.true_anomaly, ANGLE_UNITS, "true_anomaly", sign="finite"
         )
     return out
+
+
+def _pure_number(text: str, what: str, flag: str) -> float:
+    try:
+        return parse_quantity(text, {}, what, sign="non-negative")
+    except ValueError as exc:
+        if "unknown unit" not in str(exc):
+            raise
+        raise ValueError(
+            f"{what} is a pure number and takes no unit, got {flag} {text!r} (30% is 0.3)"
+        ) from None
+
+
+def acceleration(args, unknown: str | None = None) -> float | None:
+    """`--a`, or `--thrust` with `--mass`, in m/s^2; None when neither is given.
+
+    Half a spacecraft is refused: `--thrust` without `--mass` or the other way round,
+    unless the missing one is the `unknown` that `design` finds.
+    """
+    spacecraft = [n for n in ("thrust", "mass") if getattr(args, n) is not None]
+    if args.a is not None and spacecraft:
+        raise ValueError(
+            f"give either --a or --thrust with --mass, not both (got --{spacecraft[0]})"
+        )
+    if args.a is not None:
+        return parse_quantity(args.a, ACCELERATION_UNITS, "a")
+    if len(spacecraft) == 1 and unknown not in ("thrust", "mass"):
+        given, missing = spacecraft[0], {"thrust": "mass", "mass": "thrust"}[spacecraft[0]]
+        raise ValueError(
+            f"--{given} needs --{missing} too: the thrust acceleration is thrust/mass (or give --a)"
+        )
+    if len(spacecraft) == 2:
+        thrust = parse_quantity(args.thrust, FORCE_UNITS, "thrust")
+        return thrust / parse_quantity(args.mass, MASS_UNITS, "mass")
+    return None
+
+
+def spacecraft_args(args) -> dict:
+    """`--thrust` and `--mass` in SI, those given."""
+    out = {}
+    if args.thrust is not None:
+        out["thrust"] = parse_quantity(args.thrust, FORCE_UNITS, "thrust")
+    if args.mass is not None:
+        out["mass"] = parse_quantity(args.mass, MASS_UNITS, "mass")
+    return out
+
+
+def problem_args(args) -> dict:
+    """`--exhaust-velocity`/`--isp`, `--v-inf`/`--c3`, `--ecc`, `--true-anomaly` in SI (as
+    `solve`; a C3 becomes its `v_inf = sqrt(C3)`)."""
+    c = math.inf
+    if args.exhaust_velocity is not None:
+        c = _or_infinite(args.exhaust_velocity, SPEED_UNITS, "exhaust_velocity")
+    elif args.isp is not None:
+        c = _or_infinite(args.isp, TIME_UNITS, "isp") * G0
+    out = {"exhaust_velocity": c, "v_inf": 0.0, **_orbit_shape(args)}
+    if args.v_inf is not None:
+        out["v_inf"] = parse_quantity(args.v_inf, SPEED_UNITS, "v_inf", sign="non-negative")
+    elif getattr(args, "c3", None) is not None:
+        out["v_inf"] = math.sqrt(c3_of(args))
+    return out
+
+
+def c3_of(args) -> float | None:
+    """`--c3` in m^2/s^2 (None when not given)."""
+    if getattr(args, "c3", None) is None:
+        return None
+    return parse_quantity(args.c3, SPECIFIC_ENERGY_UNITS, "c3", sign="non-negative")
+
+
+def _or_infinite(text: str, units: dict[str, float], what: str) -> float:
+    """A positive quantity, or `inf` (the default of an exhaust velocity: constant
+    acceleration), with or without a unit of `units`."""
+    match = _INFINITE.match(text)
+    if match and (not match["unit"] or match["unit"] in units):
+        return math.inf
+    return parse_quantity(text, units, what)
 
 
 def grid(spec, units, what):

@@ -11,9 +11,26 @@ from .._io.units import DURATION_UNITS
 DAY = DURATION_UNITS["d"]  # s
 
 
-def label(name: str) -> str:
-    """A table's row label: the field's short label, e.g. `radius at escape`."""
-    return field(name).label
+def label(name: str, target: str | None = None) -> str:
+    """A table's row label: the field's short label, e.g. `radius at escape`; with a
+    `target` other than zero energy, what the spiral ends at instead (`time to C3 =
+    1 km^2/s^2`)."""
+    text = field(name).label
+    if target is not None and text.endswith(" escape"):
+        text = text[: -len("escape")] + target
+    return text
+
+
+def c3_text(c3: float) -> str:
+    """`C3 = 1 km^2/s^2` (in m^2/s^2 below 1e3 m^2/s^2)."""
+    if c3 >= 1e3:
+        return f"C3 = {c3 / 1e6:.6g} km^2/s^2"
+    return f"C3 = {c3:.6g} m^2/s^2"
+
+
+def km(x: float) -> str:
+    """A length in km with thousands separators, up to 8 significant digits."""
+    return f"{x / 1e3:,.8g} km"
 
 
 def number(x) -> float | None:

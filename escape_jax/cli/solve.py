@@ -2,18 +2,21 @@
 
 import math
 
+from .._core.bodies import body_of_mu, G0, sphere_of_influence
 from .._core.cases import is_kappa_case, is_seed_case
 from .._core.fields import document, FIELDS, OUTPUTS, QUANTITIES
-from .._io.units import LENGTH_UNITS, parse_quantity
 from .args import (
+    acceleration,
     add_body_options,
     add_max_steps,
+    add_orbit_options,
     add_problem_options,
     add_tolerances,
     mu_from_args,
-    thrust_args,
+    problem_args,
+    start_args,
 )
-from .output import fmt, label, number, pct, print_json
+from .output import c3_text, fmt, km, label, number, pct, print_json
 
 
 def add_parser(sub) -> None:
@@ -23,7 +26,7 @@ def add_parser(sub) -> None:
     )
     p.add_argument("--thrust", help="thrust, N or mN (with --mass: a = thrust/mass)")
     p.add_argument("--mass", help="initial mass, kg (with --thrust)")
-    p.add_argument("--r0", required=True, help="initial orbit radius: m, km or au (7000km)")
+    add_orbit_options(p, "initial orbit radius: m, km or au (7000km); or --perigee/--apogee")
     add_body_options(p)
     add_problem_options(p)
     p.add_argument("--formulation", choices=("arc-length", "cartesian"), default="arc-length")
@@ -45,14 +48,36 @@ def add_parser(sub) -> None:
     p.set_defaults(func=run)
 
 
-def _solve_settings(args) -> dict:
+def _solve_settings(args, given: dict) -> dict:
     return {
-        "formulation": args.formulation,
+        "formulation": _formulation_used(args.formulation, given),
         "rtol": args.rtol,
         "atol": args.atol,
         "accuracy": args.accuracy,
         "max_steps": args.max_steps,
         "engine": args.engine,
+    }
+
+
+def _formulation_used(asked: str, given: dict) -> str:
+    """The formulation `solve` runs: the arc-length system stands for the energy one
+    away from the seed's case (every parameter at its default)."""
+    seed = is_seed_case(**{k: given[k] for k in _CASE}) and given["true_anomaly"] == 0
+    return "energy" if asked == "arc-length" and not seed else asked
+
+
+_CASE = ("exhaust_velocity", "v_inf", "eccentricity")
+
+
+def start_orbit(r0: float, mu: float, eccentricity: float, true_anomaly: float) -> dict:
+    """The initial orbit of `solve`'s parameters: its apsides (m) and the speed at the
+    start point (vis-viva), beside the circular speed `v0 = sqrt(mu/r0)`."""
+    p = r0 * (1.0 + eccentricity * math.cos(true_anomaly))  # the semi-latus rectum
+    return {
+        "perigee": p / (1.0 + eccentricity),
+        "apogee": p / (1.0 - eccentricity) if eccentricity < 1 else math.inf,
+        "start_speed": math.sqrt(mu * (2.0 / r0 - (1.0 - eccentricity**2) / p)),
+        "circular_speed": math.sqrt(mu / r0),
     }
 
 
@@ -63,10 +88,12 @@ def run(args) -> int:
     from .._workflows.compare import compare
     from .._workflows.fit import default_corrections
 
-    given = thrust_args(args)
-    a = given.pop("a")
-    r0 = parse_quantity(args.r0, LENGTH_UNITS, "r0")
+    a = acceleration(args)
+    if a is None:
+        raise ValueError("the thrust acceleration is needed: --a, or --thrust with --mass")
     mu, body = mu_from_args(args)
+    given = {**problem_args(args), **start_args(args, mu)}
+    r0 = given.pop("r0")
     formulation = Cartesian() if args.formulation == "cartesian" else ArcLength()
     c = compare(
         a,
@@ -83,9 +110,14 @@ def run(args) -> int:
     num, bat, cor = c.numeric, c.battin, c.corrected
     rel, rel_cor = c.relative_error, c.corrected_relative_error
     eps = float(num.eps)
-    case = {k: given[k] for k in ("exhaust_velocity", "v_inf", "eccentricity")}
+    case = {k: given[k] for k in _CASE}
     seed_case = is_seed_case(**case)
     battin_valid = eps < EPS_BATTIN_MAX and seed_case
+    orbit = start_orbit(r0, mu, given["eccentricity"], given["true_anomaly"])
+    name = body_of_mu(mu)
+    soi = sphere_of_influence(name) if name is not None else None
+    end = float(num.radius)
+    beyond = None if soi is None or not math.isfinite(end) else end > soi
     elasticities = None
     if getattr(args, "sensitivities", False):
         from .._workflows.sensitivity import sensitivities
@@ -98,6 +130,8 @@ def run(args) -> int:
         inputs = {"a": a, "r0": r0, "mu": mu}
         # An infinite exhaust velocity (constant acceleration) is null in JSON.
         inputs.update({k: number(v) for k, v in given.items()})
+        inputs["c3"] = given["v_inf"] ** 2
+        inputs.update({k: number(orbit[k]) for k in ("perigee", "apogee")})
         out = {
             "eps": eps,
             "numeric": {k: number(getattr(num, k)) for k in OUTPUTS},
@@ -108,61 +142,60 @@ def run(args) -> int:
             "inputs": inputs,
             "battin_valid": battin_valid,
             "num_steps": int(num.num_steps),
+            "start_speed": orbit["start_speed"],
+            "sphere_of_influence": None if soi is None else number(soi),
+            "beyond_sphere_of_influence": beyond,
         }
         if elasticities is not None:
             out["elasticities"] = {
                 o: {i: number(v) for i, v in row.items()} for o, row in elasticities.items()
             }
-        names = ("a", "r0", "mu", *given, "eps", *OUTPUTS, "num_steps")
-        print_json(document(out, names=names, settings=_solve_settings(args)))
+        names = ("a", "r0", "mu", *given, "c3", "perigee", "apogee", "eps", *OUTPUTS)
+        names += ("num_steps", "start_speed", "sphere_of_influence")
+        print_json(document(out, names=names, settings=_solve_settings(args, given)))
         return 0
-    v0 = math.sqrt(mu / r0)
-    orbit = "a circular orbit" if given["eccentricity"] == 0 else "an elliptic orbit at"
+    target = None if given["v_inf"] == 0 else c3_text(given["v_inf"] ** 2)
+    _print_header(args, a, r0, mu, body, given, orbit, target)
     print(
-        f"Tangential thrust a = {a:g} m/s^2 from {orbit} r0 = {r0 / 1e3:,.3f} km"
-        f" ({body}, mu = {mu:.10g} m^3/s^2)"
-    )
-    if not seed_case or given["true_anomaly"] != 0:
-        print(
-            f"exhaust velocity = {given['exhaust_velocity']:g} m/s    v_inf = "
-            f"{given['v_inf']:g} m/s    eccentricity = {given['eccentricity']:g}    "
-            f"true anomaly = {given['true_anomaly']:g} rad"
-        )
-    print(
-        f"eps = a r0^2/mu = {eps:.6e}    v0 = {v0:,.3f} m/s"
-        f"    integrator steps: {int(num.num_steps):,}"
+        f"eps = a r0^2/mu = {eps:.6e}    integrator steps: {int(num.num_steps):,}    "
+        f"formulation: {_formulation_used(args.formulation, given)}"
     )
     print()
-    print(
-        f"{'quantity':<22}{'numeric':>30}{'Battin':>30}{'rel. error':>12}"
-        f"{'corrected':>30}{'rel. error':>12}"
-    )
+    columns = [("numeric", lambda k: fmt(k, getattr(num, k)))]
+    if _any_value(bat):
+        columns.append(("Battin", lambda k: fmt(k, getattr(bat, k))))
+        columns.append(("rel. error", lambda k: pct(rel[k]) if k in rel else "n/a"))
+    if _any_value(cor):
+        columns.append(("corrected", lambda k: fmt(k, getattr(cor, k))))
+        columns.append(("rel. error", lambda k: pct(rel_cor[k]) if k in rel_cor else "n/a"))
+    width = max(len("quantity"), *(len(label(k, target)) for k in OUTPUTS)) + 2
+    cell = {"rel. error": 12}
+    print(f"{'quantity':<{width}}" + "".join(f"{h:>{cell.get(h, 30)}}" for h, _ in columns))
     for k in OUTPUTS:
-        err = rel[k] if k in rel else float("nan")
-        err_c = rel_cor[k] if k in rel_cor else float("nan")
-        print(
-            f"{label(k):<22}{fmt(k, getattr(num, k)):>30}{fmt(k, getattr(bat, k)):>30}"
-            f"{pct(err):>12}{fmt(k, getattr(cor, k)):>30}{pct(err_c):>12}"
-        )
+        cells = "".join(f"{value(k):>{cell.get(h, 30)}}" for h, value in columns)
+        print(f"{label(k, target):<{width}}{cells}")
     print()
+    if soi is not None:
+        _print_soi(name, soi, end)
     with_mass = is_kappa_case(**case)
-    if with_mass:
-        from .._workflows.corrections import default_kappa_corrections
+    if len(columns) > 1:
+        if with_mass:
+            from .._workflows.corrections import default_kappa_corrections
 
-        k = default_kappa_corrections()
-        (lo, hi), (klo, khi) = k.eps_range, k.kappa_range
-        print(
-            "relative error = (numeric - approximation) / numeric; corrected = the fitted "
-            "closed forms for a finite exhaust velocity (escape_jax.corrected, valid for eps "
-            f"in [{lo:g}, {hi:g}] and kappa = v0/c in [{klo:g}, {khi:g}]; kappa = "
-            f"{v0 / given['exhaust_velocity']:.4g} here)"
-        )
-    else:
-        lo, hi = default_corrections().eps_range
-        print(
-            "relative error = (numeric - approximation) / numeric; corrected = the fitted "
-            f"closed forms (escape_jax.corrected, valid for eps in [{lo:g}, {hi:g}])"
-        )
+            k = default_kappa_corrections()
+            (lo, hi), (klo, khi) = k.eps_range, k.kappa_range
+            print(
+                "relative error = (numeric - approximation) / numeric; corrected = the fitted "
+                "closed forms for a finite exhaust velocity (escape_jax.corrected, valid for "
+                f"eps in [{lo:g}, {hi:g}] and kappa = v0/c in [{klo:g}, {khi:g}]; kappa = "
+                f"{orbit['circular_speed'] / given['exhaust_velocity']:.4g} here)"
+            )
+        else:
+            lo, hi = default_corrections().eps_range
+            print(
+                "relative error = (numeric - approximation) / numeric; corrected = the fitted "
+                f"closed forms (escape_jax.corrected, valid for eps in [{lo:g}, {hi:g}])"
+            )
     if elasticities is not None:
         _print_elasticities(elasticities)
     if with_mass:
@@ -178,6 +211,58 @@ def run(args) -> int:
             f"{EPS_BATTIN_MAX:.4f} (they would give zero or negative values)."
         )
     return 0
+
+
+def _any_value(result) -> bool:
+    return result is not None and any(math.isfinite(float(getattr(result, k))) for k in OUTPUTS)
+
+
+def _print_header(args, a, r0, mu, body, given, orbit, target) -> None:
+    thrust = ""
+    if args.thrust is not None:
+        thrust = f" ({args.thrust} on {args.mass})"
+    c = given["exhaust_velocity"]
+    engine = "constant acceleration (infinite exhaust velocity)"
+    if math.isfinite(c):
+        engine = f"exhaust velocity {c:,.6g} m/s (Isp {c / G0:,.6g} s)"
+    print(f"Tangential thrust a = {a:g} m/s^2{thrust}, {engine}")
+    e, nu = given["eccentricity"], given["true_anomaly"]
+    speed = f"start speed {orbit['start_speed']:,.3f} m/s"
+    if e == 0:
+        print(
+            f"from a circular orbit, r0 = {r0 / 1e3:,.3f} km ({body}, mu = {mu:.10g} "
+            f"m^3/s^2), {speed}"
+        )
+    else:
+        rp, ra = orbit["perigee"], orbit["apogee"]
+        where = {0.0: "at perigee", math.pi: "at apogee"}.get(nu, f"at true anomaly {nu:g} rad")
+        print(
+            f"from an elliptic orbit, perigee {km(rp)} x apogee {km(ra)} (e = {e:.10g}) "
+            f"({body}, mu = {mu:.10g} m^3/s^2)"
+        )
+        print(
+            f"  start {where}: r0 = {r0 / 1e3:,.3f} km, {speed} (the circular speed there "
+            f"is v0 = {orbit['circular_speed']:,.3f} m/s)"
+        )
+    if target is None:
+        print("to escape: zero energy (v_inf = 0)")
+    else:
+        print(f"to {target} (v_inf = {given['v_inf']:,.6g} m/s)")
+
+
+def _print_soi(name: str, soi: float, end: float) -> None:
+    what = f"{name.capitalize()}'s sphere of influence (Laplace radius) is {km(soi)}"
+    if not math.isfinite(soi) or not math.isfinite(end):
+        print(f"{what}.")
+    elif end > soi:
+        primary = "the Sun's" if name != "moon" else "Earth's"
+        print(
+            f"{what}: the end point, {km(end)} from the centre, lies beyond it, where "
+            f"{primary} pull is no longer a small perturbation (a note: the two-body "
+            "result stands)."
+        )
+    else:
+        print(f"{what}: the end point, {km(end)} from the centre, lies within it.")
 
 
 def _print_elasticities(table: dict) -> None:
