@@ -35,8 +35,8 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._core import x64 as _x64  # noqa: F401 (switches JAX to 64-bit floats; see _x64)
-from .._core.bodies import MU_EARTH
-from .._core.inputs import as_si
+from .._core.bodies import G0, MU_EARTH
+from .._core.inputs import as_si, v_inf_of_c3
 from .._core.result import EscapeResult, Status
 from .._solve import solve
 from .roots import newton_bracketed
@@ -45,8 +45,11 @@ from .roots import newton_bracketed
 DESIGN_QUANTITIES = ("time", "delta_v", "revolutions", "radius", "path", "propellant_fraction")
 """The outputs `design` can aim at."""
 
-SOLVE_FOR = ("a", "r0", "exhaust_velocity")
-"""The inputs `design` can find."""
+SOLVE_FOR = ("a", "r0", "exhaust_velocity", "thrust", "mass", "isp")
+"""The inputs `design` can find: the spacecraft's as `a = thrust/mass` and `c = isp G0`
+too (the thrust given the mass, the mass given the thrust, the specific impulse)."""
+
+_FOUND_AS = {"thrust": "a", "mass": "a", "isp": "exhaust_velocity"}
 
 TARGET_UNITS = {
     "time": "s",
@@ -72,8 +75,8 @@ _DV_IMPULSIVE = math.sqrt(2.0) - 1.0
 class DesignResult:
     """What `design` returns; every array has the broadcast shape of the inputs.
 
-    - `value`: the found input (`a` in m/s^2, `r0` in m or `exhaust_velocity` in m/s);
-      NaN where no value was found.
+    - `value`: the found input (`a` in m/s^2, `r0` in m, `exhaust_velocity` in m/s,
+      `thrust` in N, `mass` in kg or `isp` in s); NaN where no value was found.
     - `solve_for`, `quantity`: what was found, and for which output.
     - `target`: the target in SI units.
     - `solution`: the `EscapeResult` at the found value.
@@ -96,7 +99,7 @@ class DesignResult:
     def ok(self) -> jax.Array:
         return self.status == Status.ok
 
-    def __getattr__(self, name):  # result.a, result.r0, result.exhaust_velocity
+    def __getattr__(self, name):  # result.a, result.r0, result.thrust, ...
         if name == self.__dict__.get("solve_for"):
             return self.value
         raise AttributeError(name)
@@ -297,6 +300,10 @@ def design(
     v_inf=0.0,
     eccentricity=0.0,
     true_anomaly=0.0,
+    thrust=None,
+    mass=None,
+    isp=None,
+    c3=None,
     rtol: float = 1e-12,
     max_iterations: int = 100,
     max_widenings: int = 8,
@@ -312,10 +319,16 @@ def design(
       or `propellant_fraction` (a fraction of the initial mass).
     - `target`: the value to reach, SI (astropy and pint quantities are converted).
       Scalar or array.
-    - `solve_for`: the unknown: `"a"` (default; give `r0`), `"r0"` (give `a`) or
-      `"exhaust_velocity"` (give `a` and `r0`).
+    - `solve_for`: the unknown: `"a"` (default; give `r0`), `"r0"` (give `a`),
+      `"exhaust_velocity"` (give `a` and `r0`), or the spacecraft's `"thrust"` (give
+      `mass`), `"mass"` (give `thrust`) or `"isp"` (as `exhaust_velocity`).
     - `r0`, `a`, `mu`, `exhaust_velocity`, `v_inf`, `eccentricity`, `true_anomaly`: the
-      other inputs, as in `escape_jax.solve`; everything broadcasts with `target`.
+      other inputs, as in `escape_jax.solve` (an `Orbit` unpacked gives `r0`,
+      `eccentricity`, `true_anomaly`); everything broadcasts with `target`.
+    - `thrust` (N) and `mass` (kg): the spacecraft instead of `a = thrust/mass`, both or
+      (when one of them is the unknown) the other; half a spacecraft is refused.
+      `isp` (s): instead of `exhaust_velocity = isp G0`. `c3` (m^2/s^2): instead of
+      `v_inf = sqrt(c3)`, as in `solve`.
     - `rtol`: relative tolerance of the root in the unknown (default 1e-12).
     - `max_iterations`, `max_widenings`, `max_restarts`: limits of the Newton iteration,
       of the bracket's march, and of the search for a smaller root.
@@ -336,6 +349,10 @@ def design(
         )
     if solve_for not in SOLVE_FOR:
         raise ValueError(f"solve_for must be one of {', '.join(SOLVE_FOR)}, got {solve_for!r}")
+    asked = solve_for
+    a, exhaust_velocity, found_as = _spacecraft(solve_for, a, thrust, mass, exhaust_velocity, isp)
+    solve_for = _FOUND_AS.get(solve_for, solve_for)
+    v_inf = v_inf_of_c3(v_inf, c3, throw=True)
     needed = {"a": ("r0",), "r0": ("a",), "exhaust_velocity": ("a", "r0")}[solve_for]
     given = {"a": a, "r0": r0}
     for name in needed:
@@ -403,8 +420,8 @@ def design(
     )
     solution = _with_status(solution, jnp.where(okj, r.status, jnp.asarray(status.reshape(shape))))
     return DesignResult(
-        value=jnp.asarray(value.reshape(shape)),
-        solve_for=solve_for,
+        value=jnp.asarray(found_as(value.reshape(shape))),
+        solve_for=asked,
         quantity=quantity,
         target=jnp.asarray(target.reshape(shape)),
         solution=solution,
@@ -412,6 +429,50 @@ def design(
         iterations=jnp.asarray(iterations.reshape(shape)),
         multiple=jnp.asarray(multiple.reshape(shape)),
     )
+
+
+def _spacecraft(solve_for, a, thrust, mass, exhaust_velocity, isp):
+    """`a` and `exhaust_velocity` of a design given by its spacecraft (`thrust`, `mass`,
+    `isp`), and the map from the found `a` or `c` to the asked unknown."""
+    given = [n for n, x in (("thrust", thrust), ("mass", mass)) if x is not None]
+    if solve_for in ("thrust", "mass"):
+        other = "mass" if solve_for == "thrust" else "thrust"
+        if solve_for in given:
+            raise ValueError(
+                f"{solve_for} is the unknown (solve_for={solve_for!r}); do not pass it"
+            )
+        if a is not None:
+            raise ValueError(f"design(solve_for={solve_for!r}) finds a = thrust/mass: leave out a")
+        if other not in given:
+            raise ValueError(f"design(solve_for={solve_for!r}) needs the {other}")
+        known = np.asarray(as_si(other, thrust if other == "thrust" else mass), np.float64)
+        if not np.all((known > 0) & np.isfinite(known)):
+            raise ValueError(f"{other} must be positive and finite, got {other}={known!r}")
+        if solve_for == "thrust":
+            return None, exhaust_velocity, lambda found: found * known  # thrust = a m
+        return None, exhaust_velocity, lambda found: known / found  # mass = T / a
+    if given:
+        if a is not None:
+            raise ValueError(f"give a or thrust with mass, not both (got a and {given[0]})")
+        if len(given) == 1:
+            missing = "mass" if given[0] == "thrust" else "thrust"
+            raise ValueError(
+                f"{given[0]} needs the {missing} too: the thrust acceleration is "
+                "a = thrust/mass (or give a)"
+            )
+        t, m = (
+            np.asarray(as_si(n, x), np.float64) for n, x in (("thrust", thrust), ("mass", mass))
+        )
+        a = t / m
+    if isp is not None:
+        if solve_for in ("exhaust_velocity", "isp"):
+            raise ValueError(f"isp is the unknown (solve_for={solve_for!r}); do not pass it")
+        if not np.all(np.isinf(np.asarray(as_si("exhaust_velocity", exhaust_velocity)))):
+            raise ValueError("give exhaust_velocity or isp (exhaust_velocity = isp G0), not both")
+        exhaust_velocity = np.asarray(as_si("isp", isp), np.float64) * G0
+    if solve_for == "isp":
+        return a, exhaust_velocity, lambda found: found / G0
+    return a, exhaust_velocity, lambda found: found
 
 
 def _with_status(result: EscapeResult, status) -> EscapeResult:

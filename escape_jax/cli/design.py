@@ -4,18 +4,21 @@ import math
 import sys
 
 from .._core.fields import document, OUTPUTS, Status
-from .._io.units import LENGTH_UNITS, output_units, parse_quantity
+from .._io.units import output_units, parse_quantity
 from .args import (
     acceleration,
     add_body_options,
     add_max_steps,
+    add_orbit_options,
     add_problem_options,
     add_tolerances,
     G0,
     mu_from_args,
     problem_args,
+    spacecraft_args,
+    start_args,
 )
-from .output import fmt, label, number, print_json
+from .output import c3_text, fmt, label, number, print_json
 
 
 # `design`'s DESIGN_QUANTITIES (escape_jax._workflows.design loads JAX, which the parser
@@ -40,14 +43,15 @@ def add_parser(sub) -> None:
     p.add_argument(
         "--solve-for",
         dest="solve_for",
-        choices=("a", "r0", "exhaust-velocity"),
+        choices=("a", "r0", "exhaust-velocity", "thrust", "mass", "isp"),
         default="a",
-        help="the input to find (default a; r0 needs --a, exhaust-velocity --a and --r0)",
+        help="the input to find (default a; r0 needs --a, exhaust-velocity and isp --a "
+        "and --r0; thrust needs --mass, mass --thrust)",
     )
     p.add_argument("--a", help="thrust acceleration, m/s^2 (or mm/s^2), when not solved for")
     p.add_argument("--thrust", help="thrust, N or mN (with --mass: a = thrust/mass)")
     p.add_argument("--mass", help="initial mass, kg (with --thrust)")
-    p.add_argument("--r0", help="initial orbit radius: m, km or au (7000km)")
+    add_orbit_options(p, "initial orbit radius: m, km or au (7000km); or --perigee/--apogee")
     add_body_options(p)
     add_problem_options(p)
     p.add_argument(
@@ -77,28 +81,52 @@ def run(args) -> int:
     solve_for = args.solve_for.replace("-", "_")
     target = _design_target(args.quantity, args.target)
     mu, body = mu_from_args(args)
-    a = acceleration(args)
-    r0 = None if args.r0 is None else parse_quantity(args.r0, LENGTH_UNITS, "r0")
+    a = acceleration(args, unknown=solve_for)
+    spacecraft = spacecraft_args(args)
     if solve_for == "a" and a is not None:
         raise ValueError("--solve-for a finds the acceleration: leave out --a/--thrust/--mass")
-    if solve_for == "r0" and r0 is not None:
-        raise ValueError("--solve-for r0 finds the radius: leave out --r0")
-    if solve_for != "a" and a is None:
+    if solve_for in ("thrust", "mass"):
+        if args.a is not None:
+            raise ValueError(
+                f"--solve-for {solve_for} finds it from a = thrust/mass: leave out --a"
+            )
+        other = "mass" if solve_for == "thrust" else "thrust"
+        if solve_for in spacecraft:
+            raise ValueError(
+                f"--solve-for {solve_for} finds the {solve_for}: leave out --{solve_for}"
+            )
+        if other not in spacecraft:
+            raise ValueError(f"--solve-for {solve_for} needs --{other}")
+    elif solve_for != "a" and a is None:
         raise ValueError("the thrust acceleration is needed: --a, or --thrust with --mass")
-    if solve_for != "r0" and r0 is None:
-        raise ValueError("the initial orbit radius is needed: --r0")
-    extra = problem_args(args)
+    if solve_for == "r0":
+        if args.r0 is not None:
+            raise ValueError("--solve-for r0 finds the radius: leave out --r0")
+        if any(getattr(args, n) is not None for n in ("perigee", "apogee", "start")):
+            raise ValueError("--solve-for r0 finds a circular or --ecc orbit's radius: "
+                             "leave out --perigee/--apogee/--start")  # fmt: skip
+    orbit = start_args(args, mu, required=solve_for != "r0")
+    r0 = orbit.pop("r0", None)
+    extra = {**problem_args(args), **orbit}
     c = extra.pop("exhaust_velocity")
-    if solve_for == "exhaust_velocity" and math.isfinite(c):
+    if solve_for in ("exhaust_velocity", "isp") and math.isfinite(c):
         raise ValueError(
-            "--solve-for exhaust-velocity finds it: leave out --exhaust-velocity/--isp"
+            f"--solve-for {args.solve_for} finds it: leave out --exhaust-velocity/--isp"
         )
-    res = _run_design(args, solve_for, target, a, r0, mu, c, extra)
+    if solve_for in ("thrust", "mass"):
+        res = _run_design(args, solve_for, target, None, r0, mu, c, {**extra, **spacecraft})
+    else:
+        res = _run_design(args, solve_for, target, a, r0, mu, c, extra)
     status = Status(int(res.status))
     value = number(res.value)
     num = res.solution
     found = {"a": a, "r0": r0, "exhaust_velocity": None if math.isinf(c) else c}
+    found.update(spacecraft)
     found[solve_for] = value
+    if solve_for in ("thrust", "mass"):
+        found["a"] = None if value is None else found["thrust"] / found["mass"]
+    if solve_for == "isp":
+        found["exhaust_velocity"] = None if value is None else value * G0
     if args.json:
         out = {
             "quantity": args.quantity,
@@ -113,7 +141,8 @@ def run(args) -> int:
             "numeric": {k: number(getattr(num, k)) for k in OUTPUTS},
             "inputs": {**found, "mu": mu, **extra},
         }
-        names = ("a", "r0", "mu", "exhaust_velocity", *extra, "eps", *OUTPUTS)
+        names = ("a", "r0", "mu", "exhaust_velocity", *extra, *spacecraft, "eps", *OUTPUTS)
+        names += ("isp",) if solve_for == "isp" else ()
         settings = {**_solve_settings_design(args), "root_rtol": args.root_rtol}
         print_json(document(out, names=names, settings=settings))
         return 0 if status == Status.ok else 3
@@ -121,16 +150,20 @@ def run(args) -> int:
         print(f"escape-jax design: no {solve_for} found: {status.message}", file=sys.stderr)
         return 3
     shown = {"a": f"{value:.10g} m/s^2", "r0": f"{value / 1e3:,.6f} km", "exhaust_velocity": (
-        f"{value:,.6f} m/s (Isp {value / G0:,.3f} s)")}[solve_for]  # fmt: skip
+        f"{value:,.6f} m/s (Isp {value / G0:,.3f} s)"), "thrust": f"{value:.10g} N",
+        "mass": f"{value:,.6f} kg", "isp": f"{value:,.6f} s (exhaust velocity "
+        f"{value * G0:,.6f} m/s)"}[solve_for]  # fmt: skip
     print(f"{args.quantity} = {args.target} ({body}, mu = {mu:.10g} m^3/s^2) needs")
     print(f"  {solve_for} = {shown}    (found in {int(res.iterations)} solves)")
     if bool(res.multiple):
         print("  (the ripple gives several solutions; this is the smallest found)")
     print(f"eps = a r0^2/mu = {float(num.eps):.6e}")
     print()
-    print(f"{'quantity':<22}{'numeric':>30}")
+    end = None if extra["v_inf"] == 0 else c3_text(extra["v_inf"] ** 2)
+    width = max(len("quantity"), *(len(label(k, end)) for k in OUTPUTS)) + 2
+    print(f"{'quantity':<{width}}{'numeric':>30}")
     for k in OUTPUTS:
-        print(f"{label(k):<22}{fmt(k, getattr(num, k)):>30}")
+        print(f"{label(k, end):<{width}}{fmt(k, getattr(num, k)):>30}")
     return 0
 
 
