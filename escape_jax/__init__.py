@@ -43,6 +43,7 @@ _MODULES = {
     "body_radius": "_core.bodies",
     "MU_EARTH": "_core.bodies",
     "RADII": "_core.bodies",
+    "sphere_of_influence": "_core.bodies",
     "Applicability": "_workflows.boundary",
     "applicability": "_workflows.boundary",
     "applicability_table": "_workflows.boundary",
@@ -64,6 +65,7 @@ _MODULES = {
     "fit_model": "_workflows.fit_model",
     "ModelFit": "_workflows.fit_model",
     "as_si": "_core.inputs",
+    "Orbit": "_core.inputs",
     "SI_UNITS": "_core.fields",
     "AbstractFormulation": "_physics.formulation",
     "ArcLength": "_physics.arclength",
@@ -102,6 +104,7 @@ if TYPE_CHECKING:  # what the lazy names are, for type checkers and documentatio
         body_radius as body_radius,
         MU_EARTH as MU_EARTH,
         RADII as RADII,
+        sphere_of_influence as sphere_of_influence,
     )
     from ._core.defaults import (
         DEFAULT_MAX_STEPS as DEFAULT_MAX_STEPS,
@@ -111,6 +114,7 @@ if TYPE_CHECKING:  # what the lazy names are, for type checkers and documentatio
     )
     from ._core.inputs import (
         as_si as as_si,
+        Orbit as Orbit,
     )
     from ._core.problem import Problem as Problem
     from ._core.result import (

@@ -211,3 +211,89 @@ def test_a_perigee_inside_the_body_is_refused_with_the_perigee():
     assert np.isnan(r.delta_v[0]) and np.isfinite(r.delta_v[1])
     # About a body escape_jax does not know (mu = 1), nothing is inside.
     assert ej.solve(1e-2, 1.0, 1.0, eccentricity=0.9, true_anomaly=np.pi, throw=False).ok
+
+
+# A GTO by its apsides: the eccentricity is (ra - rp)/(ra + rp), exactly as computed here.
+RP, RA = 6678e3, 42164e3
+E_GTO = (RA - RP) / (RA + RP)
+
+
+def test_an_orbit_by_its_apsides_is_r0_eccentricity_and_true_anomaly():
+    at_perigee = ej.Orbit(perigee=RP, apogee=RA)
+    assert dict(at_perigee).keys() == {"r0", "eccentricity", "true_anomaly"}
+    assert (float(at_perigee.r0), float(at_perigee.true_anomaly)) == (RP, 0.0)
+    assert float(at_perigee.eccentricity) == E_GTO
+    at_apogee = ej.Orbit(perigee=RP, apogee=RA, start="apogee")
+    assert (float(at_apogee.r0), float(at_apogee.true_anomaly)) == (RA, np.pi)
+    # Any other point: r0 is the conic's radius there, and its apsides are the given ones
+    # (r = p/(1 + e cos nu), p = r0 (1 + e cos nu); rp = p/(1 + e), ra = p/(1 - e)).
+    nu = np.array([0.5, 2.0, -3.0])
+    o = ej.Orbit(perigee=RP, apogee=RA, true_anomaly=nu)
+    p = np.asarray(o.r0) * (1 + E_GTO * np.cos(nu))
+    np.testing.assert_allclose(p / (1 + E_GTO), RP, rtol=1e-15)
+    np.testing.assert_allclose(p / (1 - E_GTO), RA, rtol=1e-15)
+    # Altitudes are above the body's mean radius (RADII); a named body adds its mu.
+    h = ej.Orbit(perigee_altitude=300e3, apogee_altitude=35786e3)
+    assert float(h.perigee) == ej.RADII["earth"] + 300e3 and "mu" not in h
+    mars = ej.Orbit(perigee_altitude=300e3, apogee=2e7, body="Mars")
+    assert float(mars.perigee) == ej.RADII["mars"] + 300e3 and mars["mu"] == ej.BODIES["mars"]
+    # Quantities with units, and a circle when the apsides are equal.
+    q = ej.Orbit(perigee=6678 * u.km, apogee=UREG.Quantity(42164, "km"))
+    assert float(q.eccentricity) == E_GTO
+    assert float(ej.Orbit(perigee=7e6, apogee=7e6).eccentricity) == 0.0
+    assert "perigee 6,678 km x apogee 42,164 km" in repr(at_perigee)
+
+
+@pytest.mark.parametrize(
+    "kwargs, pattern",
+    [
+        ({"perigee": RA, "apogee": RP}, r"perigee must not be above the apogee, got perigee = "),
+        ({"perigee": 6000e3, "apogee": RA, "body": "earth"}, r"perigee, 6,000 km .* inside Earth"),
+        ({"perigee_altitude": -100e3, "apogee": RA}, r"\(altitude -100 km\), is inside Earth"),
+        ({"perigee": -1.0, "apogee": RA}, r"perigee radius must be positive and finite, got"),
+        ({"perigee": RP, "apogee": np.inf}, r"apogee radius must be positive and finite"),
+        ({"perigee": RP}, r"the apogee is needed: apogee= .* or apogee_altitude="),
+        ({"perigee": RP, "perigee_altitude": 3e5, "apogee": RA}, "perigee or perigee_altitude"),
+        ({"perigee": RP, "apogee": RA, "start": "apogee", "true_anomaly": 1.0}, "start or true"),
+        ({"perigee": RP, "apogee": RA, "start": "middle"}, r"start must be 'perigee' or 'apo"),
+        ({"perigee": 6678 * u.s, "apogee": RA}, r"perigee has unit 's' .*not convertible to m"),
+    ],
+)
+def test_an_impossible_orbit_is_refused(kwargs, pattern):
+    with pytest.raises(ValueError, match=pattern):
+        ej.Orbit(**kwargs)
+
+
+def test_an_orbit_batch_reports_each_element():
+    # The perigee above the apogee gives NaN, hence invalid_input; a perigee inside the
+    # body is the solve's own inside_body (mu is Earth's); the others are solved.
+    o = ej.Orbit(perigee=np.array([7e6, 9e6, 5e6]), apogee=8e6)
+    assert np.isnan(np.asarray(o.eccentricity)[1]) and np.isfinite(np.asarray(o.r0)[[0, 2]]).all()
+    r = ej.solve(0.05, **o, throw=False)
+    assert [str(ej.Status(int(s))) for s in r.status] == ["ok", "invalid_input", "inside_body"]
+    one = ej.solve(0.05, 7e6, eccentricity=1e6 / 15e6)
+    assert float(r.radius[0]) == float(one.radius)
+    with pytest.raises(ValueError, match=r"perigee\[1\] = 9,000 km > apogee\[1\] = 8,000 km"):
+        ej.Orbit(perigee=np.array([7e6, 9e6]), apogee=8e6, throw=True)
+
+
+def test_c3_is_the_square_of_v_inf():
+    # Dimensionless (mu = r0 = 1): v_inf = 0.3 is C3 = 0.09, bit for bit the same solve.
+    lam = np.array([0.3, 0.5])
+    by_v = ej.solve(0.01, 1.0, 1.0, v_inf=lam)
+    by_c3 = ej.solve(0.01, 1.0, 1.0, c3=lam**2)
+    np.testing.assert_array_equal(by_c3.delta_v, by_v.delta_v)
+    # With units: 1 km^2/s^2 is v_inf = 1 km/s.
+    si = ej.solve(0.05, 7e6, v_inf=1000.0)
+    assert float(ej.solve(0.05, 7e6, c3=1 * u.km**2 / u.s**2).time) == float(si.time)
+    assert float(ej.solve(0.05, 7e6, c3=UREG.Quantity(1e6, "m^2/s^2")).time) == float(si.time)
+    # A negative C3 is a bound orbit: refused, or invalid for its element alone.
+    with pytest.raises(ValueError, match=r"c3 must be non-negative .* got c3=-1.0"):
+        ej.solve(0.01, 1.0, 1.0, c3=-1.0)
+    mixed = ej.solve(0.01, 1.0, 1.0, c3=np.array([0.09, -1.0]), throw=False)
+    assert mixed.status.tolist() == [ej.Status.ok, ej.Status.invalid_input]
+    assert float(mixed.delta_v[0]) == float(by_v.delta_v[0])
+    with pytest.raises(ValueError, match=r"give v_inf or c3 \(= v_inf\^2\), not both"):
+        ej.solve(0.01, 1.0, 1.0, v_inf=0.3, c3=0.09)
+    with pytest.raises(ValueError, match=r"c3 has unit 'km / s' .*m\^2/s\^2"):
+        ej.solve(0.01, 1.0, 1.0, c3=1 * u.km / u.s)

@@ -118,3 +118,60 @@ def test_every_json_output_has_schema_units_and_versions(capsys, tmp_path):
     bodies = _json(capsys, ["bodies", "--json"])
     assert bodies["bodies"]["mars"] == {"mu": ej.BODIES["mars"], "radius": ej.RADII["mars"]}
     assert bodies["units"] == {"mu": "m^3/s^2", "radius": "m"}
+
+
+def test_status_prints_by_name():
+    s = ej.Status.inside_body
+    assert (str(s), f"{s}", f"{s:>13}", f"{s:d}", int(s)) == (
+        "inside_body",
+        "inside_body",
+        "  inside_body",
+        "8",
+        8,
+    )
+    assert json.loads(json.dumps({"s": s})) == {"s": 8}  # a code in JSON, as before
+
+
+def test_a_result_reads_itself():
+    r = ej.solve(0.005, 7e6)
+    text = repr(r)
+    assert str(r) == text and text.startswith(
+        f"EscapeResult(status=ok, num_steps={int(r.num_steps):,})"
+    )
+    assert f"radius              = {float(r.radius) / 1e3:,.7g} km" in text
+    assert f"delta_v             = {float(r.delta_v):,.7g} m/s" in text
+    assert f"({float(r.time) / 86400:,.5g} d)" in text and "f64[]" not in text
+    # A small batch: every element, statuses by name.
+    small = ej.solve(np.array([0.005, -1.0]), 7e6, throw=False)
+    text = repr(small)
+    assert "shape=(2,), 2 elements: 1 ok, 1 invalid_input" in text
+    assert "status              = [ok, invalid_input]" in text
+    assert f"[{float(r.radius) / 1e3:,.7g} km, nan]" in text
+    # A large one: the shape, the status counts and the ranges over the elements solved.
+    big = ej.solve(np.full((4, 3), 0.005), np.array([7e6, 6e6, 7e6]), throw=False)
+    text = repr(big)
+    assert "shape=(4, 3), 12 elements: 8 ok, 4 inside_body" in text
+    assert f"radius              in [{float(r.radius) / 1e3:,.7g} km, " in text
+    # A scalar failure names its status and says why.
+    bad = ej.solve(0.005, 6e6, throw=False)
+    assert repr(bad).startswith(
+        f"EscapeResult(status=inside_body ({ej.Status.inside_body.message})"
+    )
+    # Traced, it prints as equinox prints a module.
+    import jax
+
+    seen = []
+    jax.jit(lambda a: seen.append(repr(ej.solve(a, 7e6))) or 0.0)(0.005)
+    assert "f64[]" in seen[0]
+
+
+def test_sphere_of_influence_is_the_laplace_radius():
+    # Curtis, Orbital Mechanics for Engineering Students, Table 8.1 (radii of the
+    # spheres of influence, km); the masses and orbits differ slightly from BODIES'.
+    for body, km in {"earth": 925e3, "moon": 66.1e3, "mars": 577e3, "jupiter": 48.2e6}.items():
+        np.testing.assert_allclose(ej.sphere_of_influence(body) / 1e3, km, rtol=5e-3, err_msg=body)
+    assert ej.sphere_of_influence("Sun") == np.inf
+    assert (
+        field("beyond_sphere_of_influence").unit == "" and field("sphere_of_influence").unit == "m"
+    )
+    assert field("c3").unit == "m^2/s^2" and ej.SI_UNITS["c3"] == "m^2/s^2"
