@@ -234,3 +234,108 @@ def test_argument_errors_do_not_import_jax(argv):
     error, heavy = proc.stderr.splitlines()
     assert error.startswith("escape-jax") and ": error: " in error
     assert heavy == "heavy:"
+
+
+GTO = ["--thrust", "0.2N", "--mass", "500kg", "--isp", "1600s"]
+RP, RA = 6678e3, 42164e3
+
+
+@pytest.mark.parametrize("start", ["perigee", "apogee"])
+def test_apsides_and_c3_give_the_numbers_of_r0_ecc_and_v_inf(capsys, start):
+    apsides = ["--perigee", "6678km", "--apogee", "42164km", "--c3", "1km^2/s^2"]
+    if start == "apogee":
+        apsides += ["--start", "apogee"]
+    new = run_json(capsys, "solve", *GTO, *apsides, "--json")
+    # The exact eccentricity, and the start point's radius and true anomaly.
+    e = (RA - RP) / (RA + RP)
+    r0, nu = (RP, 0.0) if start == "perigee" else (RA, np.pi)
+    old = ["--r0", f"{r0!r}", "--ecc", f"{e!r}", "--true-anomaly", f"{nu!r}", "--v-inf", "1km/s"]
+    before = run_json(capsys, "solve", *GTO, *old, "--json")
+    for key in ("eps", "numeric", "num_steps", "battin", "corrected", "settings"):
+        assert new[key] == before[key], key
+    assert new["inputs"]["eccentricity"] == e and new["c3"] == 1e6
+    assert new["settings"]["formulation"] == "energy"  # the generalised problem's
+    # Vis-viva at the start point, a = (rp + ra)/2.
+    v = np.sqrt(ej.MU_EARTH * (2 / r0 - 2 / (RP + RA)))
+    np.testing.assert_allclose(new["start_orbit"]["start_speed"], v, rtol=1e-14)
+    np.testing.assert_allclose([new["start_orbit"][k] for k in ("perigee", "apogee")], [RP, RA])
+    # The end point (1.6 million km) lies beyond Earth's sphere of influence.
+    assert new["sphere_of_influence"] == ej.sphere_of_influence("earth")
+    assert new["numeric"]["radius"] > new["sphere_of_influence"]
+    assert new["beyond_sphere_of_influence"] is True
+    if start == "perigee":
+        assert main(["solve", *GTO, *apsides]) == 0
+        text = capsys.readouterr().out
+        assert f"start speed {v:,.3f} m/s" in text and "perigee 6,678 km x apogee 42,164 km" in text
+        assert "time to C3 = 1 km^2/s^2" in text and "time to escape" not in text
+        assert "n/a" not in text and "Battin" not in text  # only the columns that apply
+        assert "sphere of influence (Laplace radius) is 924,649.21 km" in text
+        assert "lies beyond it" in text
+
+
+def test_seed_table_and_json_say_arc_length_and_within(capsys):
+    out = run_json(capsys, "solve", "--a", "0.005", "--r0", "7000km", "--json")
+    assert out["settings"]["formulation"] == "arc-length"
+    assert out["beyond_sphere_of_influence"] is False and out["c3"] == 0.0
+    assert out["start_orbit"]["start_speed"] == np.sqrt(ej.MU_EARTH / 7e6)  # circular
+    assert main(["solve", "--a", "0.005", "--r0", "7000km"]) == 0
+    text = capsys.readouterr().out
+    assert "Battin" in text and "corrected" in text and "lies within it" in text
+    assert "to escape: zero energy" in text
+    # Altitudes above the mean radius: a circle 628.9916 km up is r0 = 7000 km.
+    h = f"{7e6 - ej.RADII['earth']!r}"
+    alt = ["--perigee-altitude", h, "--apogee-altitude", h]
+    same = run_json(capsys, "solve", "--a", "0.005", *alt, "--json")
+    assert same["numeric"] == out["numeric"]
+
+
+def test_infinite_exhaust_velocity_is_the_default(capsys):
+    base = ["solve", "--a", "0.01", "--r0", "1", "--mu", "1", "--json"]
+    default = run_json(capsys, *base)
+    for text in ("inf", "inf m/s", "+inf"):
+        out = run_json(capsys, *base, "--exhaust-velocity", text)
+        assert out["numeric"] == default["numeric"] and out["inputs"]["exhaust_velocity"] is None
+
+
+@pytest.mark.parametrize(
+    "argv, message",
+    [
+        (["--r0", "6678km", "--ecc", "30%"], "eccentricity is a pure number and takes no unit"),
+        (["--ecc", "0.7", "--perigee", "6678km", "--apogee", "42164km"], "--ecc with --perigee"),
+        (["--r0", "7000km", "--apogee", "42164km"], "give --r0/--ecc or the apsides, not both"),
+        (["--perigee", "42164km", "--apogee", "6678km"], "perigee must not be above the apogee"),
+        (["--perigee", "6000km", "--apogee", "42164km"], "6,000 km from the centre (altitude"),
+        (["--perigee", "6678km"], "the orbit needs its apogee too: --apogee"),
+        (["--r0", "7000km", "--start", "apogee"], "--start apogee needs the orbit's --perigee"),
+        (
+            ["--perigee", "6678km", "--apogee", "42164km", "--start", "apogee"]
+            + ["--true-anomaly", "1"],
+            "give --start or --true-anomaly, not both",
+        ),
+        (["--perigee-altitude", "300km", "--apogee", "8e6", "--mu", "1e14"], "no known body's"),
+        (["--r0", "7000km", "--c3", "-1km^2/s^2"], "c3 must be non-negative and finite"),
+        (["--r0", "7000km", "--c3", "1km/s"], "c3: unknown unit 'km/s'"),
+        ([], "the initial orbit is needed: --r0 (with --ecc), or --perigee and --apogee"),
+    ],
+)
+def test_orbit_and_target_refusals(capsys, argv, message):
+    assert main(["solve", "--a", "1e-3", *argv]) == 2
+    err = capsys.readouterr().err
+    assert message in err and err.count("\n") == 1
+
+
+@pytest.mark.parametrize("argv", [["--thrust", "0.2N"], ["--mass", "500kg"]])
+def test_half_a_spacecraft_is_refused(capsys, argv):
+    for command in (["solve", "--r0", "7000km"], ["design", "--quantity", "time"]):
+        if command[0] == "design":
+            command = [*command, "--target", "30d", "--r0", "7000km", "--solve-for", "r0"]
+            command.remove("--r0"), command.remove("7000km")
+        assert main([*command, *argv]) == 2
+        err = capsys.readouterr().err
+        assert "needs --" in err and "thrust acceleration is thrust/mass" in err
+
+
+def test_c3_and_v_inf_are_exclusive():
+    with pytest.raises(SystemExit) as exit:
+        main(["solve", "--a", "1e-3", "--r0", "1", "--v-inf", "1", "--c3", "1"])
+    assert exit.value.code == 2

@@ -10,6 +10,7 @@ import json
 import math
 
 import numpy as np
+import pytest
 
 import escape_jax as ej
 from escape_jax import cli
@@ -111,3 +112,55 @@ def test_several_roots_give_the_smallest_and_the_flag():
     assert conv.all()
     np.testing.assert_allclose(x, [-1.0, -0.75, 9.0], atol=1e-11)
     assert multiple.tolist() == [True, True, False]
+
+
+def test_design_for_the_thrust_the_mass_and_the_isp():
+    # Dimensionless (mu = r0 = 1): the target is made at a = 0.01 = 0.02 N / 2 kg and at
+    # an exhaust velocity of 2 (an Isp of 2/G0 s); design finds each back.
+    ref = ej.solve(0.01, 1.0, 1.0, exhaust_velocity=2.0)
+    common = {"r0": 1.0, "mu": 1.0, "exhaust_velocity": 2.0}
+    thrust = ej.design("time", ref.time, solve_for="thrust", mass=2.0, **common)
+    assert thrust.solve_for == "thrust" and thrust.value is thrust.thrust
+    np.testing.assert_allclose(float(thrust.thrust), 0.02, rtol=1e-9)
+    mass = ej.design("time", ref.time, solve_for="mass", thrust=0.02, **common)
+    np.testing.assert_allclose(float(mass.mass), 2.0, rtol=1e-9)
+    np.testing.assert_allclose(float(mass.solution.time), float(ref.time), rtol=1e-9)
+    g0 = 9.80665
+    isp = ej.design(
+        "propellant_fraction", ref.propellant_fraction, solve_for="isp", a=0.01, r0=1.0, mu=1.0
+    )
+    np.testing.assert_allclose(float(isp.isp), 2.0 / g0, rtol=1e-9)
+    # The spacecraft given instead of a and c: thrust/mass and isp G0, the same design.
+    same = ej.design("time", ref.time, solve_for="r0", thrust=0.02, mass=2.0, isp=2.0 / g0, mu=1.0)
+    np.testing.assert_allclose(float(same.r0), 1.0, rtol=1e-9)
+
+
+def test_half_a_spacecraft_is_refused_by_design():
+    for kwargs, message in [
+        ({"thrust": 0.02}, "thrust needs the mass too"),
+        ({"mass": 2.0}, "mass needs the thrust too"),
+        ({"thrust": 0.02, "mass": 2.0, "a": 0.01}, "give a or thrust with mass, not both"),
+        ({"solve_for": "thrust"}, r"design\(solve_for='thrust'\) needs the mass"),
+        ({"solve_for": "mass", "thrust": 0.02, "mass": 2.0}, "mass is the unknown"),
+        ({"solve_for": "isp", "a": 0.01, "isp": 1000.0}, "isp is the unknown"),
+        ({"a": 0.01, "isp": 1000.0, "exhaust_velocity": 9000.0}, "exhaust_velocity or isp"),
+    ]:
+        with pytest.raises(ValueError, match=message):
+            ej.design("time", 30 * 86400, r0=R0, **kwargs)
+
+
+def test_cli_design_for_the_thrust_and_the_mass(capsys):
+    base = ["design", "--quantity", "time", "--target", "30d", "--r0", "7000km", "--json"]
+    a = cli.main(base) == 0 and json.loads(capsys.readouterr().out)["a"]
+    assert cli.main([*base, "--solve-for", "thrust", "--mass", "500kg"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["solve_for"] == "thrust" and out["units"]["thrust"] == "N"
+    np.testing.assert_allclose(out["thrust"], 500 * a, rtol=1e-9)
+    assert out["inputs"]["mass"] == 500.0
+    np.testing.assert_allclose(out["inputs"]["a"], a, rtol=1e-9)
+    assert cli.main([*base, "--solve-for", "mass", "--thrust", "2N"]) == 0
+    np.testing.assert_allclose(json.loads(capsys.readouterr().out)["mass"], 2 / a, rtol=1e-9)
+    assert cli.main([*base, "--solve-for", "thrust", "--thrust", "2N", "--mass", "5kg"]) == 2
+    assert "leave out --thrust" in capsys.readouterr().err
+    assert cli.main([*base, "--solve-for", "mass"]) == 2
+    assert "--solve-for mass needs --thrust" in capsys.readouterr().err

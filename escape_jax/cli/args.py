@@ -174,11 +174,10 @@ def start_args(args, mu: float, required: bool = True) -> dict:
             f"give --start or --true-anomaly, not both (--start {start} is the true anomaly "
             f"{'0' if start == 'perigee' else 'pi'})"
         )
-    body = None
     if any(n.endswith("_altitude") for n in apsides):
         body = _body_of(args, mu)
-    elif args.body is not None:
-        body = args.body
+    else:  # for the check that the perigee is above the surface
+        body = args.body if args.body is not None else body_of_mu(mu)
     kw = {n: parse_quantity(getattr(args, n), LENGTH_UNITS, n, sign=_SIGN[n]) for n in apsides}
     if args.true_anomaly is not None:
         kw["true_anomaly"] = parse_quantity(

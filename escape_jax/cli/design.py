@@ -142,7 +142,7 @@ def run(args) -> int:
             "inputs": {**found, "mu": mu, **extra},
         }
         names = ("a", "r0", "mu", "exhaust_velocity", *extra, *spacecraft, "eps", *OUTPUTS)
-        names += ("isp",) if solve_for == "isp" else ()
+        names += (solve_for,)
         settings = {**_solve_settings_design(args), "root_rtol": args.root_rtol}
         print_json(document(out, names=names, settings=settings))
         return 0 if status == Status.ok else 3

@@ -73,9 +73,11 @@ def start_orbit(r0: float, mu: float, eccentricity: float, true_anomaly: float) 
     """The initial orbit of `solve`'s parameters: its apsides (m) and the speed at the
     start point (vis-viva), beside the circular speed `v0 = sqrt(mu/r0)`."""
     p = r0 * (1.0 + eccentricity * math.cos(true_anomaly))  # the semi-latus rectum
+    perigee = r0 if true_anomaly == 0 else p / (1.0 + eccentricity)
+    apogee = p / (1.0 - eccentricity) if eccentricity < 1 else math.inf
     return {
-        "perigee": p / (1.0 + eccentricity),
-        "apogee": p / (1.0 - eccentricity) if eccentricity < 1 else math.inf,
+        "perigee": perigee,
+        "apogee": r0 if true_anomaly == math.pi else apogee,
         "start_speed": math.sqrt(mu * (2.0 / r0 - (1.0 - eccentricity**2) / p)),
         "circular_speed": math.sqrt(mu / r0),
     }
@@ -130,8 +132,6 @@ def run(args) -> int:
         inputs = {"a": a, "r0": r0, "mu": mu}
         # An infinite exhaust velocity (constant acceleration) is null in JSON.
         inputs.update({k: number(v) for k, v in given.items()})
-        inputs["c3"] = given["v_inf"] ** 2
-        inputs.update({k: number(orbit[k]) for k in ("perigee", "apogee")})
         out = {
             "eps": eps,
             "numeric": {k: number(getattr(num, k)) for k in OUTPUTS},
@@ -142,7 +142,8 @@ def run(args) -> int:
             "inputs": inputs,
             "battin_valid": battin_valid,
             "num_steps": int(num.num_steps),
-            "start_speed": orbit["start_speed"],
+            "c3": given["v_inf"] ** 2,
+            "start_orbit": {k: number(orbit[k]) for k in ("perigee", "apogee", "start_speed")},
             "sphere_of_influence": None if soi is None else number(soi),
             "beyond_sphere_of_influence": beyond,
         }
