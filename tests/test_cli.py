@@ -214,6 +214,8 @@ def test_design_quantities_and_target_units_are_designs():
     "argv",
     [
         ["solve", "--a", "1e-3"],
+        ["solve", "--a", "1e-3", "--r0", "1", "--ecc", "30%"],
+        ["solve", "--a", "1e-3", "--thrust", "1N", "--r0", "1"],
         ["design", "--quantity", "speed", "--target", "1"],
         ["fit", "--degree", "three"],
         ["nope"],
@@ -224,7 +226,7 @@ def test_argument_errors_do_not_import_jax(argv):
         "import sys\n"
         "from escape_jax.cli import main\n"
         "try:\n"
-        "    main(sys.argv[1:])\n"
+        "    sys.exit(main(sys.argv[1:]))\n"
         "finally:\n"
         "    heavy = sorted(m for m in sys.modules if m.split('.')[0] in ('jax', 'numpy'))\n"
         "    print('heavy:', *heavy, file=sys.stderr)\n"

@@ -84,18 +84,20 @@ def start_orbit(r0: float, mu: float, eccentricity: float, true_anomaly: float) 
 
 
 def run(args) -> int:
-    from .._physics.arclength import ArcLength
-    from .._physics.battin import EPS_BATTIN_MAX
-    from .._physics.cartesian import Cartesian
-    from .._workflows.compare import compare
-    from .._workflows.fit import default_corrections
-
+    # Every input is read before JAX loads: a missing or bad one is reported at once.
     a = acceleration(args)
     if a is None:
         raise ValueError("the thrust acceleration is needed: --a, or --thrust with --mass")
     mu, body = mu_from_args(args)
     given = {**problem_args(args), **start_args(args, mu)}
     r0 = given.pop("r0")
+
+    from .._physics.arclength import ArcLength
+    from .._physics.battin import EPS_BATTIN_MAX
+    from .._physics.cartesian import Cartesian
+    from .._workflows.compare import compare
+    from .._workflows.fit import default_corrections
+
     formulation = Cartesian() if args.formulation == "cartesian" else ArcLength()
     c = compare(
         a,
