@@ -116,6 +116,8 @@ def _show(name: str, x: float) -> str:
     if not np.isfinite(x):
         return "nan"
     if name in ("path", "radius"):
+        if abs(x) >= 1e9:
+            return f"{x / 1e3:,.0f} km"
         return f"{x / 1e3:,.7g} km" if abs(x) >= 1e4 else f"{x:.7g} m"
     if name == "time":
         return f"{x:.6g} s ({x / _DAY:,.5g} d)" if x >= 3600 else f"{x:.6g} s"
