@@ -297,3 +297,17 @@ def test_c3_is_the_square_of_v_inf():
         ej.solve(0.01, 1.0, 1.0, v_inf=0.3, c3=0.09)
     with pytest.raises(ValueError, match=r"c3 has unit 'km / s' .*m\^2/s\^2"):
         ej.solve(0.01, 1.0, 1.0, c3=1 * u.km / u.s)
+
+
+def test_an_orbit_is_differentiable_through_its_apsides():
+    # Traced apsides pass through the conversion (no concrete check runs on them): the
+    # derivative of the delta-v in the perigee matches a central difference.
+    import jax
+
+    def dv(rp):
+        return ej.solve(0.05, mu=1.0, **ej.Orbit(perigee=rp, apogee=1.5)).delta_v
+
+    h = 1e-5
+    np.testing.assert_allclose(
+        float(jax.grad(dv)(1.0)), float((dv(1.0 + h) - dv(1.0 - h)) / (2 * h)), rtol=1e-7
+    )
