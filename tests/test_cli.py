@@ -234,3 +234,102 @@ def test_argument_errors_do_not_import_jax(argv):
     error, heavy = proc.stderr.splitlines()
     assert error.startswith("escape-jax") and ": error: " in error
     assert heavy == "heavy:"
+
+
+# ---- units: case-sensitive, every unit the help admits ----------------------------
+
+# (option, unit, the SI value of "5<unit>", the solve input it sets): every unit that the
+# options' help admits, with its factor written out here, not taken from the tables.
+HELP_UNITS = [
+    ("--a", "m/s^2", 5.0, "a"),
+    ("--a", "m/s2", 5.0, "a"),
+    ("--a", "mm/s^2", 5e-3, "a"),
+    ("--a", "mm/s2", 5e-3, "a"),
+    ("--thrust", "N", 5.0, "a"),  # with --mass 1kg
+    ("--thrust", "mN", 5e-3, "a"),
+    ("--mass", "kg", 1 / 5.0, "a"),  # with --thrust 1N
+    ("--r0", "m", 5.0, "r0"),
+    ("--r0", "km", 5e3, "r0"),
+    ("--r0", "au", 5 * 1.495978707e11, "r0"),
+    ("--mu", "m^3/s^2", 5.0, "mu"),
+    ("--mu", "m3/s2", 5.0, "mu"),
+    ("--mu", "km^3/s^2", 5e9, "mu"),
+    ("--mu", "km3/s2", 5e9, "mu"),
+    ("--exhaust-velocity", "m/s", 5.0, "exhaust_velocity"),
+    ("--exhaust-velocity", "km/s", 5e3, "exhaust_velocity"),
+    ("--isp", "s", 5 * 9.80665, "exhaust_velocity"),
+    ("--v-inf", "m/s", 5.0, "v_inf"),
+    ("--v-inf", "km/s", 5e3, "v_inf"),
+    ("--true-anomaly", "rad", 5.0, "true_anomaly"),
+    ("--true-anomaly", "deg", 5 * np.pi / 180, "true_anomaly"),
+]
+
+
+class _Stop(Exception):
+    pass
+
+
+def solve_inputs(monkeypatch, capsys, option, text):
+    """What `escape-jax solve` passes to the solver for `option text` (not solving), or
+    the exit code and stderr when it refuses."""
+    import escape_jax._workflows.compare as compare
+
+    given = {"--a": "1", "--r0": "1", "--mu": "1"}
+    if option == "--thrust":
+        given = {"--mass": "1kg", **given}
+        del given["--a"]
+    if option == "--mass":
+        given = {"--thrust": "1N", **given}
+        del given["--a"]
+    given[option] = text
+    seen = {}
+
+    def capture(a, r0, mu, **kwargs):
+        seen.update(a=a, r0=r0, mu=mu, **kwargs)
+        raise _Stop
+
+    monkeypatch.setattr(compare, "compare", capture)
+    argv = ["solve", *(x for kv in given.items() for x in kv)]
+    try:
+        code = main(argv)
+    except _Stop:
+        return seen
+    return code, capsys.readouterr().err
+
+
+def case_variants(unit):
+    """Every spelling of `unit` with the case of some of its letters changed."""
+    letters = [i for i, c in enumerate(unit) if c.isalpha()]
+    for mask in range(1, 2 ** len(letters)):
+        chars = list(unit)
+        for bit, i in enumerate(letters):
+            if mask >> bit & 1:
+                chars[i] = chars[i].swapcase()
+        yield "".join(chars)
+
+
+@pytest.mark.parametrize("option, unit, si, key", HELP_UNITS)
+def test_units_are_case_sensitive(monkeypatch, capsys, option, unit, si, key):
+    # As typed, the unit gives its SI value (to the last bit: one multiplication).
+    for space in ("", " "):
+        seen = solve_inputs(monkeypatch, capsys, option, f"5{space}{unit}")
+        assert seen[key] == si, (option, unit, seen)
+    # With any letter's case changed it is another unit (M mega, m milli) or none:
+    # refused, named as typed, never read as the unit of the other case.
+    for variant in case_variants(unit):
+        code, err = solve_inputs(monkeypatch, capsys, option, f"5{variant}")
+        assert code == 2 and f"unknown unit {variant!r} in '5{variant}'" in err, (variant, err)
+        assert err.count("\n") == 1
+
+
+def test_thrust_in_meganewton_is_not_millinewton(capsys):
+    # Issue 24: 2e-7MN was read as 2e-7 mN (1e9 times too small a thrust).
+    argv = ["solve", "--mass", "1kg", "--r0", "1", "--mu", "1", "--json"]
+    out = run_json(capsys, *argv, "--thrust", "10mN")
+    assert out["inputs"]["a"] == 0.01 and out["eps"] == 0.01  # a = 10 mN / 1 kg
+    assert main([*argv, "--thrust", "10MN"]) == 2
+    err = capsys.readouterr().err
+    assert "thrust: unknown unit 'MN' in '10MN'; use one of N, mN" in err
+    assert "case-sensitive" in err
+    assert main(["solve", "--a", "0.005", "--r0", "7Mm"]) == 2
+    assert "r0: unknown unit 'Mm' in '7Mm'; use one of m, km, au" in capsys.readouterr().err

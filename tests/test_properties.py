@@ -25,6 +25,7 @@ from hypothesis import event, given, HealthCheck, settings, strategies as st
 
 import escape_jax as ej
 from escape_jax._core.fields import header_name
+from escape_jax._io import units as cli_units
 from escape_jax.cli import main
 
 
@@ -288,3 +289,74 @@ def test_cli_sweep_pairs_files(case):
                 np.testing.assert_allclose(float(row["radius"]), float(e.radius), rtol=ULPS)
             else:
                 assert row["radius"] == "" and row["status"] != "0"
+
+
+# ---- units typed on the command line: case-sensitive, every SI prefix ---------------
+
+# Each table of the command line's units and the SI unit its values are in.
+UNIT_TABLES = {
+    "ACCELERATION_UNITS": "m/s^2",
+    "LENGTH_UNITS": "m",
+    "MU_UNITS": "m^3/s^2",
+    "FORCE_UNITS": "N",
+    "MASS_UNITS": "kg",
+    "SPEED_UNITS": "m/s",
+    "TIME_UNITS": "s",
+    "ANGLE_UNITS": "rad",
+    "DURATION_UNITS": "s",
+    "PERCENT_UNITS": "1",
+}
+SI_PREFIXES = ["", "q", "r", "y", "z", "a", "f", "p", "n", "u", "µ", "m", "c", "d", "da"]
+SI_PREFIXES += ["h", "k", "M", "G", "T", "P", "E", "Z", "Y", "R", "Q"]
+BASES = ["m", "N", "g", "s", "m/s^2", "m/s2", "m/s", "m^3/s^2", "m3/s2", "au", "rad", "deg"]
+BASES += ["min", "h", "d", "%"]
+
+
+def pint_unit(text):
+    """pint's spelling: `m^3/s^2` and `m3/s2` -> `m**3/s**2`."""
+    import re
+
+    return re.sub(r"([A-Za-z])(\d)", r"\1**\2", text.replace("^", "**"))
+
+
+@st.composite
+def unit_text(draw, table):
+    """A unit as a user might type it: one of the table's, or any SI prefix on any base,
+    as written or with the case of one or of any of its letters changed."""
+    if draw(st.booleans()):
+        text = draw(st.sampled_from(sorted(getattr(cli_units, table))))
+    else:
+        text = draw(st.sampled_from(SI_PREFIXES)) + draw(st.sampled_from(BASES))
+    letters = [i for i, c in enumerate(text) if c.isalpha()]
+    case = draw(st.sampled_from(["as written", "one letter", "any letters"]))
+    if case == "as written" or not letters:
+        return text
+    if case == "one letter":
+        flip = {draw(st.sampled_from(letters))}
+    else:
+        flip = {i for i in letters if draw(st.booleans())}
+    return "".join(c.swapcase() if i in flip else c for i, c in enumerate(text))
+
+
+@st.composite
+def typed_quantity(draw):
+    table = draw(st.sampled_from(sorted(UNIT_TABLES)))
+    return table, draw(unit_text(table))
+
+
+@PROFILE
+@given(typed_quantity(), st.floats(1e-3, 1e3), st.booleans())
+def test_cli_units_mean_what_pint_reads(case, x, space):
+    # pint is case-sensitive as SI is (MN a meganewton, mN a millinewton, AU an
+    # absorbance unit): a unit the command line accepts must mean there what pint reads.
+    table, unit = case
+    text = repr(x) + (" " if space else "") + unit
+    try:
+        value = cli_units.parse_quantity(text, getattr(cli_units, table), "q")
+    except ValueError as exc:
+        event("refused")
+        assert f"unknown unit {unit!r} in {text!r}" in str(exc), exc  # named as typed
+        return
+    event("accepted")
+    expected = UREG.Quantity(x, pint_unit(unit)).to(pint_unit(UNIT_TABLES[table])).magnitude
+    np.testing.assert_allclose(value, expected, rtol=1e-15, err_msg=f"{table}: {text}")

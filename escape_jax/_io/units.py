@@ -1,4 +1,8 @@
-"""Parsing of quantities with units on the command line (`7000km`, `0.005`, `5 mm/s^2`)."""
+"""Parsing of quantities with units on the command line (`7000km`, `0.005`, `5 mm/s^2`).
+
+Units are case-sensitive, as SI symbols are: `mN` is a millinewton, and `MN` (a
+meganewton, 1e9 times more) is not in the tables, so it is refused, never read as `mN`.
+"""
 
 import math
 import re
@@ -9,8 +13,7 @@ from .._core.fields import field
 LENGTH_UNITS = {"m": 1.0, "km": 1e3, "au": 1.495978707e11}  # IAU 2012 astronomical unit
 ACCELERATION_UNITS = {"m/s^2": 1.0, "m/s2": 1.0, "mm/s^2": 1e-3, "mm/s2": 1e-3}
 MU_UNITS = {"m^3/s^2": 1.0, "m3/s2": 1.0, "km^3/s^2": 1e9, "km3/s2": 1e9}
-# Units are matched in lower case: "mN" is "mn".
-FORCE_UNITS = {"n": 1.0, "mn": 1e-3}
+FORCE_UNITS = {"N": 1.0, "mN": 1e-3}
 MASS_UNITS = {"kg": 1.0}
 SPEED_UNITS = {"m/s": 1.0, "km/s": 1e3}
 TIME_UNITS = {"s": 1.0}
@@ -39,17 +42,25 @@ def parse_quantity(
     match = _NUMBER.match(text)
     if not match:
         raise ValueError(f"{what}{at}: cannot read {text!r} as a number")
-    number, unit = float(match.group(1)), match.group(2).lower()
+    number, unit = float(match.group(1)), match.group(2)
     if unit and unit not in units:
-        raise ValueError(
-            f"{what}{at}: unknown unit {unit!r} in {text!r}; use one of {', '.join(units)}"
-        )
+        raise ValueError(f"{what}{at}: unknown unit {unit!r} in {text!r}; " + _known(unit, units))
     value = number * units.get(unit, 1.0)
     low = {"positive": value > 0, "non-negative": value >= 0, "finite": True}[sign]
     if not math.isfinite(value) or not low:
         shown = "finite" if sign == "finite" else f"{sign} and finite"
         raise ValueError(f"{what} must be {shown}, got {what}={text!r}{at}")
     return value
+
+
+def _known(unit: str, units: dict[str, float]) -> str:
+    """What to type instead of `unit`: the units of the table, and a word on case."""
+    if not units:
+        return "it takes no unit (a pure number)"
+    hint = ""
+    if any(k.lower() == unit.lower() for k in units):
+        hint = " (units are case-sensitive: M is mega, m is milli, k is kilo)"
+    return f"use one of {', '.join(units)}{hint}"
 
 
 def output_units(name: str) -> dict[str, float]:
