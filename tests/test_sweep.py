@@ -357,7 +357,7 @@ def test_unwritable_outputs_fail_before_solving(tmp_path, capsys, monkeypatch):
     folder, under_file = tmp_path / "folder", tmp_path / "file" / "x.csv"
     one_line_error(capsys, [*GRID, "--out", str(folder)], f"--out {folder}: is a folder")
     argv = [*GRID, "--out", str(tmp_path / "o.csv"), "--nc", str(folder)]
-    one_line_error(capsys, argv, f"netcdf {folder}: is a folder")
+    one_line_error(capsys, argv, f"--nc {folder}: is a folder")
     argv = [*GRID, "--out", str(under_file)]
     one_line_error(capsys, argv, f"out {under_file}: cannot write in the folder", "not a folder")
     deeper = tmp_path / "file" / "sub" / "x.nc"

@@ -12,10 +12,12 @@ runs once by default (a few subprocesses in all, each paying JAX's start-up); se
 import hashlib
 import os
 import random
+import shutil
 import signal
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -204,3 +206,146 @@ def test_lock_of_a_killed_process_does_not_block(tmp_path, reference):
     assert killed.returncode == -signal.SIGKILL and lock.exists()
     assert main(["sweep", *GRID, *OPTIONS, "--out", str(out)]) == 0
     assert_same_files(out, reference)
+
+
+# ---- outputs that are not regular files, and a full disk ----------------------------
+
+TINY = ["--a-lin", "0.01", "0.02", "2", "--r0-lin", "1", "1", "1", "--mu", "1"]
+TINY += ["--chunk-size", "1", "--no-progress"]
+
+
+def tiny_sweep():
+    """`escape-jax sweep` with TINY, built as the CLI builds it (two chunks)."""
+    return Sweep.from_grid([0.01, 0.02], [1.0], 1.0, chunk_size=1, meta={"body": "mu given"})
+
+
+@pytest.fixture(scope="module")
+def tiny_reference(tmp_path_factory):
+    out = tmp_path_factory.mktemp("tiny") / "ref.csv"
+    assert main(["sweep", *TINY, "--out", str(out)]) == 0
+    return out
+
+
+# Things an output path may be that a rename would replace. Never /dev/null itself:
+# were the check missing, the test would replace the machine's /dev/null (as root).
+REGULAR = "not a regular file; give a regular file's name"
+NON_REGULAR = {
+    "a named pipe": (lambda p: os.mkfifo(p), f"is a named pipe (FIFO), {REGULAR}"),
+    "a link to a device": (
+        lambda p: os.symlink(os.devnull, p),
+        f"is a link to {os.devnull}, a character device, {REGULAR}",
+    ),
+    "a folder": (lambda p: p.mkdir(), "is a folder, not a regular file; give a file name"),
+    "a link to a folder": (
+        lambda p: os.symlink(p.parent / "target", p, target_is_directory=True),
+        "is a link to {target}, a folder, not a regular file; give a file name",
+    ),
+}
+
+
+def kind_of(path):
+    st = os.lstat(path)
+    return st.st_mode & 0o170000, os.readlink(path) if os.path.islink(path) else None
+
+
+@pytest.mark.parametrize("which", ["--out", "--nc"])
+@pytest.mark.parametrize("thing", sorted(NON_REGULAR))
+def test_non_regular_outputs_are_refused_before_any_work(
+    tmp_path, capsys, monkeypatch, which, thing
+):
+    make, message = NON_REGULAR[thing]
+    (tmp_path / "target").mkdir()
+    path = tmp_path / "x.csv"
+    make(path)
+    before = kind_of(path), sorted(os.listdir(tmp_path))
+    monkeypatch.setattr(sw, "solve", lambda *a, **k: pytest.fail("solved before refusing"))
+    out = path if which == "--out" else tmp_path / "s.csv"
+    argv = ["sweep", *TINY, "--out", str(out)] + (["--nc", str(path)] if which == "--nc" else [])
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    message = message.format(target=tmp_path / "target")
+    assert err == f"escape-jax sweep: error: {which} {path}: {message}\n"
+    # The library refuses it too, naming the argument.
+    netcdf = None if which == "--out" else path
+    with pytest.raises(ValueError, match=f"{'out' if which == '--out' else 'netcdf'} {path}: is"):
+        run_sweep(tiny_sweep(), out, netcdf=netcdf, progress=False)
+    assert (kind_of(path), sorted(os.listdir(tmp_path))) == before  # nothing made or replaced
+
+
+def test_a_lock_that_is_not_a_file_is_refused(tmp_path):
+    out = tmp_path / "s.csv"
+    os.mkfifo(tmp_path / "s.csv.lock")
+    with pytest.raises(ValueError, match=f"the lock {out}.lock: is a named pipe"):
+        run_sweep(tiny_sweep(), out, progress=False)
+    assert sorted(os.listdir(tmp_path)) == ["s.csv.lock"]
+
+
+def test_an_output_that_becomes_a_pipe_is_not_renamed_over(tmp_path, tiny_reference, monkeypatch):
+    out = tmp_path / "s.csv"
+    real = sw.solve
+
+    def solve_then_make_a_pipe(*args, **kwargs):
+        if not out.exists():  # after the checks, before the final rename
+            os.mkfifo(out)
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(sw, "solve", solve_then_make_a_pipe)
+    with pytest.raises(ValueError, match=f"output {out}: is a named pipe"):
+        run_sweep(tiny_sweep(), out, netcdf=tmp_path / "s.nc", progress=False)
+    assert kind_of(out)[0] == 0o010000  # still the pipe
+    assert not [p for p in os.listdir(tmp_path) if p.endswith(".tmp")]
+    assert saved_chunks(tmp_path / "s.csv.parts") == 2  # the work is kept
+    out.unlink()
+    monkeypatch.setattr(sw, "solve", real)
+    run_sweep(tiny_sweep(), out, netcdf=tmp_path / "s.nc", progress=False, resume=True)
+    assert_same_files(out, tiny_reference)
+
+
+def test_a_full_disk_names_the_file_and_keeps_the_chunks(
+    tmp_path, tiny_reference, capsys, monkeypatch
+):
+    import errno
+
+    out, parts = tmp_path / "s.csv", tmp_path / "s.csv.parts"
+    full = OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))  # as write() raises it: no file
+
+    def write_until_full(path, columns):
+        path.write_text("a [m/s^2],r0 [m]\n")
+        raise full
+
+    monkeypatch.setattr(sw, "write_csv", write_until_full)
+    assert main(["sweep", *TINY, "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert err == (
+        f"escape-jax sweep: error: No space left on device: {out}; 2 of 2 chunks are saved "
+        f"in {parts}; rerun with resume=True (CLI: --resume) to finish\n"
+    )
+    assert not out.exists() and saved_chunks(parts) == 2
+    assert not [p for p in os.listdir(tmp_path) if p.endswith(".tmp")]
+    # The library raises the OSError itself, its errno and the file kept.
+    with pytest.raises(OSError) as raised:
+        run_sweep(tiny_sweep(), out, progress=False, resume=True)
+    assert (raised.value.errno, raised.value.filename) == (errno.ENOSPC, str(out))
+
+    # Full while a chunk is saved: that chunk's file is named, the one before it kept.
+    monkeypatch.undo()
+    shutil.rmtree(parts)
+    real_write_bytes = Path.write_bytes
+
+    def full_at_the_second_chunk(self, data):
+        if self.name.startswith(".chunk_000001.npz."):
+            real_write_bytes(self, data[:10])
+            raise full
+        return real_write_bytes(self, data)
+
+    monkeypatch.setattr(Path, "write_bytes", full_at_the_second_chunk)
+    assert main(["sweep", *TINY, "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith(
+        f"escape-jax sweep: error: No space left on device: {parts}/chunk_000001.npz;"
+    )
+    assert "1 of 2 chunks are saved" in err
+    monkeypatch.undo()
+    assert main(["sweep", *TINY, "--out", str(out), "--resume"]) == 0
+    capsys.readouterr()
+    assert_same_files(out, tiny_reference)

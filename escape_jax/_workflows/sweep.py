@@ -39,7 +39,7 @@ from .._core.fields import VERSION
 from .._core.inputs import as_si
 from .._core.result import EscapeResult, OUTPUTS
 from .._core.tables import dataset
-from .._io.files import atomic_write, check_output, write_csv
+from .._io.files import atomic_write, check_output, check_regular, write_csv
 from .._io.progress import logger, progress_bar
 from .._solve import estimated_cost, solve
 from .compare import compare
@@ -324,8 +324,10 @@ def run_sweep(
     """Solve a sweep chunk by chunk with checkpoints; write the CSV (and NetCDF) at the end.
 
     Before any work, the outputs are checked (their folders are made if missing and must
-    be writable; `out` and `netcdf` must be files, not folders, and different) and
-    `<out>.lock` is locked for the whole run.
+    be writable; `out`, `netcdf` and the lock must be regular files or not exist, never
+    a folder, a device such as /dev/null, a named pipe or a socket, which the final
+    rename would replace; `out` and `netcdf` must be different) and `<out>.lock` is
+    locked for the whole run.
 
     **Arguments:**
 
@@ -346,8 +348,10 @@ def run_sweep(
 
     **Raises:** `ValueError` for bad settings or outputs that cannot be written,
     `SweepLockedError` if another process is writing the same sweep,
-    `SweepExistsError` for a partial sweep that cannot be resumed, and
-    `KeyboardInterrupt` (with how many chunks are saved) on Ctrl-C or SIGTERM.
+    `SweepExistsError` for a partial sweep that cannot be resumed,
+    `KeyboardInterrupt` (with how many chunks are saved) on Ctrl-C or SIGTERM, and
+    `OSError` for a file that cannot be written (say, the disk is full), naming it, with
+    a note of how many chunks are saved.
     """
     out = Path(out)
     netcdf = None if netcdf is None else Path(netcdf)
@@ -361,6 +365,7 @@ def run_sweep(
     check_output(out, "out")
     if netcdf is not None:
         check_output(netcdf, "netcdf")
+    check_regular(lock_file, "the lock")
 
     chunks = -(-int(np.size(sweep.a)) // sweep.chunk_size)
     in_main_thread = threading.current_thread() is threading.main_thread()
@@ -370,9 +375,15 @@ def run_sweep(
         lock = _lock(lock_file)
         return _run_locked(sweep, out, parts, netcdf, settings, options, resume, progress)
     except BaseException as exc:
+        saved = sum(_checksum_file(parts, i).exists() for i in range(chunks))
+        if isinstance(exc, OSError) and saved and not _interrupted(exc):
+            # A file that could not be written (the disk is full, say): the work is kept.
+            exc.add_note(
+                f"{saved} of {chunks} chunks are saved in {parts}; rerun with resume=True "
+                "(CLI: --resume) to finish"
+            )
         if not _interrupted(exc):
             raise
-        saved = sum(_checksum_file(parts, i).exists() for i in range(chunks))
         raise KeyboardInterrupt(
             f"sweep interrupted: {saved} of {chunks} chunks are saved in {parts}; "
             "rerun with resume=True (CLI: --resume) to finish"

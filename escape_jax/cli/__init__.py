@@ -65,8 +65,10 @@ def main(argv: list[str] | None = None) -> int:
     except BrokenPipeError:  # output piped into `head` and the like
         return 0
     except OSError as exc:  # a file or folder that cannot be read or written
+        where = "" if exc.filename is None else f": {exc.filename}"
+        notes = "".join(f"; {note}" for note in getattr(exc, "__notes__", ()))
         print(
-            f"escape-jax {args.command}: error: {exc.strerror or exc}: {exc.filename}",
+            f"escape-jax {args.command}: error: {exc.strerror or exc}{where}{notes}",
             file=sys.stderr,
         )
         return 2

@@ -64,6 +64,7 @@ def run(args) -> int:
     import numpy as np
 
     from .._core.result import failure_counts, Status
+    from .._io.files import check_regular
     from .._workflows.sweep import run_sweep, Sweep
 
     if args.coordinator:
@@ -79,12 +80,12 @@ def run(args) -> int:
         "meta": {"body": body},
         **problem,
     }
-    if Path(args.out).is_dir():
-        raise ValueError(f"--out {args.out}: is a folder; give a file name")
+    check_regular(Path(args.out), "--out")
     out = Path(args.out).resolve()
     netcdf = None
     if not args.pairs and not args.no_netcdf:
         netcdf = args.nc or str(Path(args.out).with_suffix(".nc"))
+        check_regular(Path(netcdf), "--nc" if args.nc else "--nc (the default: --out with .nc)")
         if Path(netcdf).resolve() == out:
             default = "" if args.nc else " (the default: --out with suffix .nc)"
             raise ValueError(
