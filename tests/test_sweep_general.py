@@ -133,3 +133,57 @@ def test_cli_defaults_are_the_library_defaults():
     assert deg["true_anomaly"] == math.pi / 2
     args = build_parser().parse_args(["study"])
     assert args.real_points == inspect.signature(run_study).parameters["real_points"].default
+
+
+def test_a_generalised_sweep_records_its_settings_as_data(tmp_path, capsys):
+    # Read alone, each file says what was solved: every setting as typed, in SI.
+    out, nc = tmp_path / "g.csv", tmp_path / "g.nc"
+    typed = ["--isp", "1600s", "--ecc", "0.05", "--true-anomaly", "90deg", "--v-inf", "1km/s"]
+    assert main([*GRID, *typed, "--out", str(out), "--nc", str(nc), "--no-progress"]) == 0
+    capsys.readouterr()
+    # The CLI's conversions: isp * g0, degrees * pi/180, km/s * 1000.
+    expected = {"exhaust_velocity": C, "v_inf": 1000.0, "eccentricity": 0.05}
+    expected["true_anomaly"] = 90 * math.pi / 180
+    units = {"exhaust_velocity": "m/s", "v_inf": "m/s", "eccentricity": "1", "true_anomaly": "rad"}
+    with open(out, newline="") as f:
+        header = next(csv.reader(f))
+    # Beside the inputs, after mu.
+    assert header[2:8] == ["mu [m^3/s^2]", *(f"{k} [{units[k]}]" for k in expected), "eps [1]"]
+    rows = read_csv(out)
+    assert len(rows) == A.size * R0.size
+    for k, v in expected.items():
+        np.testing.assert_array_equal(column(rows, k), np.full(len(rows), v), err_msg=k)
+    direct = ej.solve(A[:, None], R0[None, :], **expected)
+    assert np.all(np.asarray(direct.status) == 0)
+    np.testing.assert_array_equal(column(rows, "delta_v"), np.asarray(direct.delta_v).ravel())
+    with xr.open_dataset(nc, engine="h5netcdf") as ds:
+        for k, v in expected.items():  # CF scalar coordinates, with units and long_name
+            assert ds[k].shape == () and float(ds[k]) == v, k
+            assert ds[k].attrs["units"] == units[k] and ds[k].attrs["long_name"], k
+        assert "circular" not in ds.attrs["title"]
+        assert ds.attrs["title"] == (
+            "Escape to v_inf = 1000 m/s from an orbit of eccentricity 0.05 at true anomaly "
+            f"{math.pi / 2:.10g} rad under tangential thrust with exhaust velocity "
+            f"{C:.10g} m/s (escape_jax)"
+        )
+        rtol = Sweep.__dataclass_fields__["rtol"].default  # the CLI's default too
+        assert (ds.attrs["rtol"], ds.attrs["max_steps"]) == (rtol, ej.DEFAULT_MAX_STEPS)
+        assert ds["delta_v"].dims == ("a", "r0") and "eccentricity" not in ds.data_vars
+
+
+def test_the_seed_case_sweep_records_its_settings_too(tmp_path):
+    table = run_sweep(
+        Sweep(A, np.full(A.size, 7e6), ej.MU_EARTH), tmp_path / "s.csv", progress=False
+    )
+    rows = read_csv(tmp_path / "s.csv")
+    for k, v in {"exhaust_velocity": math.inf, "v_inf": 0.0, "eccentricity": 0.0}.items():
+        np.testing.assert_array_equal(column(rows, k), np.full(A.size, v), err_msg=k)
+        np.testing.assert_array_equal(table[k], np.full(A.size, v), err_msg=k)
+    np.testing.assert_array_equal(column(rows, "true_anomaly"), np.zeros(A.size))
+    sweep = Sweep.from_grid(A, R0, ej.MU_EARTH, chunk_size=4)
+    run_sweep(sweep, tmp_path / "g.csv", netcdf=tmp_path / "g.nc", progress=False)
+    with xr.open_dataset(tmp_path / "g.nc", engine="h5netcdf") as ds:
+        assert (
+            ds.attrs["title"] == "Escape from a circular orbit under tangential thrust (escape_jax)"
+        )
+        assert math.isinf(float(ds["exhaust_velocity"])) and float(ds["v_inf"]) == 0.0

@@ -559,14 +559,46 @@ def _assemble(sweep: Sweep, chunks: dict[int, dict[str, np.ndarray]]) -> dict[st
     assert np.all(numeric["status"] >= 0), "a chunk is missing"
     result = EscapeResult(**{k: jnp.asarray(v) for k, v in numeric.items()})
     problem = {k: getattr(sweep, k) for k in PROBLEM}
-    return compare(sweep.a, sweep.r0, sweep.mu, numeric=result, **problem).columns()
+    columns = compare(sweep.a, sweep.r0, sweep.mu, numeric=result, **problem).columns()
+    table = {}
+    for k, v in columns.items():  # the problem's settings beside the inputs, after mu
+        table[k] = v
+        if k == "mu":
+            table.update({p: np.full(n, value) for p, value in problem.items()})
+    return table
 
 
 def _write_netcdf(path: Path, sweep: Sweep, table: dict[str, np.ndarray], settings: dict) -> None:
     a_values, r0_values = sweep.grid
     shape = (a_values.size, r0_values.size)
-    variables = {k: v.reshape(shape) for k, v in table.items() if k not in ("a", "r0", "mu")}
-    coords = {"a": a_values, "r0": r0_values, "mu": sweep.mu}
+    # mu and the problem's settings are scalar coordinates (CF: units, long_name).
+    scalars = {"mu": sweep.mu, **{k: getattr(sweep, k) for k in PROBLEM}}
+    variables = {k: v.reshape(shape) for k, v in table.items() if k not in ("a", "r0", *scalars)}
+    coords = {"a": a_values, "r0": r0_values, **scalars}
     ds = dataset(variables, ("a", "r0"), coords, settings)
+    ds.attrs["title"] = _title(sweep)
+    # The solver's settings as attributes (the problem's are the coordinates above).
+    for k, v in settings.items():
+        if k not in scalars:
+            ds.attrs[k] = (
+                v if isinstance(v, (int, float, str)) and not isinstance(v, bool) else repr(v)
+            )
     ds.attrs.update({k: v for k, v in sweep.meta.items()})
     ds.to_netcdf(path, engine="h5netcdf")
+
+
+def _title(sweep: Sweep) -> str:
+    """What a sweep solves, in words (the NetCDF `title`): the seed's case is "Escape
+    from a circular orbit under tangential thrust"; a finite exhaust velocity, a target
+    v_inf and an elliptic start are named with their values (SI)."""
+    target = "Escape" if sweep.v_inf == 0 else f"Escape to v_inf = {sweep.v_inf:.10g} m/s"
+    start = "a circular orbit"
+    if sweep.eccentricity != 0:
+        start = (
+            f"an orbit of eccentricity {sweep.eccentricity:.10g} at true anomaly "
+            f"{sweep.true_anomaly:.10g} rad"
+        )
+    thrust = "tangential thrust"
+    if math.isfinite(sweep.exhaust_velocity):
+        thrust += f" with exhaust velocity {sweep.exhaust_velocity:.10g} m/s"
+    return f"{target} from {start} under {thrust} (escape_jax)"
