@@ -114,9 +114,14 @@ def _as_float(x) -> float:
         return math.nan
 
 
+_INT64_MAX = 2**63 - 1
+
+
 def _check_settings(rtol, atol, max_steps) -> None:
     if not (isinstance(max_steps, int) and max_steps > 0):
         raise ValueError(f"max_steps must be a positive integer, got max_steps={max_steps!r}")
+    if max_steps > _INT64_MAX:  # JAX cannot take it (OverflowError)
+        raise ValueError(f"max_steps must be at most 2^63 - 1, got max_steps={max_steps!r}")
     for name, tol in (("rtol", rtol), ("atol", atol)):
         if isinstance(tol, (str, bytes)) or not 0 < _as_float(tol) < 1:
             raise ValueError(
@@ -348,6 +353,11 @@ def solve(
     _check_settings(rtol, atol, max_steps)
     if devices is None:
         devices = jax.local_devices()
+    elif not len(devices):
+        raise ValueError(
+            "devices must hold at least one JAX device (see jax.local_devices()), "
+            f"got devices={devices!r}"
+        )
     if bucket_size is None:
         bucket_size = DEFAULT_BUCKET_SIZE.get(devices[0].platform, 1024)
     if not (isinstance(bucket_size, int) and bucket_size > 0):

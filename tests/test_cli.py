@@ -2,6 +2,7 @@
 
 import inspect
 import json
+import os
 import shutil
 import subprocess
 import sys
@@ -217,6 +218,13 @@ def test_design_quantities_and_target_units_are_designs():
         ["design", "--quantity", "speed", "--target", "1"],
         ["fit", "--degree", "three"],
         ["nope"],
+        # Issue 24: an OverflowError traceback inside JAX, and study's figures left behind.
+        ["solve", "--a", "1", "--r0", "1", "--max-steps", "99999999999999999999"],
+        ["sweep", "--max-steps", "9223372036854775808"],
+        ["study", "--real-points", "0"],
+        ["study", "--a-points", "1"],
+        ["study", "--grid-points", "-3"],
+        ["study", "--eps-min", "nan"],
     ],
 )
 def test_argument_errors_do_not_import_jax(argv):
@@ -333,3 +341,92 @@ def test_thrust_in_meganewton_is_not_millinewton(capsys):
     assert "case-sensitive" in err
     assert main(["solve", "--a", "0.005", "--r0", "7Mm"]) == 2
     assert "r0: unknown unit 'Mm' in '7Mm'; use one of m, km, au" in capsys.readouterr().err
+
+
+# ---- bad arguments refused before any work: study, max_steps, devices, the platform --
+
+
+def test_study_checks_every_argument_before_any_work(tmp_path, capsys, monkeypatch):
+    import escape_jax._workflows.study as study
+
+    def must_not_run(*args, **kwargs):
+        raise AssertionError("the study started before its arguments were checked")
+
+    monkeypatch.setattr(study, "seed_case", must_not_run)
+    out = tmp_path / "st"
+    for option, value, message in [
+        ("--real-points", "0", "argument --real-points: must be an integer of at least 2"),
+        ("--a-points", "two", "argument --a-points: must be an integer of at least 2"),
+        ("--grid-points", "1", "argument --grid-points: must be an integer of at least 2"),
+        ("--eps-min", "0", "argument --eps-min: must be a positive finite number, got '0'"),
+        ("--eps-min", "0.3", "boundary_eps_min must be a number in (0, 1/sqrt(20) = 0.223607)"),
+        # 1e-16 needs about 1e9 steps (the multi-revolution engine's estimate).
+        ("--eps-min", "1e-16", "boundary_eps_min=1e-16 needs about 1,000,"),
+    ]:
+        try:
+            code = main(["study", "--out", str(out), option, value, "--no-progress"])
+        except SystemExit as exc:  # argparse
+            code = exc.code
+        err = capsys.readouterr().err
+        assert code == 2 and message in err and err.count("\n") == 1, (option, value, err)
+        assert not out.exists(), (option, value)  # nothing written, not even the folder
+    # The library refuses them too, naming the argument and its value.
+    for kwargs, message in [
+        ({"real_points": 0}, "real_points must be an integer of at least 2"),
+        ({"a_points": 2.5}, "a_points must be an integer of at least 2"),
+        ({"grid_points": True}, "grid_points must be an integer of at least 2"),
+        ({"points_per_decade": 0}, "points_per_decade must be an integer of at least 1"),
+        ({"boundary_eps_min": 0.0}, "got boundary_eps_min=0.0"),
+        ({"fmt": "docx"}, "fmt must be one of "),
+    ]:
+        with pytest.raises(ValueError, match=message.replace("(", r"\(")):
+            study.run_study(out, progress=False, **kwargs)
+        assert not out.exists()
+    out.write_text("")
+    with pytest.raises(ValueError, match=f"out {out}: is not a folder"):
+        study.run_study(out, progress=False)
+
+
+def test_max_steps_beyond_int64_and_no_devices_are_refused(capsys):
+    # 2^63 - 1 is the largest step budget JAX takes (int64); it solves as any other.
+    r = ej.solve(0.01, 1.0, 1.0, max_steps=2**63 - 1)
+    assert float(r.radius) == float(ej.solve(0.01, 1.0, 1.0).radius)
+    with pytest.raises(
+        ValueError, match=rf"max_steps must be at most 2\^63 - 1, got max_steps={2**63}"
+    ):
+        ej.solve(0.01, 1.0, 1.0, max_steps=2**63)
+    argv = ["solve", "--a", "0.01", "--r0", "1", "--mu", "1", "--max-steps", str(2**63)]
+    with pytest.raises(SystemExit) as exit:
+        main(argv)
+    assert exit.value.code == 2
+    assert capsys.readouterr().err == (
+        f"escape-jax solve: error: argument --max-steps: must be at most 2^63 - 1, got {2**63}"
+        " (see escape-jax solve --help)\n"
+    )
+    for devices in ([], ()):
+        with pytest.raises(ValueError, match=r"devices must hold at least one JAX device"):
+            ej.solve(0.01, 1.0, 1.0, devices=devices)
+
+
+def test_a_platform_without_its_device_is_explained():
+    # JAX_PLATFORMS=cuda where JAX sees no NVIDIA GPU: JAX fails a bare assert. Whether
+    # this machine has one or not, JAX is told it has none.
+    code = (
+        "import sys\n"
+        "import jax._src.hardware_utils as hardware\n"
+        "hardware.has_visible_nvidia_gpu = lambda: False\n"
+        "from escape_jax.cli import main\n"
+        "sys.exit(main(sys.argv[1:]))\n"
+    )
+    argv = ["solve", "--a", "0.01", "--r0", "1", "--mu", "1"]
+    env = {**os.environ, "JAX_PLATFORMS": "cuda"}
+    proc = subprocess.run(
+        [sys.executable, "-c", code, *argv], capture_output=True, text=True, env=env, timeout=300
+    )
+    assert proc.returncode == 2, proc.stderr
+    assert proc.stderr.startswith(
+        "escape-jax solve: error: JAX cannot start the platform JAX_PLATFORMS='cuda': this "
+        "machine has no such device, or its JAX plugin is not installed"
+    ), proc.stderr
+    assert proc.stderr.count("\n") == 1 and "Traceback" not in proc.stderr
+    assert "JAX_PLATFORMS=cpu" in proc.stderr

@@ -36,7 +36,7 @@ from .._core.fields import document, FIELDS, OUTPUTS, QUANTITIES
 from .._io.files import write_csv
 from .._io.progress import logger, progress_bar
 from .._physics.battin import battin, EPS_BATTIN_MAX
-from .._solve import solve
+from .._solve import estimated_cost, solve
 from .boundary import Applicability, applicability_table, CHOICES
 from .compare import compare, Comparison
 from .fit import corrected
@@ -232,6 +232,55 @@ def _v_inf_label(v_inf: float) -> str:
     return f"$v_\\infty$ = {v_inf / 1e3:g} km/s (C$_3$ = {c3:g} km$^2$/s$^2$)"
 
 
+def check_study_arguments(out: Path, *, fmt: str, boundary_eps_min: float, **counts) -> None:
+    """Refuse what `run_study` could not finish, before it starts: `ValueError` naming
+    the argument (and its `escape-jax study` option) and its value."""
+    for name, value in counts.items():
+        least = 1 if name == "points_per_decade" else 2
+        whole = isinstance(value, (int, np.integer)) and not isinstance(value, bool)
+        if not whole or value < least:
+            why = "" if name == "points_per_decade" else " (a curve needs two points)"
+            raise ValueError(
+                f"{name} must be an integer of at least {least}{why}, got {name}={value!r}"
+                + _cli_option(name, value)
+            )
+    eps = boundary_eps_min
+    real = isinstance(eps, (int, float, np.floating)) and not isinstance(eps, bool)
+    if not (real and math.isfinite(eps) and 0 < eps < EPS_BATTIN_MAX):
+        raise ValueError(
+            f"boundary_eps_min must be a number in (0, 1/sqrt(20) = {EPS_BATTIN_MAX:.6g}), the "
+            f"lower end of the boundary search, got boundary_eps_min={eps!r}"
+            + _cli_option("boundary_eps_min", eps)
+        )
+    steps = float(estimated_cost(float(eps), 1.0, 1.0)[()])
+    if steps > DEFAULT_MAX_STEPS:
+        raise ValueError(
+            f"boundary_eps_min={eps!r} needs about {steps:,.0f} integrator steps, over the "
+            f"step budget max_steps={DEFAULT_MAX_STEPS:,}; give a larger one"
+            + _cli_option("boundary_eps_min", eps)
+        )
+    from matplotlib.backend_bases import FigureCanvasBase
+
+    formats = FigureCanvasBase.get_supported_filetypes()
+    if fmt not in formats:
+        raise ValueError(f"fmt must be one of {', '.join(sorted(formats))}, got fmt={fmt!r}")
+    if out.exists() and not out.is_dir():
+        raise ValueError(f"out {out}: is not a folder; give a folder to write the study in")
+
+
+_CLI_OPTIONS = {
+    "a_points": "--a-points",
+    "grid_points": "--grid-points",
+    "real_points": "--real-points",
+    "boundary_eps_min": "--eps-min",
+}
+
+
+def _cli_option(name: str, value) -> str:
+    option = _CLI_OPTIONS.get(name)
+    return f" (CLI: {option} {value})" if option else ""
+
+
 def run_study(
     out: str | Path = "escape-study",
     *,
@@ -250,8 +299,23 @@ def run_study(
     `real_spacecraft` (`real_points` thrust values) and `figures`; then the tables
     (CSV, headers with units) and `summary.json`.
     `tables=False` writes the figures only (`escape-jax figures`).
+
+    Every argument is checked before any work (`ValueError` naming it and its value), so
+    a bad one leaves nothing behind: the counts are integers of at least 2 (a curve
+    needs two points; `points_per_decade` at least 1), `boundary_eps_min` lies in
+    `(0, 1/sqrt(20))` within the step budget, `fmt` is a format matplotlib writes, and
+    `out` is a folder or does not exist yet.
     """
     out = Path(out)
+    check_study_arguments(
+        out,
+        a_points=a_points,
+        grid_points=grid_points,
+        boundary_eps_min=boundary_eps_min,
+        points_per_decade=points_per_decade,
+        real_points=real_points,
+        fmt=fmt,
+    )
     out.mkdir(parents=True, exist_ok=True)
     t_start = time.perf_counter()
     stages = {

@@ -38,6 +38,14 @@ def main(argv: list[str] | None = None) -> int:
 
     argv = attach_negative_values(sys.argv[1:] if argv is None else list(argv))
     args = build_parser().parse_args(argv)
+    max_steps = getattr(args, "max_steps", None)
+    if isinstance(max_steps, int) and max_steps > _INT64_MAX:  # JAX cannot take it
+        print(
+            f"escape-jax {args.command}: error: argument --max-steps: must be at most "
+            f"2^63 - 1, got {max_steps} (see escape-jax {args.command} --help)",
+            file=sys.stderr,
+        )
+        raise SystemExit(2)  # as argparse's own argument errors
     if args.verbose:
         import logging
 
@@ -72,6 +80,41 @@ def main(argv: list[str] | None = None) -> int:
             file=sys.stderr,
         )
         return 2
+    except AssertionError:
+        # JAX_PLATFORMS naming a platform without its device (cuda on a machine without
+        # an NVIDIA GPU) leaves JAX with no backend, and it fails a bare assert.
+        reason = _backend_failure()
+        if reason is None:
+            raise
+        print(f"escape-jax {args.command}: error: {reason}", file=sys.stderr)
+        return 2
     except KeyboardInterrupt as exc:
         print(f"escape-jax {args.command}: {exc or 'interrupted'}", file=sys.stderr)
         return 130
+
+
+_INT64_MAX = 2**63 - 1
+
+
+def _backend_failure() -> str | None:
+    """Why JAX cannot start a backend, in words, or None if it can (or is not loaded)."""
+    if "jax" not in sys.modules:
+        return None
+    import os
+
+    import jax
+
+    try:
+        jax.devices()
+    except Exception as exc:  # JAX's AssertionError, or its RuntimeError naming the backend
+        platforms = os.environ.get("JAX_PLATFORMS", "")
+        detail = f" ({exc})" if str(exc) else ""
+        if not platforms:
+            return f"JAX cannot start any backend{detail}"
+        return (
+            f"JAX cannot start the platform JAX_PLATFORMS={platforms!r}{detail}: this "
+            "machine has no such device, or its JAX plugin is not installed (for NVIDIA "
+            "GPUs: pip install 'escape_jax[cuda]'); unset JAX_PLATFORMS to use what is "
+            "there, or set JAX_PLATFORMS=cpu"
+        )
+    return None

@@ -1,5 +1,8 @@
 """`escape-jax study`: the seed's study end to end (tables, boundaries, figures)."""
 
+import argparse
+import math
+
 from .._core import defaults
 from .output import DAY, fmt, label, pct, print_json
 
@@ -8,20 +11,25 @@ def add_parser(sub) -> None:
     p = sub.add_parser("study", help="the seed's study end to end: tables, boundaries, figures")
     p.add_argument("--out", default="escape-study", help="folder to write (default ./escape-study)")
     p.add_argument("--format", default="png", choices=("png", "svg", "pdf"))
-    p.add_argument("--a-points", type=int, default=defaults.DEFAULT_STUDY_A_POINTS, dest="a_points")
     p.add_argument(
-        "--grid-points", type=int, default=defaults.DEFAULT_STUDY_GRID_POINTS, dest="grid_points"
+        "--a-points", type=_points, default=defaults.DEFAULT_STUDY_A_POINTS, dest="a_points"
+    )
+    p.add_argument(
+        "--grid-points",
+        type=_points,
+        default=defaults.DEFAULT_STUDY_GRID_POINTS,
+        dest="grid_points",
     )
     p.add_argument(
         "--eps-min",
-        type=float,
+        type=_positive,
         default=defaults.DEFAULT_EPS_MIN,
         dest="eps_min",
         help="lower end of the boundary search",
     )
     p.add_argument(
         "--real-points",
-        type=int,
+        type=_points,
         default=defaults.DEFAULT_STUDY_REAL_POINTS,
         dest="real_points",
         help="thrust values of the real spacecraft stage (Isp, v_inf, GTO; default 40)",
@@ -29,6 +37,29 @@ def add_parser(sub) -> None:
     p.add_argument("--no-progress", action="store_true")
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=run)
+
+
+def _points(text: str) -> int:
+    """A count of points: an integer of at least 2 (read before anything runs)."""
+    try:
+        value = int(text)
+    except ValueError:
+        value = None
+    if value is None or value < 2:
+        raise argparse.ArgumentTypeError(
+            f"must be an integer of at least 2 (a curve needs two points), got {text!r}"
+        )
+    return value
+
+
+def _positive(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        value = math.nan
+    if not (math.isfinite(value) and value > 0):
+        raise argparse.ArgumentTypeError(f"must be a positive finite number, got {text!r}")
+    return value
 
 
 def run(args) -> int:
