@@ -2,6 +2,7 @@
 
 import inspect
 import json
+import os
 import shutil
 import subprocess
 import sys
@@ -219,6 +220,13 @@ def test_design_quantities_and_target_units_are_designs():
         ["design", "--quantity", "speed", "--target", "1"],
         ["fit", "--degree", "three"],
         ["nope"],
+        # Issue 24: an OverflowError traceback inside JAX, and study's figures left behind.
+        ["solve", "--a", "1", "--r0", "1", "--max-steps", "99999999999999999999"],
+        ["sweep", "--max-steps", "9223372036854775808"],
+        ["study", "--real-points", "0"],
+        ["study", "--a-points", "1"],
+        ["study", "--grid-points", "-3"],
+        ["study", "--eps-min", "nan"],
     ],
 )
 def test_argument_errors_do_not_import_jax(argv):
@@ -341,3 +349,191 @@ def test_c3_and_v_inf_are_exclusive():
     with pytest.raises(SystemExit) as exit:
         main(["solve", "--a", "1e-3", "--r0", "1", "--v-inf", "1", "--c3", "1"])
     assert exit.value.code == 2
+
+
+# ---- units: case-sensitive, every unit the help admits ----------------------------
+
+# (option, unit, the SI value of "5<unit>", the solve input it sets): every unit that the
+# options' help admits, with its factor written out here, not taken from the tables.
+HELP_UNITS = [
+    ("--a", "m/s^2", 5.0, "a"),
+    ("--a", "m/s2", 5.0, "a"),
+    ("--a", "mm/s^2", 5e-3, "a"),
+    ("--a", "mm/s2", 5e-3, "a"),
+    ("--thrust", "N", 5.0, "a"),  # with --mass 1kg
+    ("--thrust", "mN", 5e-3, "a"),
+    ("--mass", "kg", 1 / 5.0, "a"),  # with --thrust 1N
+    ("--r0", "m", 5.0, "r0"),
+    ("--r0", "km", 5e3, "r0"),
+    ("--r0", "au", 5 * 1.495978707e11, "r0"),
+    ("--mu", "m^3/s^2", 5.0, "mu"),
+    ("--mu", "m3/s2", 5.0, "mu"),
+    ("--mu", "km^3/s^2", 5e9, "mu"),
+    ("--mu", "km3/s2", 5e9, "mu"),
+    ("--exhaust-velocity", "m/s", 5.0, "exhaust_velocity"),
+    ("--exhaust-velocity", "km/s", 5e3, "exhaust_velocity"),
+    ("--isp", "s", 5 * 9.80665, "exhaust_velocity"),
+    ("--v-inf", "m/s", 5.0, "v_inf"),
+    ("--v-inf", "km/s", 5e3, "v_inf"),
+    ("--true-anomaly", "rad", 5.0, "true_anomaly"),
+    ("--true-anomaly", "deg", 5 * np.pi / 180, "true_anomaly"),
+]
+
+
+class _Stop(Exception):
+    pass
+
+
+def solve_inputs(monkeypatch, capsys, option, text):
+    """What `escape-jax solve` passes to the solver for `option text` (not solving), or
+    the exit code and stderr when it refuses."""
+    import escape_jax._workflows.compare as compare
+
+    given = {"--a": "1", "--r0": "1", "--mu": "1"}
+    if option == "--thrust":
+        given = {"--mass": "1kg", **given}
+        del given["--a"]
+    if option == "--mass":
+        given = {"--thrust": "1N", **given}
+        del given["--a"]
+    given[option] = text
+    seen = {}
+
+    def capture(a, r0, mu, **kwargs):
+        seen.update(a=a, r0=r0, mu=mu, **kwargs)
+        raise _Stop
+
+    monkeypatch.setattr(compare, "compare", capture)
+    argv = ["solve", *(x for kv in given.items() for x in kv)]
+    try:
+        code = main(argv)
+    except _Stop:
+        return seen
+    return code, capsys.readouterr().err
+
+
+def case_variants(unit):
+    """Every spelling of `unit` with the case of some of its letters changed."""
+    letters = [i for i, c in enumerate(unit) if c.isalpha()]
+    for mask in range(1, 2 ** len(letters)):
+        chars = list(unit)
+        for bit, i in enumerate(letters):
+            if mask >> bit & 1:
+                chars[i] = chars[i].swapcase()
+        yield "".join(chars)
+
+
+@pytest.mark.parametrize("option, unit, si, key", HELP_UNITS)
+def test_units_are_case_sensitive(monkeypatch, capsys, option, unit, si, key):
+    # As typed, the unit gives its SI value (to the last bit: one multiplication).
+    for space in ("", " "):
+        seen = solve_inputs(monkeypatch, capsys, option, f"5{space}{unit}")
+        assert seen[key] == si, (option, unit, seen)
+    # With any letter's case changed it is another unit (M mega, m milli) or none:
+    # refused, named as typed, never read as the unit of the other case.
+    for variant in case_variants(unit):
+        code, err = solve_inputs(monkeypatch, capsys, option, f"5{variant}")
+        assert code == 2 and f"unknown unit {variant!r} in '5{variant}'" in err, (variant, err)
+        assert err.count("\n") == 1
+
+
+def test_thrust_in_meganewton_is_not_millinewton(capsys):
+    # Issue 24: 2e-7MN was read as 2e-7 mN (1e9 times too small a thrust).
+    argv = ["solve", "--mass", "1kg", "--r0", "1", "--mu", "1", "--json"]
+    out = run_json(capsys, *argv, "--thrust", "10mN")
+    assert out["inputs"]["a"] == 0.01 and out["eps"] == 0.01  # a = 10 mN / 1 kg
+    assert main([*argv, "--thrust", "10MN"]) == 2
+    err = capsys.readouterr().err
+    assert "thrust: unknown unit 'MN' in '10MN'; use one of N, mN" in err
+    assert "case-sensitive" in err
+    assert main(["solve", "--a", "0.005", "--r0", "7Mm"]) == 2
+    assert "r0: unknown unit 'Mm' in '7Mm'; use one of m, km, au" in capsys.readouterr().err
+
+
+# ---- bad arguments refused before any work: study, max_steps, devices, the platform --
+
+
+def test_study_checks_every_argument_before_any_work(tmp_path, capsys, monkeypatch):
+    import escape_jax._workflows.study as study
+
+    def must_not_run(*args, **kwargs):
+        raise AssertionError("the study started before its arguments were checked")
+
+    monkeypatch.setattr(study, "seed_case", must_not_run)
+    out = tmp_path / "st"
+    for option, value, message in [
+        ("--real-points", "0", "argument --real-points: must be an integer of at least 2"),
+        ("--a-points", "two", "argument --a-points: must be an integer of at least 2"),
+        ("--grid-points", "1", "argument --grid-points: must be an integer of at least 2"),
+        ("--eps-min", "0", "argument --eps-min: must be a positive finite number, got '0'"),
+        ("--eps-min", "0.3", "boundary_eps_min must be a number in (0, 1/sqrt(20) = 0.223607)"),
+        # 1e-16 needs about 1e9 steps (the multi-revolution engine's estimate).
+        ("--eps-min", "1e-16", "boundary_eps_min=1e-16 needs about 1,000,"),
+    ]:
+        try:
+            code = main(["study", "--out", str(out), option, value, "--no-progress"])
+        except SystemExit as exc:  # argparse
+            code = exc.code
+        err = capsys.readouterr().err
+        assert code == 2 and message in err and err.count("\n") == 1, (option, value, err)
+        assert not out.exists(), (option, value)  # nothing written, not even the folder
+    # The library refuses them too, naming the argument and its value.
+    for kwargs, message in [
+        ({"real_points": 0}, "real_points must be an integer of at least 2"),
+        ({"a_points": 2.5}, "a_points must be an integer of at least 2"),
+        ({"grid_points": True}, "grid_points must be an integer of at least 2"),
+        ({"points_per_decade": 0}, "points_per_decade must be an integer of at least 1"),
+        ({"boundary_eps_min": 0.0}, "got boundary_eps_min=0.0"),
+        ({"fmt": "docx"}, "fmt must be one of "),
+    ]:
+        with pytest.raises(ValueError, match=message.replace("(", r"\(")):
+            study.run_study(out, progress=False, **kwargs)
+        assert not out.exists()
+    out.write_text("")
+    with pytest.raises(ValueError, match=f"out {out}: is not a folder"):
+        study.run_study(out, progress=False)
+
+
+def test_max_steps_beyond_int64_and_no_devices_are_refused(capsys):
+    # 2^63 - 1 is the largest step budget JAX takes (int64); it solves as any other.
+    r = ej.solve(0.01, 1.0, 1.0, max_steps=2**63 - 1)
+    assert float(r.radius) == float(ej.solve(0.01, 1.0, 1.0).radius)
+    with pytest.raises(
+        ValueError, match=rf"max_steps must be at most 2\^63 - 1, got max_steps={2**63}"
+    ):
+        ej.solve(0.01, 1.0, 1.0, max_steps=2**63)
+    argv = ["solve", "--a", "0.01", "--r0", "1", "--mu", "1", "--max-steps", str(2**63)]
+    with pytest.raises(SystemExit) as exit:
+        main(argv)
+    assert exit.value.code == 2
+    assert capsys.readouterr().err == (
+        f"escape-jax solve: error: argument --max-steps: must be at most 2^63 - 1, got {2**63}"
+        " (see escape-jax solve --help)\n"
+    )
+    for devices in ([], ()):
+        with pytest.raises(ValueError, match=r"devices must hold at least one JAX device"):
+            ej.solve(0.01, 1.0, 1.0, devices=devices)
+
+
+def test_a_platform_without_its_device_is_explained():
+    # JAX_PLATFORMS=cuda where JAX sees no NVIDIA GPU: JAX fails a bare assert. Whether
+    # this machine has one or not, JAX is told it has none.
+    code = (
+        "import sys\n"
+        "import jax._src.hardware_utils as hardware\n"
+        "hardware.has_visible_nvidia_gpu = lambda: False\n"
+        "from escape_jax.cli import main\n"
+        "sys.exit(main(sys.argv[1:]))\n"
+    )
+    argv = ["solve", "--a", "0.01", "--r0", "1", "--mu", "1"]
+    env = {**os.environ, "JAX_PLATFORMS": "cuda"}
+    proc = subprocess.run(
+        [sys.executable, "-c", code, *argv], capture_output=True, text=True, env=env, timeout=300
+    )
+    assert proc.returncode == 2, proc.stderr
+    assert proc.stderr.startswith(
+        "escape-jax solve: error: JAX cannot start the platform JAX_PLATFORMS='cuda': this "
+        "machine has no such device, or its JAX plugin is not installed"
+    ), proc.stderr
+    assert proc.stderr.count("\n") == 1 and "Traceback" not in proc.stderr
+    assert "JAX_PLATFORMS=cpu" in proc.stderr
