@@ -44,6 +44,7 @@ nav:
   - Home: index.md
   - The physics: physics.md
   - The numerical method: method.md
+  - Thrust strategies: steering.md
   - The study: study.md
   - Command line: cli.md
   - File formats: formats.md

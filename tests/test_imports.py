@@ -184,6 +184,8 @@ def test_the_public_names_are_those_of_before():
         *("Problem", "Energy", "EpsEngine"),
         # The steering laws.
         *("AbstractSteering", "Tangential", "Circumferential", "Radial", "FixedAngle"),
+        # The throttle laws.
+        *("AbstractThrottle", "Continuous", "PerigeeArcs"),
         # The engineer's inputs: an orbit by its apsides, and the sphere of influence.
         *("Orbit", "sphere_of_influence"),
     }

@@ -286,7 +286,12 @@ _MESSAGES = {
         "a r0^2/mu; the engine, orbit and target parameters must lie in their ranges"
     ),
     Status.solver_failed: "the ODE solver failed (step size collapsed or non-finite state)",
-    Status.no_escape: "the Cartesian run reached its time bound without reaching escape",
+    Status.no_escape: (
+        "the thrust cannot take the spacecraft to the target: the run in time reached its "
+        "delta-v bound without escaping (radial thrust below its critical acceleration, eps "
+        "= 1/8; a law with little of its thrust along the velocity), a coast on perigee arcs "
+        "is unbound and never returns to periapsis, or the law never raises the energy"
+    ),
     Status.budget_exceeded: (
         "eps is so small that the revolutions needed exceed the step budget (raise `max_steps`)"
     ),

@@ -19,6 +19,7 @@ from .._core.bodies import MU_EARTH
 from .._core.inputs import as_inputs, eps_of, seed_case
 from .._core.result import closed_form_result, EscapeResult
 from .._core.steering import AbstractSteering, is_tangential
+from .._core.throttle import AbstractThrottle, is_continuous
 
 
 EPS_BATTIN_MAX = 1.0 / jnp.sqrt(20.0).item()
@@ -48,6 +49,7 @@ def battin(
     eccentricity: ArrayLike = 0.0,
     true_anomaly: ArrayLike = 0.0,
     steering: AbstractSteering | None = None,
+    throttle: AbstractThrottle | None = None,
 ) -> EscapeResult:
     """Battin's closed forms, as an `EscapeResult` in SI units.
 
@@ -58,12 +60,17 @@ def battin(
     negative time): those elements are NaN with `status == Status.outside_validity`.
     Invalid inputs have `status == Status.invalid_input` (a scalar raises `ValueError`).
     The forms are not applicable away from the seed's case (a finite `exhaust_velocity`,
-    `v_inf > 0`, `eccentricity > 0`, a `steering` law other than `Tangential()`): NaN
-    with `Status.outside_validity` there.
+    `v_inf > 0`, `eccentricity > 0`, a `steering` law other than `Tangential()`, a
+    `throttle` law other than `Continuous()`): NaN with `Status.outside_validity` there.
     """
     a, r0, mu, code = as_inputs(a, r0, mu, throw=None)
     a, r0, mu, code, seed = seed_case(
         a, r0, mu, code, exhaust_velocity, v_inf, eccentricity, true_anomaly
     )
-    valid = (eps_of(a, r0, mu) < EPS_BATTIN_MAX) & seed & is_tangential(steering)
+    valid = (
+        (eps_of(a, r0, mu) < EPS_BATTIN_MAX)
+        & seed
+        & is_tangential(steering)
+        & is_continuous(throttle)
+    )
     return closed_form_result(a, r0, mu, code, valid, battin_dimensionless, 0.1)

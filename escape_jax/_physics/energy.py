@@ -43,6 +43,13 @@ def initial_energy(e0, nu0):
     return -(1.0 - e0 * e0) / (2.0 * p), jnp.arctan2(e0 * jnp.sin(nu0), p)
 
 
+def wrapped(gamma):
+    """A flight-path angle in `(-pi, pi]`, as the Cartesian run gives it (`atan2`): a
+    steering law can turn the velocity past the vertical and beyond. Exact (the same
+    bits) for `|gamma| < pi`, where `round(gamma/(2 pi)) = 0`."""
+    return gamma - 2.0 * jnp.pi * jnp.round(gamma / (2.0 * jnp.pi))
+
+
 def steering_efficiency(steering):
     """The fraction of the thrust that raises the energy, about (`efficiency`): 1 for
     thrust along the velocity (`None`)."""
@@ -123,6 +130,7 @@ class Energy(AbstractBatchedFormulation):
         propellant = -jnp.expm1(-kappa * w)
         code = code_of(sol.result)
         code = jnp.where((code == CODE_OK) & ~(propellant < 1.0), CODE_PROPELLANT, code)
+        gamma = wrapped(gamma)
         return pack(s, r, t, w, theta, gamma, propellant, sol.stats["num_steps"], code)
 
 
@@ -377,4 +385,4 @@ def energy_outputs(eps, kappa, y, done, steps):
     finite = jnp.all(jnp.isfinite(jnp.stack(y)), axis=0)
     code = jnp.where(done & finite, CODE_OK, jnp.where(finite, CODE_MAX_STEPS, CODE_FAILED))
     code = jnp.where((code == CODE_OK) & ~(propellant < 1.0), CODE_PROPELLANT, code)
-    return pack(s, r, t, w, theta, gamma, propellant, steps, code, axis=1)
+    return pack(s, r, t, w, theta, wrapped(gamma), propellant, steps, code, axis=1)

@@ -18,6 +18,7 @@ from .._core.inputs import as_si
 from .._core.result import EscapeResult, relative_error
 from .._core.steering import AbstractSteering
 from .._core.tables import dataset
+from .._core.throttle import AbstractThrottle
 from .._physics.battin import battin
 from .._solve import solve
 from .fit import corrected
@@ -91,6 +92,7 @@ def compare(
     eccentricity: ArrayLike = 0.0,
     true_anomaly: ArrayLike = 0.0,
     steering: AbstractSteering | None = None,
+    throttle: AbstractThrottle | None = None,
     **solve_kwargs,
 ) -> Comparison:
     """Solve (unless `numeric` is given) and compare with the closed forms.
@@ -100,7 +102,8 @@ def compare(
     - `a`, `r0`, `mu`: as for `escape_jax.solve` (quantities with units are converted).
     - `numeric`: an `EscapeResult` already solved at these inputs (a sweep's chunks).
     - `with_corrected`: also evaluate the corrected closed forms (`escape_jax.corrected`).
-    - `exhaust_velocity`, `v_inf`, `eccentricity`, `true_anomaly`, `steering`: as for `solve`;
+    - `exhaust_velocity`, `v_inf`, `eccentricity`, `true_anomaly`, `steering`,
+      `throttle`: as for `solve`;
       passed to the solve and to the closed forms (which give NaN with
       `Status.outside_validity` away from the seed's case: not applicable there).
     - `solve_kwargs`: passed to `escape_jax.solve`.
@@ -114,6 +117,7 @@ def compare(
         "eccentricity": eccentricity,
         "true_anomaly": true_anomaly,
         "steering": steering,
+        "throttle": throttle,
     }
     num = solve(a, r0, mu, **new, **solve_kwargs) if numeric is None else numeric
     bat = battin(a, r0, mu, **new)

@@ -39,6 +39,7 @@ from .._core.defaults import (
 from .._core.inputs import as_float_array, as_inputs, as_si, eps_of, seed_case
 from .._core.result import closed_form_result, EscapeResult, QUANTITIES, Status
 from .._core.steering import AbstractSteering, is_tangential
+from .._core.throttle import AbstractThrottle, is_continuous
 from .._io.progress import logger
 from .corrections import default_corrections, default_kappa_corrections
 from .fit_model import exact
@@ -70,6 +71,7 @@ def corrected(
     true_anomaly: ArrayLike = 0.0,
     kappa_corrections: KappaCorrections | None = None,
     steering: AbstractSteering | None = None,
+    throttle: AbstractThrottle | None = None,
 ) -> EscapeResult:
     """The corrected closed forms as an `EscapeResult` in SI units.
 
@@ -86,7 +88,8 @@ def corrected(
     - `v_inf`, `eccentricity`, `true_anomaly`: as for `solve`; the forms cover a
       circular start to zero energy only (`v_inf = 0`, `eccentricity = 0`).
     - `kappa_corrections`: a `KappaCorrections` to use instead of the default ones.
-    - `steering`: as for `solve`; the forms describe thrust along the velocity only.
+    - `steering`, `throttle`: as for `solve`; the forms describe thrust along the
+      velocity, the engine always on, only.
 
     **Returns:** an `EscapeResult`. Elements outside the fitted range (default eps in
     [1e-6, 0.1] at constant acceleration) are NaN with `Status.outside_validity`;
@@ -103,7 +106,8 @@ def corrected(
     eps = eps_of(a, r0, mu)
     lo, hi = c.eps_range
     fallback = math.sqrt(lo * hi)
-    seed = seed & is_tangential(steering)
+    along = is_tangential(steering) and is_continuous(throttle)
+    seed = seed & along
     valid = (eps >= lo * (1 - 1e-12)) & (eps <= hi * (1 + 1e-12)) & seed
     ev = jnp.broadcast_to(
         as_float_array("exhaust_velocity", as_si("exhaust_velocity", exhaust_velocity))[0],
@@ -129,7 +133,7 @@ def corrected(
     (elo, ehi), (klo, khi) = k.eps_range, k.kappa_range
     valid_k = (
         finite
-        & is_tangential(steering)
+        & along
         & (v == 0.0)
         & (e == 0.0)
         & (eps >= elo * (1 - 1e-12))

@@ -97,6 +97,62 @@ def add_problem_options(p: argparse.ArgumentParser) -> None:
     )
 
 
+STEERING_NAMES = ("tangential", "circumferential", "radial", "angle")
+
+
+def add_strategy_options(p: argparse.ArgumentParser) -> None:
+    """How the thrust is pointed and when it is on."""
+    g = p.add_argument_group("thrust strategy")
+    g.add_argument(
+        "--steering",
+        choices=STEERING_NAMES,
+        help="how the thrust is pointed: along the velocity (tangential, the default), "
+        "the local horizontal (circumferential), outward along the radius (radial), or at "
+        "--thrust-angle from the velocity (angle)",
+    )
+    g.add_argument(
+        "--thrust-angle",
+        help="the thrust's angle from the velocity, toward its outward normal: rad, or deg "
+        "(10deg); implies --steering angle",
+    )
+    g.add_argument(
+        "--perigee-arcs",
+        help="thrust only within this true anomaly of periapsis (the half-width of the "
+        "arcs: rad, or deg, 90deg), coasting elsewhere",
+    )
+
+
+def strategy_args(args) -> dict:
+    """The thrust strategy of `add_strategy_options`: `steering` (a name of
+    `STEERING_NAMES`), `thrust_angle` and `perigee_arcs` (rad, or None)."""
+    steering = getattr(args, "steering", None)
+    angle = getattr(args, "thrust_angle", None)
+    if angle is not None:
+        if steering not in (None, "angle"):
+            raise ValueError(
+                f"--thrust-angle goes with --steering angle, not --steering {steering}"
+            )
+        angle, steering = parse_quantity(angle, ANGLE_UNITS, "thrust_angle", sign="finite"), "angle"
+    elif steering == "angle":
+        raise ValueError("--steering angle needs --thrust-angle (10deg, or rad)")
+    arcs = getattr(args, "perigee_arcs", None)
+    if arcs is not None:
+        arcs = parse_quantity(arcs, ANGLE_UNITS, "perigee_arcs", sign="positive")
+    return {"steering": steering or "tangential", "thrust_angle": angle, "perigee_arcs": arcs}
+
+
+def strategy_laws(strategy: dict) -> dict:
+    """The `steering` and `throttle` keywords of `solve` for `strategy_args`' values
+    (loads JAX)."""
+    from .._core.steering import STEERING
+    from .._core.throttle import PerigeeArcs
+
+    name = strategy["steering"]
+    law = STEERING[name](strategy["thrust_angle"]) if name == "angle" else STEERING[name]()
+    arcs = strategy["perigee_arcs"]
+    return {"steering": law, "throttle": None if arcs is None else PerigeeArcs(arcs)}
+
+
 def mu_from_args(args) -> tuple[float, str]:
     if args.mu is not None:
         return parse_quantity(args.mu, MU_UNITS, "mu"), "mu given"

@@ -11,10 +11,13 @@ from .args import (
     add_max_steps,
     add_orbit_options,
     add_problem_options,
+    add_strategy_options,
     add_tolerances,
     mu_from_args,
     problem_args,
     start_args,
+    strategy_args,
+    strategy_laws,
 )
 from .output import c3_text, fmt, km, label, number, pct, print_json
 
@@ -29,6 +32,7 @@ def add_parser(sub) -> None:
     add_orbit_options(p, "initial orbit radius: m, km or au (7000km); or --perigee/--apogee")
     add_body_options(p)
     add_problem_options(p)
+    add_strategy_options(p)
     p.add_argument("--formulation", choices=("arc-length", "cartesian"), default="arc-length")
     add_tolerances(p, accuracy=True)
     p.add_argument(
@@ -48,22 +52,29 @@ def add_parser(sub) -> None:
     p.set_defaults(func=run)
 
 
-def _solve_settings(args, given: dict) -> dict:
+def _solve_settings(args, given: dict, strategy: dict) -> dict:
     return {
-        "formulation": _formulation_used(args.formulation, given),
+        "formulation": _formulation_used(args.formulation, given, strategy),
         "rtol": args.rtol,
         "atol": args.atol,
         "accuracy": args.accuracy,
         "max_steps": args.max_steps,
         "engine": args.engine,
+        **strategy,
     }
 
 
-def _formulation_used(asked: str, given: dict) -> str:
+def _formulation_used(asked: str, given: dict, strategy: dict) -> str:
     """The formulation `solve` runs: the arc-length system stands for the energy one
-    away from the seed's case (every parameter at its default)."""
+    away from the seed's case (every parameter at its default), and for the Cartesian
+    run in time with radial thrust or perigee arcs."""
     seed = is_seed_case(**{k: given[k] for k in _CASE}) and given["true_anomaly"] == 0
-    return "energy" if asked == "arc-length" and not seed else asked
+    if asked != "arc-length":
+        return asked
+    if strategy["steering"] == "radial" or strategy["perigee_arcs"] is not None:
+        return "cartesian"
+    tangential = strategy["steering"] == "tangential"
+    return "arc-length" if seed and tangential else "energy"
 
 
 _CASE = ("exhaust_velocity", "v_inf", "eccentricity")
@@ -91,6 +102,7 @@ def run(args) -> int:
     mu, body = mu_from_args(args)
     given = {**problem_args(args), **start_args(args, mu)}
     r0 = given.pop("r0")
+    strategy = strategy_args(args)
 
     from .._physics.arclength import ArcLength
     from .._physics.battin import EPS_BATTIN_MAX
@@ -110,12 +122,13 @@ def run(args) -> int:
         max_steps=args.max_steps,
         engine=args.engine,
         **given,
+        **strategy_laws(strategy),
     )
     num, bat, cor = c.numeric, c.battin, c.corrected
     rel, rel_cor = c.relative_error, c.corrected_relative_error
     eps = float(num.eps)
     case = {k: given[k] for k in _CASE}
-    seed_case = is_seed_case(**case)
+    seed_case = is_seed_case(**case) and bool(_any_value(bat))
     battin_valid = eps < EPS_BATTIN_MAX and seed_case
     orbit = start_orbit(r0, mu, given["eccentricity"], given["true_anomaly"])
     name = body_of_mu(mu)
@@ -128,7 +141,7 @@ def run(args) -> int:
 
         elasticities = sensitivities(
             a, r0, mu, rtol=args.rtol, atol=args.atol, max_steps=args.max_steps,
-            formulation=formulation, **given,
+            formulation=formulation, **given, **strategy_laws(strategy),
         ).table()  # fmt: skip
     if args.json:
         inputs = {"a": a, "r0": r0, "mu": mu}
@@ -155,13 +168,13 @@ def run(args) -> int:
             }
         names = ("a", "r0", "mu", *given, "c3", "perigee", "apogee", "eps", *OUTPUTS)
         names += ("num_steps", "start_speed", "sphere_of_influence")
-        print_json(document(out, names=names, settings=_solve_settings(args, given)))
+        print_json(document(out, names=names, settings=_solve_settings(args, given, strategy)))
         return 0
     target = None if given["v_inf"] == 0 else c3_text(given["v_inf"] ** 2)
-    _print_header(args, a, r0, mu, body, given, orbit, target)
+    _print_header(args, a, r0, mu, body, given, orbit, target, strategy)
     print(
         f"eps = a r0^2/mu = {eps:.6e}    integrator steps: {int(num.num_steps):,}    "
-        f"formulation: {_formulation_used(args.formulation, given)}"
+        f"formulation: {_formulation_used(args.formulation, given, strategy)}"
     )
     print()
     columns = [("numeric", lambda k: fmt(k, getattr(num, k)))]
@@ -206,7 +219,7 @@ def run(args) -> int:
     elif not seed_case:
         print(
             "The closed forms are not applicable here: they describe constant acceleration "
-            "from a circular orbit to zero energy."
+            "along the velocity from a circular orbit to zero energy."
         )
     elif not battin_valid:
         print(
@@ -220,7 +233,23 @@ def _any_value(result) -> bool:
     return result is not None and any(math.isfinite(float(getattr(result, k))) for k in OUTPUTS)
 
 
-def _print_header(args, a, r0, mu, body, given, orbit, target) -> None:
+def _strategy_text(strategy: dict) -> str:
+    """How the thrust is pointed and when it is on, in words."""
+    name = strategy["steering"]
+    text = {
+        "tangential": "Tangential thrust",
+        "circumferential": "Circumferential thrust (along the local horizontal)",
+        "radial": "Radial thrust (outward)",
+    }.get(name)
+    if text is None:
+        text = f"Thrust at {math.degrees(strategy['thrust_angle']):.6g} deg from the velocity"
+    arcs = strategy["perigee_arcs"]
+    if arcs is not None:
+        text += f" on arcs within {math.degrees(arcs):.6g} deg of periapsis (coasting elsewhere)"
+    return text
+
+
+def _print_header(args, a, r0, mu, body, given, orbit, target, strategy) -> None:
     thrust = ""
     if args.thrust is not None:
         thrust = f" ({args.thrust} on {args.mass})"
@@ -228,7 +257,7 @@ def _print_header(args, a, r0, mu, body, given, orbit, target) -> None:
     engine = "constant acceleration (infinite exhaust velocity)"
     if math.isfinite(c):
         engine = f"exhaust velocity {c:,.6g} m/s (Isp {c / G0:,.6g} s)"
-    print(f"Tangential thrust a = {a:g} m/s^2{thrust}, {engine}")
+    print(f"{_strategy_text(strategy)}: a = {a:g} m/s^2{thrust}, {engine}")
     e, nu = given["eccentricity"], given["true_anomaly"]
     speed = f"start speed {orbit['start_speed']:,.3f} m/s"
     if e == 0:
