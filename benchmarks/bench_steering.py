@@ -134,9 +134,8 @@ def main():
         )
     for k, v in report["accuracy_against_cartesian"].items():
         print(f"  {k}: {v['solved']}/{v['of']} solved, worst {max(v['worst'].values()):.2e}")
-    print(
-        f"  radial, time against exact: {report['radial_against_exact']['worst_time_rel_error']:.2e}"
-    )
+    radial_error = report["radial_against_exact"]["worst_time_rel_error"]
+    print(f"  radial, time against exact: {radial_error:.2e}")
     print(write_json("bench_steering.json", report))
 
 
