@@ -158,11 +158,14 @@ class Cartesian(AbstractFormulation):
             coast_end = jnp.where(bound, t + 1.01 * period, t)
             t1 = jnp.where(on > 0, t + (burn_bound - y[6]), coast_end)
             args = (eps, kappa, target, on, throttle, problem.steering)
+            # Each arc on its own clock from 0 (the field does not depend on time): the
+            # derivative of a solve with respect to its start time is not taken, the
+            # derivative of its event time is.
             sol = dfx.diffeqsolve(
                 dfx.ODETerm(coast_vector_field),
                 solver,
-                t0=t,
-                t1=t1,
+                t0=0.0,
+                t1=t1 - t,
                 dt0=None,
                 y0=y,
                 args=args,
@@ -185,7 +188,7 @@ class Cartesian(AbstractFormulation):
             over = ~done & (steps >= max_steps)
             code = jnp.where(over, CODE_MAX_STEPS, code)
             on = jnp.where(good & switched & ~reached, 1.0 - on, on)
-            return sol.ts[-1], sol.ys[-1], on, steps, done | over, code
+            return t + sol.ts[-1], sol.ys[-1], on, steps, done | over, code
 
         start = (jnp.zeros(()), y0, on0, jnp.zeros((), jnp.int32), jnp.array(False), CODE_OK)
         t, y, _, steps, _, code = jax.lax.while_loop(lambda c: ~c[4], arc, start)
