@@ -314,8 +314,10 @@ def solve(
     - `v_inf`: the target hyperbolic excess speed, m/s (default 0: zero energy).
     - `eccentricity`, `true_anomaly`: the initial orbit, an ellipse with `r0` the radius
       at the start point and `true_anomaly` (rad) its true anomaly there (default 0, 0:
-      the circular orbit of radius `r0`). An eccentricity of 1 or more gives
-      `Status.no_escape_needed`.
+      the circular orbit of radius `r0`). An unbound start (eccentricity 1 or more) is
+      solved when its specific energy is below the target `v_inf^2/2`, and gives
+      `Status.no_escape_needed` at or above it; a true anomaly at or beyond a
+      hyperbola's asymptote (`1 + e cos(true_anomaly) <= 0`) is invalid input.
     - `max_propellant_fraction`: the largest fraction of the initial mass that may be
       spent (default 1); beyond it, `Status.propellant_exhausted`.
 

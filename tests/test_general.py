@@ -264,7 +264,7 @@ def test_impulsive_limit(lam, kappa):
 def test_statuses():
     p = np.array(
         [
-            [0.05, 0.5, 0.3, 1.0, 0.0],  # parabolic start: no escape needed
+            [0.05, 0.5, 0.0, 1.0, 0.0],  # parabolic start, target energy 0: none needed
             [0.05, 0.5, 0.3, 1.5, 0.0],  # hyperbolic start
             [0.05, 0.5, 0.3, 0.2, 0.0],  # fine
             [0.05, -1.0, 0.3, 0.2, 0.0],  # negative exhaust velocity

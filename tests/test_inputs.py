@@ -211,3 +211,39 @@ def test_a_perigee_inside_the_body_is_refused_with_the_perigee():
     assert np.isnan(r.delta_v[0]) and np.isfinite(r.delta_v[1])
     # About a body escape_jax does not know (mu = 1), nothing is inside.
     assert ej.solve(1e-2, 1.0, 1.0, eccentricity=0.9, true_anomaly=np.pi, throw=False).ok
+
+
+def test_an_unbound_start_below_the_target_energy_is_solved():
+    # A parabola's specific energy is 0 and a hyperbola's mu (e^2 - 1)/(2 p), p = r0 (1
+    # + e cos nu): below the target v_inf^2/2 there is a spiral to fly. Here (mu = r0 = 1,
+    # nu = 0) e = 1.5 has energy 1.25/5 = 0.25, so the target v_inf = sqrt(0.5) is the
+    # boundary: just below it no spiral is needed, just above a tiny one.
+    edge = np.sqrt(0.5)
+    e = np.array([1.0, 1.0, 1.5, 1.5, 1.5])
+    nu = np.array([0.3, 0.0, 0.0, 0.0, 0.0])
+    v = np.array([0.5, 0.0, edge * (1 - 1e-6), edge * (1 + 1e-6), 0.8])
+    r = ej.solve(0.05, 1.0, 1.0, v_inf=v, eccentricity=e, true_anomaly=nu, throw=False)
+    S = ej.Status
+    assert np.asarray(r.status).tolist() == [S.ok, S.no_escape_needed, S.no_escape_needed, 0, 0]
+    # Against an independent integration of the same start (Cartesian coordinates in
+    # time; the default engine integrates in energy).
+    solved = np.array([0, 3, 4])
+    cart = ej.solve(
+        0.05, 1.0, 1.0, v_inf=v[solved], eccentricity=e[solved], true_anomaly=nu[solved],
+        formulation=ej.Cartesian(), rtol=1e-12, atol=1e-12,
+    )  # fmt: skip
+    for q in ("delta_v", "time", "radius", "revolutions"):
+        np.testing.assert_allclose(getattr(r, q)[solved], getattr(cart, q), rtol=1e-8, err_msg=q)
+    # The tiny spiral: the energy gain 0.5 (v_inf^2 - edge^2) = 0.25 (2e-6 + 1e-12) at
+    # the start speed sqrt(2 (0.25 + 1)) (dE = v dw), so delta_v = 5e-7 / sqrt(2.5).
+    np.testing.assert_allclose(float(r.delta_v[3]), 5e-7 / np.sqrt(2.5), rtol=1e-5)
+    with pytest.raises(ValueError, match=r"energy 0.25 J/kg is at or above the target"):
+        ej.solve(0.05, 1.0, 1.0, eccentricity=1.5, v_inf=0.5)
+
+
+def test_a_true_anomaly_beyond_the_asymptote_is_refused():
+    # 1 + e cos nu <= 0: no point of the hyperbola (the asymptote at acos(-1/e)).
+    r = ej.solve(0.05, 1.0, 1.0, eccentricity=1.5, true_anomaly=np.array([2.5, -2.5]))
+    assert np.asarray(r.status).tolist() == [ej.Status.invalid_input] * 2
+    with pytest.raises(ValueError, match=r"true_anomaly=2.5 is no point .*asymptote"):
+        ej.solve(0.05, 1.0, 1.0, eccentricity=1.5, true_anomaly=2.5)

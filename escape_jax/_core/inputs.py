@@ -8,6 +8,7 @@ dropped. NumPy masked arrays keep their mask: masked elements get their own stat
 """
 
 import functools
+import math
 import os
 import sys
 
@@ -361,18 +362,49 @@ def all_inputs(a, r0, mu, others: dict, *, throw: bool | None):
             )
         code = jnp.where((code == Status.ok) & bad, Status.invalid_input, code)
     if "eccentricity" in given:
-        e0 = given["eccentricity"]
-        unbound = e0 >= 1.0
-        if raise_now and concrete and bool(np.any(np.asarray(unbound & (code == Status.ok)))):
-            i = int(np.argmax(np.asarray(unbound).reshape(-1)))
-            raise ValueError(
-                f"eccentricity={float(np.asarray(e0).reshape(-1)[i])!r}: "
-                f"{Status.no_escape_needed.message} (the initial orbit must be an ellipse, "
-                "0 <= eccentricity < 1)"
-            )
-        code = jnp.where((code == Status.ok) & unbound, Status.no_escape_needed, code)
-        code = _check_perigee(r0, mu, e0, given.get("true_anomaly", 0.0), code, raise_now, concrete)
+        e0, nu0 = given["eccentricity"], given.get("true_anomaly", 0.0)
+        code = _check_unbound(r0, mu, e0, nu0, given.get("v_inf", 0.0), code, raise_now, concrete)
+        code = _check_perigee(r0, mu, e0, nu0, code, raise_now, concrete)
     return a, r0, mu, given, code
+
+
+def _check_unbound(r0, mu, e0, nu0, v_inf, code, raise_now: bool, concrete: bool):
+    """The codes of unbound start orbits (`eccentricity >= 1`).
+
+    Such a start is solved like any other when its specific energy, `mu (e^2 - 1)/(2 p)`
+    with `p = r0 (1 + e cos nu)`, is below the target `v_inf^2/2` (a parabola's is 0);
+    at or above it there is no spiral to fly (`Status.no_escape_needed`). A true anomaly
+    at or beyond the asymptote of a hyperbola (`1 + e cos nu <= 0`) is no point of the
+    orbit: `Status.invalid_input`.
+    """
+    p = 1.0 + e0 * jnp.cos(nu0)  # the semi-latus rectum over r0
+    off = (code == Status.ok) & (p <= 0.0)
+    energy0 = mu * (e0 * e0 - 1.0) / (2.0 * r0 * jnp.where(off, 1.0, p))
+    target = 0.5 * jnp.asarray(v_inf) ** 2
+    reached = (code == Status.ok) & ~off & (e0 >= 1.0) & (energy0 >= target)
+    if raise_now and concrete:
+        values = {"e": e0, "nu": nu0, "v": v_inf, "E": energy0, "T": target}
+        at = {
+            k: np.broadcast_to(np.asarray(x), np.shape(r0)).reshape(-1) for k, x in values.items()
+        }
+        if bool(np.any(np.asarray(off))):
+            i = int(np.argmax(np.asarray(off).reshape(-1)))
+            e, nu = float(at["e"][i]), float(at["nu"][i])
+            raise ValueError(
+                f"true_anomaly={nu!r} is no point of the start orbit with eccentricity={e!r}: "
+                f"1 + e cos(true_anomaly) = {1 + e * math.cos(nu):.6g} <= 0, at or beyond the "
+                f"asymptote of the hyperbola (|true_anomaly| < {math.acos(-1 / e):.6g} rad)"
+            )
+        if bool(np.any(np.asarray(reached))):
+            i = int(np.argmax(np.asarray(reached).reshape(-1)))
+            e, v, energy, goal = (float(at[k][i]) for k in ("e", "v", "E", "T"))
+            raise ValueError(
+                f"eccentricity={e!r}: {Status.no_escape_needed.message} (its specific energy "
+                f"{energy:.6g} J/kg is at or above the target v_inf^2/2 = {goal:.6g} J/kg for "
+                f"v_inf={v!r})"
+            )
+    code = jnp.where(off, Status.invalid_input, code)
+    return jnp.where(reached, Status.no_escape_needed, code)
 
 
 def _check_perigee(r0, mu, e0, nu0, code, raise_now: bool, concrete: bool):
