@@ -22,7 +22,7 @@ from ._core.defaults import (
 )
 from ._core.inputs import all_inputs, ORBIT_DEFAULTS
 from ._core.problem import Problem
-from ._core.result import EscapeResult, EscapeSolveError, Status
+from ._core.result import EscapeResult, EscapeSolveError, Status, without_value
 from ._engines.base import AbstractEngine
 from ._engines.derivative import dimensionless, OnRows
 from ._engines.diffrax import DiffraxEngine
@@ -197,19 +197,22 @@ def _status(out, bad, input_code, over, max_pf):
 
 
 @eqx.filter_jit
-def _assemble(out, a, r0, mu, bad, status, constant_acceleration: bool) -> EscapeResult:
+def _assemble(out, a, r0, mu, bad, status, inputs, constant_acceleration: bool) -> EscapeResult:
     ok = status == Status.ok
     shape = bad.shape
+    # NaN in value and in every derivative where an element has no result: the masks
+    # below would give a derivative of 0 there (`without_value`).
+    lost = without_value(~ok, a, r0, mu, *inputs)
 
     def col(name):
-        return jnp.where(ok, out[:, COL[name]].reshape(shape), jnp.nan)
+        return jnp.where(ok, out[:, COL[name]].reshape(shape), jnp.nan) + lost
 
     v0 = jnp.sqrt(mu / r0)
     time = col("time") * r0 / v0
     # Constant acceleration: the delta-v is `a t` exactly.
     delta_v = a * time if constant_acceleration else col("delta_v") * v0
     return EscapeResult(
-        eps=jnp.where(bad, jnp.nan, a * r0**2 / mu),
+        eps=jnp.where(bad, jnp.nan, a * r0**2 / mu) + without_value(bad, a, r0, mu, *inputs),
         path=col("path") * r0,
         radius=col("radius") * r0,
         time=time,
@@ -383,7 +386,8 @@ def solve(
         raise EscapeSolveError(
             _failure_message(problem, i, Status(int(flat_status[i])), formulation, max_steps)
         )
-    result = _assemble(out, a, r0, mu, bad, status, problem.kappa is None)
+    inputs = (*given.values(), *(() if max_pf is None else (max_pf,)))
+    result = _assemble(out, a, r0, mu, bad, status, inputs, problem.kappa is None)
     if raise_now and not concrete:
         # Under jit the status is known only at run time; the error names it. It guards
         # the returned arrays themselves, so that XLA cannot drop the check where it

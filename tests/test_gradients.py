@@ -177,3 +177,25 @@ def test_second_derivative_matches_differences_of_the_gradient():
     grad = jax.grad(radius)
     fd = (float(grad(eps + h)) - float(grad(eps - h))) / (2 * h)
     assert abs(float(jax.hessian(radius)(eps)) / fd - 1) <= 1e-6
+
+
+@pytest.mark.parametrize("form", ["battin", "corrected"])
+def test_closed_forms_have_nan_derivatives_where_they_have_no_value(form):
+    # Elements: valid, invalid (a < 0), outside the forms' validity (eps = 0.5), away
+    # from the seed's case (a finite exhaust velocity for Battin's, v_inf > 0 for the
+    # corrected forms). A mask alone would give 0 there; the valid element keeps its
+    # derivative, against a central difference of the forms themselves (smooth in eps).
+    f = getattr(ej, form)
+    a = jnp.array([0.01, -1.0, 0.5, 0.01])
+    other = {"battin": {"exhaust_velocity": jnp.array([jnp.inf, jnp.inf, jnp.inf, 3.0])}}
+    other["corrected"] = {"v_inf": jnp.array([0.0, 0.0, 0.0, 0.1])}
+    kw = other[form]
+    for q in ("delta_v", "radius", "time", "flight_path_angle", "eps"):
+        g = np.asarray(jax.grad(lambda a: getattr(f(a, 1.0, 1.0, **kw), q).sum())(a))
+        value = np.asarray(getattr(f(a, 1.0, 1.0, **kw), q))
+        np.testing.assert_array_equal(np.isnan(g), np.isnan(value), err_msg=q)
+        if q in ("delta_v", "radius", "time"):
+            assert np.isnan(g[1:]).all() and np.isfinite(g[0]), (q, g)
+            h = 1e-6
+            fd = float(getattr(f(0.01 + h, 1.0, 1.0), q)) - float(getattr(f(0.01 - h, 1.0, 1.0), q))
+            np.testing.assert_allclose(g[0], fd / (2 * h), rtol=1e-6, err_msg=q)

@@ -11,17 +11,19 @@ The number of examples per test is the hypothesis profile's (see conftest.py);
 """
 
 import contextlib
+import functools
 import io
 import json
 import math
 import os
 
 import astropy.units as u
+import jax
 import jax.numpy as jnp
 import numpy as np
 import pint
 import pytest
-from hypothesis import event, given, HealthCheck, settings, strategies as st
+from hypothesis import event, example, given, HealthCheck, settings, strategies as st
 
 import escape_jax as ej
 from escape_jax._core.fields import header_name
@@ -288,3 +290,90 @@ def test_cli_sweep_pairs_files(case):
                 np.testing.assert_allclose(float(row["radius"]), float(e.radius), rtol=ULPS)
             else:
                 assert row["radius"] == "" and row["status"] != "0"
+
+
+# ---- derivatives at inputs without a value ------------------------------------------
+
+# A valid element of the generalised problem (mu = r0 = 1), and each kind of element
+# without a value as changes to it: invalid numbers for every argument, an unbound start
+# at or above the target energy, a true anomaly beyond a hyperbola's asymptote, r0 or
+# the perigee inside the Earth, the propellant bound passed, the step budget exceeded.
+VALID = {"a": 0.05, "r0": 1.0, "mu": 1.0, "exhaust_velocity": 5.0, "v_inf": 0.1}
+VALID.update({"eccentricity": 0.1, "true_anomaly": 0.3, "max_propellant_fraction": 1.0})
+NAN_OR_INF = st.sampled_from([math.nan, math.inf, -math.inf])
+NEGATIVE = st.floats(max_value=0.0, exclude_max=True)
+NOT_POSITIVE = st.one_of(st.floats(max_value=0.0), st.floats(0.0, 1e-310), NAN_OR_INF)
+EARTH = {"mu": 3.986004418e14, "a": 0.05}
+KINDS = (
+    *(st.builds(lambda x, n=n: {n: x}, NOT_POSITIVE) for n in ("a", "r0", "mu")),
+    st.builds(
+        lambda x: {"exhaust_velocity": x},  # inf is constant acceleration
+        st.one_of(st.floats(max_value=0.0), st.sampled_from([math.nan, -math.inf])),
+    ),
+    st.builds(lambda x: {"v_inf": x}, st.one_of(NEGATIVE, NAN_OR_INF)),
+    st.builds(lambda x: {"eccentricity": x}, st.one_of(NEGATIVE, NAN_OR_INF)),
+    st.builds(lambda x: {"eccentricity": x}, st.floats(1.5, 1e3)),  # energy above target
+    st.builds(lambda x: {"eccentricity": x, "true_anomaly": math.pi}, st.floats(1.01, 1e3)),
+    st.builds(lambda x: {"true_anomaly": x}, NAN_OR_INF),
+    st.builds(
+        lambda x: {"max_propellant_fraction": x},
+        st.one_of(st.floats(max_value=0.0), st.floats(min_value=1.0, exclude_min=True), NAN_OR_INF),
+    ),
+    st.builds(lambda x: {"max_propellant_fraction": x}, st.floats(1e-9, 1e-3)),  # exhausted
+    st.builds(lambda x: {**EARTH, "r0": x}, st.floats(1.0, 6.3e6)),
+    st.builds(
+        lambda x: {**EARTH, "r0": 7e6, "eccentricity": x, "true_anomaly": math.pi},
+        st.floats(0.5, 0.99),
+    ),  # fmt: skip
+    st.builds(lambda x: {"a": x}, st.floats(1e-9, 1e-7)),  # over the step budget
+)
+WITHOUT_VALUE = st.sampled_from(KINDS).flatmap(lambda kind: kind)  # each kind alike
+FLOATS = ("eps", *ej.QUANTITIES, "flight_path_angle", "propellant_fraction")
+
+
+def derivatives(elements):
+    """The value of every output at each element of `elements` (dicts of the arguments),
+    its derivative with respect to each argument at the same element (forward mode: each
+    element's outputs depend on its own inputs alone), the status, and the derivatives of
+    `delta_v` by reverse mode."""
+    args = {n: jnp.array([e[n] for e in elements]) for n in VALID}
+
+    def result(args):
+        return ej.solve(**args, max_steps=MAX_STEPS, throw=False)
+
+    def outputs(args):
+        r = result(args)
+        return {q: getattr(r, q) for q in FLOATS}, r.status
+
+    values, linear, status = jax.linearize(outputs, args, has_aux=True)
+    grads = {q: {} for q in FLOATS}
+    for n in VALID:
+        direction = {k: jnp.zeros_like(v) if k != n else jnp.ones_like(v) for k, v in args.items()}
+        for q, g in linear(direction).items():
+            grads[q][n] = np.asarray(g)
+    dv, pullback = jax.vjp(lambda args: result(args).delta_v, args)
+    reverse = {n: np.asarray(g) for n, g in pullback(jnp.ones_like(dv))[0].items()}
+    return {q: np.asarray(v) for q, v in values.items()}, grads, np.asarray(status), reverse
+
+
+@functools.cache
+def valid_derivatives():
+    return derivatives([VALID] * 4)
+
+
+@settings(PROFILE, max_examples=EXAMPLES or 25)
+@given(st.lists(WITHOUT_VALUE, min_size=3, max_size=3))
+@example([{"exhaust_velocity": -1.0}, {"eccentricity": 1.0, "v_inf": 0.0}, {"eccentricity": -0.1}])
+@example([{"v_inf": -1.0}, {"max_propellant_fraction": 1e-4}, {"a": -1.0}])
+def test_derivatives_are_nan_exactly_where_there_is_no_value(changes):
+    # A derivative at an element without a value is NaN, never a number (a mask alone
+    # gives 0), and every number keeps its derivative: NaN in a derivative exactly where
+    # NaN in the value, for every output and every argument. The valid element in the
+    # batch keeps the derivatives it has alone.
+    values, grads, status, reverse = derivatives([VALID, *({**VALID, **c} for c in changes)])
+    event(", ".join(sorted(ej.Status(int(s)).name for s in status[1:])))
+    assert status[0] == ej.Status.ok and np.all(status[1:] != ej.Status.ok), status
+    for q in FLOATS:
+        for n, g in grads[q].items():
+            np.testing.assert_array_equal(np.isnan(g), np.isnan(values[q]), err_msg=f"d{q}/d{n}")
+    values, grads, status, reverse = derivatives([VALID, *({**VALID, **c} for c in changes)])

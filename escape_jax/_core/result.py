@@ -95,6 +95,22 @@ class EscapeResult(eqx.Module):
         }
 
 
+def without_value(bad, *inputs) -> Float[Array, "*batch"]:
+    """NaN where `bad`, 0 elsewhere, and so are its derivatives with respect to each of
+    `inputs` (arrays broadcastable to `bad`'s shape).
+
+    Added to an output that is NaN where `bad`, it makes that output's derivative NaN
+    there too: a mask `jnp.where(bad, nan, x)` alone has a derivative of 0 at the masked
+    elements, a number for an input without a value. Elsewhere it adds exactly 0 to the
+    value and to every derivative (an infinite input included).
+    """
+    nan = jnp.where(bad, jnp.nan, 0.0)
+    total = jnp.zeros(jnp.shape(bad), jnp.float64)
+    for x in inputs:
+        total = total + jnp.where(bad, x, 0.0) * nan
+    return total + nan
+
+
 def closed_form_result(
     a, r0, mu, code, valid, forms, fallback_eps: float, kappa=None, fallback_kappa: float = 0.0
 ) -> EscapeResult:
@@ -117,13 +133,15 @@ def closed_form_result(
     d = forms(e) if kappa is None else forms(e, jnp.where(keep, kappa, fallback_kappa))
     v0 = jnp.sqrt(mu / r0)
     scale = {"path": r0, "radius": r0, "time": r0 / v0, "delta_v": v0, "revolutions": 1.0}
+    inputs = (a, r0, mu) if kappa is None else (a, r0, mu, kappa)
+    lost = without_value(~keep, *inputs)  # NaN derivatives where there is no value
     return EscapeResult(
-        eps=jnp.where(bad, jnp.nan, eps),
-        flight_path_angle=jnp.full(eps.shape, jnp.nan, dtype=jnp.float64),
+        eps=jnp.where(bad, jnp.nan, eps) + without_value(bad, *inputs),
+        flight_path_angle=without_value(jnp.ones(eps.shape, bool), *inputs),  # not modelled
         status=status.astype(jnp.int32),
         num_steps=jnp.zeros(eps.shape, jnp.int32),
-        propellant_fraction=jnp.where(keep, d.get("propellant_fraction", 0.0), jnp.nan),
-        **{q: jnp.where(keep, d[q] * scale[q], jnp.nan) for q in QUANTITIES},
+        propellant_fraction=jnp.where(keep, d.get("propellant_fraction", 0.0), jnp.nan) + lost,
+        **{q: jnp.where(keep, d[q] * scale[q], jnp.nan) + lost for q in QUANTITIES},
     )
 
 
