@@ -89,14 +89,16 @@ def test_cli_design_json(capsys):
 
 class _Cubic:
     """A residual with three roots in its bracket, g(x) = (x - s)^3 - (x - s), roots at
-    s - 1, s, s + 1 (a stand-in for a target met several times in the ripple)."""
+    s - 1, s, s + 1 (a stand-in for a target met several times in the ripple), with a
+    "ripple" of period 1 in x (revolutions -x)."""
 
     def __init__(self, shift):
         self.shift = np.asarray(shift, float)
 
     def evaluate(self, x, idx, slope=False):
         u = x - self.shift[idx]
-        return u**3 - u, (3 * u**2 - 1) if slope else None, np.zeros(x.shape, int)
+        revs = (-x, -np.ones_like(x) if slope else None)
+        return u**3 - u, (3 * u**2 - 1) if slope else None, np.zeros(x.shape, int), revs
 
 
 def test_several_roots_give_the_smallest_and_the_flag():
@@ -107,7 +109,23 @@ def test_several_roots_give_the_smallest_and_the_flag():
     # Brackets: the first two hold three roots each; the third only the root at 9.
     lo, hi = np.array([-3.0, -2.9, 8.5]), np.array([3.0, 3.3, 9.5])
     glo = problem.evaluate(lo, k)[0]
-    x, conv, iterations, multiple = _search(problem, k, lo, hi, glo, 1e-12, 100, 4)
+    x, conv, iterations, multiple = _search(problem, k, lo, hi, glo, 1e-12, 100, 200)
     assert conv.all()
     np.testing.assert_allclose(x, [-1.0, -0.75, 9.0], atol=1e-11)
     assert multiple.tolist() == [True, True, False]
+
+
+def test_the_smallest_of_several_crossings_against_a_fine_scan():
+    # From an eccentric start the escape radius ripples by about 7% a revolution about
+    # its trend r ~ 0.88/sqrt(eps): a target of 12 r0 is met three times between eps =
+    # 4.8e-3 and 6e-3. A scan finer than the ripple (about 140 points a revolution)
+    # brackets every crossing; design must return the lowest.
+    d = ej.design("radius", 12.0, r0=1.0, mu=1.0, eccentricity=0.3)
+    assert int(d.status) == ej.Status.ok and bool(d.multiple)
+    eps = np.geomspace(2.5e-3, 1.2e-2, 1500)
+    g = np.log(np.asarray(ej.solve(eps, 1.0, 1.0, eccentricity=0.3).radius) / 12.0)
+    crossings = np.nonzero(np.sign(g[1:]) != np.sign(g[:-1]))[0]
+    assert crossings.size >= 3, crossings  # the case has several crossings
+    first = crossings[0]
+    assert eps[first] <= float(d.a) <= eps[first + 1], (float(d.a), eps[crossings])
+    np.testing.assert_allclose(float(d.solution.radius), 12.0, rtol=1e-9)

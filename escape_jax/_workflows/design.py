@@ -17,14 +17,19 @@ escapes in 30 days. The search runs in `x = log(unknown)`, batched over every el
    bisection, so it converges even where the ripple bends the curve. It stops when a
    Newton step or the bracket is below `rtol` in `log(unknown)` (`newton_bracketed` of
    `escape_jax._workflows.roots`, shared with `applicability`).
-3. **Smallest root.** The outputs carry a small ripple in eps, so a target close to the
-   trend can be met more than once. At a root where the residual's slope has the sign of
-   the residual at the lower end of the bracket, the residual must cross back below it:
-   the bracket is cut just below the root and the search runs again (up to
-   `max_restarts` times). The returned value is the smallest root found this way, and
-   `multiple` is True for every element where a restart happened or where the slopes seen
-   during the search changed sign (a root pair that touches the target between two
-   sampled points can still go unseen: the flag is evidence, not a proof of uniqueness).
+3. **Smallest root.** The outputs carry a ripple of one revolution's period in the
+   unknown, so a target close to the trend can be met many times (from an eccentric
+   start the radius ripples by several per cent: a target can be crossed a dozen times).
+   Below the root found, the residual is sampled `SAMPLES_PER_PERIOD` (16) times per
+   ripple period (the period from the revolutions' derivative, then from the
+   revolutions at the samples), one batched solve per period, down to the bracket's
+   lower end, until a whole period lies on the lower end's side of the target and either
+   recedes from it at every sample or stays farther from it than the period's whole
+   spread. The lowest crossing seen is refined as in step 2 and returned; `multiple` is
+   True where another crossing, or slopes of both signs, were seen (or where the scan
+   stopped early: `max_restarts` periods, or a sample that did not solve). A crossing
+   pair whose tip passes the target by less than about 2% of the ripple's amplitude can
+   fall between two samples: the flag is evidence, not a proof of uniqueness.
 """
 
 import math
@@ -140,7 +145,8 @@ class _Problem:
         self.solve_kwargs = solve_kwargs
 
     def evaluate(self, x, idx, slope=False):
-        """Residual (and its derivative in x) and solve status at `x` for elements `idx`."""
+        """Residual (and its derivative in x), solve status and revolutions (and their
+        derivative in x, with `slope`) at `x` for elements `idx`."""
         kw = {k: jnp.asarray(v[idx]) for k, v in self.inputs.items()}
 
         def run(u):
@@ -149,69 +155,125 @@ class _Problem:
                 args.pop("a"), args.pop("r0"), args.pop("mu"), throw=False,
                 **args, **self.solve_kwargs,
             )  # fmt: skip
-            return jnp.log(getattr(r, self.quantity)), r.status
+            return jnp.log(getattr(r, self.quantity)), r.revolutions, r.status
 
         u = jnp.exp(jnp.asarray(x, dtype=jnp.float64))
         if slope:
-            (value, status), (dvalue, _) = jax.jvp(run, (u,), (u,))  # d/dx = u d/du
-            dvalue = np.asarray(dvalue)
+            (value, revs, status), (dvalue, drevs, _) = jax.jvp(run, (u,), (u,))  # d/dx = u d/du
+            dvalue, drevs = np.asarray(dvalue), np.asarray(drevs)
         else:
-            value, status = run(u)
-            dvalue = None
+            value, revs, status = run(u)
+            dvalue = drevs = None
         with np.errstate(invalid="ignore"):
             g = np.asarray(value) - self.log_target[idx]
-        return g, dvalue, np.asarray(status)
+        return g, dvalue, np.asarray(status), (np.asarray(revs), drevs)
+
+
+SAMPLES_PER_PERIOD = 16
+"""Residuals sampled per period of the ripple while scanning below a root (`_scan_below`)."""
 
 
 def _search(problem, k, lo, hi, glo, rtol, max_iterations, max_restarts):
-    """`newton_bracketed` on the brackets of elements `k`, then again below each root that
-    must have another below it (see the module doc): the smallest root found, per element.
+    """The smallest root of each element `k` in its bracket (see the module doc): any root
+    by `newton_bracketed`, a scan below it a ripple period at a time for the lowest
+    crossing (`_scan_below`), and that crossing refined.
 
     Returns the roots, whether each converged, the evaluations each took, and `multiple`.
     """
-    x = np.full(k.size, np.nan)
-    converged = np.zeros(k.size, bool)
-    iterations = np.zeros(k.size, int)
-    multiple = np.zeros(k.size, bool)
-    lo0, glo0 = lo.copy(), glo.copy()
-    pos = np.arange(k.size)  # the rows still searched
-    for restart in range(max_restarts + 1):
-        rows = k[pos]
-        orient = -np.sign(glo)  # the sign of the slope of a single crossing
-        mixed = np.zeros(pos.size, bool)
+    orient = -np.sign(glo)  # the sign of the slope of a single crossing
+    mixed = np.zeros(k.size, bool)
+    drevs = np.full(k.size, np.nan)
 
-        def residual_and_slope(xj, j, rows=rows, orient=orient, mixed=mixed):
-            g, s, _ = problem.evaluate(xj, rows[j], slope=True)
-            mixed[j] |= np.isfinite(s) & (s != 0) & (np.sign(s) != orient[j])
-            return g, s
+    def residual_and_slope(xj, j):
+        g, s, _, (_, dn) = problem.evaluate(xj, k[j], slope=True)
+        mixed[j] |= np.isfinite(s) & (s != 0) & (np.sign(s) != orient[j])
+        drevs[j] = dn
+        return g, s
 
-        found = newton_bracketed(
-            residual_and_slope, lo, hi, glo, xtol=rtol, max_iterations=max_iterations
-        )
-        xr, slope, conv = found.x, found.slope, found.converged
-        # A later pass replaces a root only where it converged (to a smaller one).
-        take = conv | (restart == 0)
-        x[pos[take]] = xr[take]
-        converged[pos[take]] = conv[take]
-        iterations[pos] += found.iterations
-        multiple[pos] |= mixed | (restart > 0)
-        if restart == max_restarts:
-            break
-        # A root crossed with the slope of the lower end's sign has another below it.
-        below = conv & (np.sign(slope) == np.sign(glo0[pos])) & (slope != 0)
-        if not below.any():
-            break
-        cand = pos[below]
-        cut = xr[below] - max(1e3 * rtol, 1e-9)
-        g_cut, _, _ = problem.evaluate(cut, k[cand])
-        iterations[cand] += 1
-        again = np.isfinite(g_cut) & (np.sign(g_cut) != np.sign(glo0[cand]))
-        multiple[cand[again]] = True
-        pos = cand[again]
-        if pos.size == 0:
-            break
-        lo, hi, glo = lo0[pos], cut[again], glo0[pos]
+    found = newton_bracketed(
+        residual_and_slope, lo, hi, glo, xtol=rtol, max_iterations=max_iterations
+    )
+    x, converged, iterations = found.x.copy(), found.converged.copy(), found.iterations.copy()
+    with np.errstate(divide="ignore"):
+        period = 1.0 / np.abs(drevs)
+    lower, scans, complete = _scan_below(problem, k, x, period, lo, glo, converged, max_restarts)
+    iterations += scans
+    again = np.nonzero(np.isfinite(lower[:, 0]))[0]
+    if again.size:
+        refined = newton_bracketed(
+            lambda xj, j: problem.evaluate(xj, k[again[j]], slope=True)[:2],
+            lower[again, 0], lower[again, 1], glo[again], xtol=rtol,
+            max_iterations=max_iterations,
+        )  # fmt: skip
+        take = refined.converged
+        x[again[take]] = refined.x[take]
+        iterations[again] += refined.iterations
+    multiple = mixed | np.isfinite(lower[:, 0]) | ~complete
     return x, converged, iterations, multiple
+
+
+def _scan_below(problem, k, root, period, lo, glo, searched, max_rounds):
+    """Below each root, the lowest crossing of the target, by sampling.
+
+    The outputs' ripple has a period of one revolution: each round samples the residual
+    at `SAMPLES_PER_PERIOD` points over the next period below the last sample (the
+    period from the revolutions' derivative at the root, then from the revolutions at
+    the samples), one batched solve for every element. A sample on the other side of the
+    target from the bracket's lower end `lo` (residual `glo`) followed by one on its side
+    marks a crossing. An element stops when a round's residuals all lie on the lower
+    end's side, moving away from the target at every sample (no ripple to bring it back
+    at this resolution) or closer to it nowhere than the round's whole spread; or at
+    `lo`; or after `max_rounds`, or at a sample that does not solve (then `complete` is
+    False).
+
+    **Returns:** `(lower, rounds, complete)`: per element the bracket `[lo, hi]` of its
+    lowest crossing below the root (NaN where none was seen), the rounds it took, and
+    whether the scan ended by the rules above.
+    """
+    n = k.size
+    side = np.sign(glo)
+    lower = np.full((n, 2), np.nan)
+    rounds = np.zeros(n, int)
+    complete = ~searched
+    top = root.copy()
+    v_top = np.ones(n)  # the root's own crossing is not a new one
+    period = np.where(np.isfinite(period) & (period > 0), period, np.inf)
+    active = searched & (top > lo)
+    steps = np.arange(1, SAMPLES_PER_PERIOD + 1) / SAMPLES_PER_PERIOD
+    for _ in range(max_rounds):
+        j = np.nonzero(active)[0]
+        if j.size == 0:
+            break
+        width = np.minimum(period[j], top[j] - lo[j])
+        points = top[j, None] - width[:, None] * steps[None, :]
+        points[:, -1] = np.maximum(points[:, -1], lo[j])
+        g, _, _, (revs, _) = problem.evaluate(points.reshape(-1), np.repeat(k[j], steps.size))
+        rounds[j] += 1
+        v = side[j, None] * g.reshape(points.shape)  # > 0: the lower end's side
+        revs = revs.reshape(points.shape)
+        seq = np.concatenate([v_top[j, None], v], axis=1)
+        xs = np.concatenate([top[j, None], points], axis=1)
+        # Crossings: a sample off the lower end's side, the next one below on it.
+        cross = (seq[:, :-1] <= 0) & (seq[:, 1:] > 0)
+        has = cross.any(1)
+        last = cross.shape[1] - 1 - np.argmax(cross[:, ::-1], 1)  # the lowest crossing
+        rows = np.nonzero(has)[0]
+        lower[j[rows], 0] = xs[rows, last[rows] + 1]
+        lower[j[rows], 1] = xs[rows, last[rows]]
+        finite = np.isfinite(v).all(1)
+        quiet = finite & (v > 0).all(1)
+        receding = quiet & (np.diff(seq, axis=1) > 0).all(1)
+        far = quiet & (v.min(1) > v.max(1) - v.min(1))
+        bottom = points[:, -1] <= lo[j]
+        done = receding | far | bottom
+        complete[j] = done
+        active[j] = ~done & finite
+        with np.errstate(divide="ignore", invalid="ignore"):
+            turns = np.abs(revs[:, -1] - revs[:, 0]) * SAMPLES_PER_PERIOD / (steps.size - 1)
+            new = width / turns
+        period[j] = np.where(np.isfinite(new) & (new > 0), new, period[j])
+        top[j], v_top[j] = points[:, -1], v[:, -1]
+    return lower, rounds, complete
 
 
 def _bracket(problem, quantity, solve_for, inputs, target, max_widenings):
@@ -233,7 +295,7 @@ def _bracket(problem, quantity, solve_for, inputs, target, max_widenings):
     lo = np.clip(guess - half, xlim[:, 0], xlim[:, 1])
     hi = np.clip(guess + half, xlim[:, 0], xlim[:, 1])
     everyone = np.arange(n)
-    g, _, st = problem.evaluate(np.concatenate([lo, hi]), np.concatenate([everyone, everyone]))
+    g, _, st, _ = problem.evaluate(np.concatenate([lo, hi]), np.concatenate([everyone, everyone]))
     glo, ghi, slo, shi = g[:n], g[n:], st[:n], st[n:]
     iterations = np.full(n, 2)
     done = np.zeros(n, bool)  # bracketed, or given up
@@ -277,7 +339,7 @@ def _bracket(problem, quantity, solve_for, inputs, target, max_widenings):
         need_hi = np.nonzero(up | shrink_hi)[0]
         lo, hi = new_lo, new_hi
         k = np.concatenate([need_lo, need_hi])
-        g, _, st = problem.evaluate(np.concatenate([lo[need_lo], hi[need_hi]]), k)
+        g, _, st, _ = problem.evaluate(np.concatenate([lo[need_lo], hi[need_hi]]), k)
         glo[need_lo], slo[need_lo] = g[: need_lo.size], st[: need_lo.size]
         ghi[need_hi], shi[need_hi] = g[need_lo.size :], st[need_lo.size :]
         iterations[k] += 1
@@ -300,7 +362,7 @@ def design(
     rtol: float = 1e-12,
     max_iterations: int = 100,
     max_widenings: int = 8,
-    max_restarts: int = 4,
+    max_restarts: int = 200,
     solve_rtol: float | None = None,
     **solve_kwargs,
 ) -> DesignResult:
@@ -318,7 +380,8 @@ def design(
       other inputs, as in `escape_jax.solve`; everything broadcasts with `target`.
     - `rtol`: relative tolerance of the root in the unknown (default 1e-12).
     - `max_iterations`, `max_widenings`, `max_restarts`: limits of the Newton iteration,
-      of the bracket's march, and of the search for a smaller root.
+      of the bracket's march, and of the search for a smaller root (the ripple periods
+      scanned below the first root found; 0 returns that root).
     - `solve_rtol`: the integrator's `rtol` (`escape_jax.solve`'s `rtol`; this
       function's own `rtol` is the root's).
     - `solve_kwargs`: passed to `escape_jax.solve` (`atol`, budget, engine, ...).
@@ -327,8 +390,9 @@ def design(
     (eps in [1e-7, 1e3]; `c/v0` in [1e-3, 1e4]) get `Status.unreachable_target` and
     NaN, e.g. a delta-v at or below the impulsive limit `(sqrt(2) - 1) v0`, or above
     `v0`, for constant acceleration from a circular orbit. Where the ripple makes the
-    target reachable more than once, the smallest value found is returned and
-    `multiple` is True (see the module documentation for the rule).
+    target reachable more than once, the smallest value in the searched bracket is
+    returned and `multiple` is True (see the module documentation for the rule: a scan
+    below the first root, 16 samples per revolution of the ripple).
     """
     if quantity not in DESIGN_QUANTITIES:
         raise ValueError(
