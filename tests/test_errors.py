@@ -171,3 +171,43 @@ def test_an_engine_in_the_seeds_interface_runs_through_its_adapter():
         np.testing.assert_array_equal(getattr(ours, name), getattr(fast, name), err_msg=name)
     with pytest.raises(ValueError, match="runs the seed's case only .* lam"):
         ej.solve(eps, 1.0, 1.0, v_inf=0.1, engine=ej.EpsEngine(old))
+
+
+def test_an_exhaust_velocity_too_small_for_any_escape_is_refused_at_once():
+    # Tangential thrust never lowers the perigee, so the delta-v is at least the
+    # impulsive burn there: (sqrt(2) - 1) v0 = 3,125.7 m/s from 7000 km. The propellant
+    # gives at most c ln(1/(1 - f)), and float64 leaves at least 2^-53 of the mass: c ln
+    # 2^53 = 36.7 c. At 1 and 3 m/s the mass ratio leaves float64 (the integration used
+    # to run its whole step budget and report max_steps_reached); each element gets its
+    # status without spoiling the valid one beside it.
+    v0 = np.sqrt(ej.MU_EARTH / 7e6)
+    from escape_jax._core.inputs import impulsive_delta_v
+
+    np.testing.assert_allclose(float(impulsive_delta_v(7e6, ej.MU_EARTH)), (2**0.5 - 1) * v0)
+    c = np.array([1.0, 3.0, 3000.0, 100.0])
+    bound = np.array([1.0, 1.0, 0.5, 1.0])  # 3000 m/s with half the mass: 2,079 m/s
+    r = ej.solve(0.005, 7e6, exhaust_velocity=c, max_propellant_fraction=bound, throw=False)
+    S = ej.Status
+    assert np.asarray(r.status).tolist() == [S.propellant_exhausted] * 3 + [S.ok]
+    alone = ej.solve(0.005, 7e6, exhaust_velocity=100.0)
+    assert float(r.delta_v[3]) == float(alone.delta_v) >= (2**0.5 - 1) * v0
+    with pytest.raises(ValueError, match=r"exhaust_velocity=3.0 m/s is too small .* 3,125.68 "):
+        ej.solve(0.005, 7e6, exhaust_velocity=3.0)
+    with pytest.raises(ValueError, match=r"max_propellant_fraction=0.5 allows m0/m = 2, a delta-v"):
+        ej.solve(0.005, 7e6, exhaust_velocity=3000.0, max_propellant_fraction=0.5)
+
+
+def test_the_impulsive_delta_v_bounds_every_spiral():
+    # The bound against solves from eccentric starts, to v_inf > 0 (mu = r0 = 1), and its
+    # limit: at large eps the spiral is nearly a burn at the start (a perigee here).
+    from escape_jax._core.inputs import impulsive_delta_v
+
+    e = np.array([0.0, 0.5, 0.5, 0.9, 0.0])
+    nu = np.array([0.0, 0.0, 2.0, 3.0, 0.0])
+    v = np.array([0.0, 0.3, 0.0, 0.5, 0.0])
+    a = np.array([0.05, 0.05, 0.05, 0.01, 1e3])
+    kw = dict(eccentricity=e, true_anomaly=nu, v_inf=v)
+    r = ej.solve(a, 1.0, 1.0, exhaust_velocity=5.0, **kw)
+    least = np.asarray(impulsive_delta_v(1.0, 1.0, e, nu, v))
+    assert np.all(np.asarray(r.delta_v) > least), (r.delta_v, least)
+    np.testing.assert_allclose(float(r.delta_v[-1]), 2**0.5 - 1, rtol=2e-3)

@@ -240,7 +240,9 @@ _MESSAGES = {
     ),
     Status.propellant_exhausted: (
         "the propellant runs out (or exceeds max_propellant_fraction) before the target "
-        "energy is reached; the truncated result was discarded"
+        "energy is reached; the truncated result was discarded (refused before integrating "
+        "where even an impulsive burn at the perigee needs more than c ln(1/(1 - "
+        "max_propellant_fraction)), or a mass ratio m0/m beyond float64's 2^53)"
     ),
     Status.unreachable_target: (
         "escape_jax.design: no input in the searched range gives the target (e.g. a "

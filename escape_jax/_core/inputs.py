@@ -365,7 +365,62 @@ def all_inputs(a, r0, mu, others: dict, *, throw: bool | None):
         e0, nu0 = given["eccentricity"], given.get("true_anomaly", 0.0)
         code = _check_unbound(r0, mu, e0, nu0, given.get("v_inf", 0.0), code, raise_now, concrete)
         code = _check_perigee(r0, mu, e0, nu0, code, raise_now, concrete)
+    if "exhaust_velocity" in given:
+        code = _check_mass_ratio(r0, mu, given, code, raise_now, concrete)
     return a, r0, mu, given, code
+
+
+_LAST_FRACTION = 1.0 - 2.0**-53  # the largest float64 below 1: a mass of 2^-53 m0 is left
+
+
+def impulsive_delta_v(r0, mu, eccentricity=0.0, true_anomaly=0.0, v_inf=0.0):
+    """A lower bound on the delta-v from the start orbit to the target energy
+    `v_inf^2/2`: the impulsive burn at the start orbit's perigee, `sqrt(v_inf^2 + 2 mu/r_p)
+    - v_p` (`(sqrt(2) - 1) v0` from a circle to zero energy).
+
+    Thrust along the velocity never lowers the perigee (Gauss's equations give `dr_p/dt =
+    2 a a_t (1 - e)(1 - cos nu)/(v (1 + e)) >= 0`), so the speed at energy `E` is at most
+    `sqrt(2 (E + mu/r_p))`, and `delta_v = integral dE/v` is at least the integral of its
+    inverse: the burn at the perigee.
+    """
+    p = 1.0 + eccentricity * jnp.cos(true_anomaly)
+    perigee = r0 * p / (1.0 + eccentricity)
+    energy0 = mu * (eccentricity * eccentricity - 1.0) / (2.0 * r0 * p)
+    v_perigee = jnp.sqrt(2.0 * (energy0 + mu / perigee))
+    return jnp.sqrt(jnp.square(v_inf) + 2.0 * mu / perigee) - v_perigee
+
+
+def _check_mass_ratio(r0, mu, given, code, raise_now: bool, concrete: bool):
+    """`Status.propellant_exhausted` at once where even the impulsive delta-v
+    (`impulsive_delta_v`) needs more propellant than allowed: `c ln(1/(1 - f))`, with `f`
+    the `max_propellant_fraction` and at most `1 - 2^-53` (beyond it the spent fraction
+    is 1 in float64, and the mass ratio soon leaves float64 altogether: the integration
+    would stall until its step budget was spent)."""
+    c = given["exhaust_velocity"]
+    fraction = jnp.minimum(given.get("max_propellant_fraction", 1.0), _LAST_FRACTION)
+    orbit = {n: given.get(n, 0.0) for n in ("eccentricity", "true_anomaly", "v_inf")}
+    needed = impulsive_delta_v(r0, mu, **orbit)
+    reach = -c * jnp.log1p(-fraction)  # the most delta-v the propellant gives
+    short = (code == Status.ok) & (needed >= reach)
+    if raise_now and concrete and bool(np.any(np.asarray(short))):
+        i = int(np.argmax(np.asarray(short).reshape(-1)))
+        shape = np.shape(r0)
+        dv, cv, most, f = (
+            float(np.broadcast_to(np.asarray(x), shape).reshape(-1)[i])
+            for x in (needed, c, reach, given.get("max_propellant_fraction", 1.0))
+        )
+        limit = (
+            f"max_propellant_fraction={f!r} allows m0/m = {1 / (1 - f):.6g}"
+            if f < _LAST_FRACTION
+            else "float64 represents m0/m up to 2^53 (a spent fraction below 1)"
+        )
+        raise ValueError(
+            f"exhaust_velocity={cv!r} m/s is too small for this escape: it needs a delta-v "
+            f"of at least {dv:,.6g} m/s (an impulsive burn at the perigee), a mass ratio m0/m "
+            f">= exp(delta_v/c) = exp({dv / cv:.6g}), and {limit}, a delta-v of at most "
+            f"{most:,.6g} m/s; {Status.propellant_exhausted.message.split(';')[0]}"
+        )
+    return jnp.where(short, Status.propellant_exhausted, code)
 
 
 def _check_unbound(r0, mu, e0, nu0, v_inf, code, raise_now: bool, concrete: bool):
