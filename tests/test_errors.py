@@ -211,3 +211,29 @@ def test_the_impulsive_delta_v_bounds_every_spiral():
     least = np.asarray(impulsive_delta_v(1.0, 1.0, e, nu, v))
     assert np.all(np.asarray(r.delta_v) > least), (r.delta_v, least)
     np.testing.assert_allclose(float(r.delta_v[-1]), 2**0.5 - 1, rtol=2e-3)
+
+
+def test_the_macro_step_budget_rises_with_max_steps(monkeypatch):
+    # Below eps of about 1e-11 the multi-revolution engine's macro steps grow like 1/eps
+    # (about 6,700 at 3e-14): a fixed macro budget of 4096 failed there with "raise
+    # max_steps", which changed nothing. Its budget now follows max_steps, a macro step
+    # costing 13 evaluations of dX/dk of 32 micro steps. Cheaply: at eps = 1e-6 the macro
+    # phase takes 12 steps; with the floor lowered to 4, max_steps = 4096 pays for 9 (the
+    # run stops short, max_steps_reached) and 2^14 for 39 (it escapes, to the radius of
+    # the solve at the default budget).
+    from escape_jax._core.problem import Problem
+    from escape_jax._engines import multirev
+    from escape_jax._engines.fast import FastEngine
+    from escape_jax._physics.formulation import COL
+
+    monkeypatch.setattr(multirev, "MAX_MACRO_STEPS", 4)
+    assert multirev.macro_budget(4096) == 9 and multirev.macro_budget(2**14) == 39
+    assert multirev.macro_budget(2**24) == 2**24 // 416
+    problem = Problem(eps=jnp.array([1e-6]))
+    codes = []
+    for max_steps in (4096, 2**14):
+        out = multirev.MultirevEngine(FastEngine(1e-13, 1e-13, max_steps, "dopri8"))(problem)
+        codes.append(int(out[0, COL["code"]]))
+    assert codes == [ej.Status.max_steps_reached, ej.Status.ok]
+    reference = ej.solve(1e-6, 1.0, 1.0, engine="multirev")
+    np.testing.assert_allclose(float(out[0, COL["radius"]]), float(reference.radius), rtol=1e-12)

@@ -100,11 +100,26 @@ With it the escape values at eps = 1e-6 .. 1e-8 came out within 4e-11 of the ref
 (1e-11 with a tolerance of 1e-12, for 25-30% more micro revolutions)."""
 
 MAX_MACRO_STEPS = 4096
-"""The budget of macro steps per trajectory (a few hundred is usual)."""
+"""The least budget of macro steps per trajectory (a few hundred is usual); a larger
+step budget lifts it (`macro_budget`)."""
 
 _DOPRI8 = METHODS["dopri8"]  # the micro steps' tableau and the macro steps' pair
 _FACTORMAX = 5.0  # the macro steps grow by at most this factor after an accepted one
 _FIRST_STEP = 0.05  # the first macro step in u (about ln r)
+
+
+def macro_budget(max_steps: int) -> int:
+    """The macro steps a trajectory may take under the step budget `max_steps`: as many
+    as `max_steps` micro steps pay for (each macro step evaluates `dX/dk` up to 13 times,
+    `MICRO_REVOLUTIONS * MICRO_STEPS` micro steps each), and at least `MAX_MACRO_STEPS`.
+
+    Below eps of about 1e-11 the macro steps are limited by stability and their number
+    grows like `1/eps` (measured: 2.79 million micro steps at 3e-14, about 6,700
+    macro steps; 8.27 million at 1e-14, about 19,900): raising `max_steps` then
+    raises this budget with it, as the message of `Status.max_steps_reached` says.
+    """
+    per_step = (len(_DOPRI8.a)) * MICRO_REVOLUTIONS * MICRO_STEPS
+    return max(MAX_MACRO_STEPS, int(max_steps) // per_step)
 
 
 def _revolutions(start, eps, kappa, h):
@@ -396,21 +411,25 @@ class MultirevEngine(AbstractEngine):
         d = self.direct
         if problem.is_seed:
             eps = problem.eps
+            budget = macro_budget(d.max_steps)
             if d.accuracy is None:
-                return multirev_solve(eps, d.rtol, d.atol, d.max_steps, self.macro_tol, d.method)
+                return multirev_solve(
+                    eps, d.rtol, d.atol, d.max_steps, self.macro_tol, d.method, budget
+                )
             accuracy = d.accuracy
 
             def tol(eps, radius):  # the law on the revolutions left after the hand-over
                 left = 1.0 / (8.0 * jnp.pi * eps * radius * radius)
                 return jax.lax.stop_gradient(tolerance_for_accuracy(eps, accuracy, left))
 
-            return multirev_solve(eps, tol, tol, d.max_steps, accuracy / 10.0, d.method)
+            return multirev_solve(eps, tol, tol, d.max_steps, accuracy / 10.0, d.method, budget)
         rtol, atol = d.tolerances(problem)
         macro_tol = self.macro_tol if d.accuracy is None else d.accuracy / 10.0
         rows = tuple(problem.full(n) for n in Energy.parameters)
         return multirev_general(
-            rows, rtol, atol, d.max_steps, jax.lax.stop_gradient(macro_tol), d.method
-        )
+            rows, rtol, atol, d.max_steps, jax.lax.stop_gradient(macro_tol), d.method,
+            macro_budget(d.max_steps),
+        )  # fmt: skip
 
     def estimated_steps(self, problem):
         if problem.is_seed:
