@@ -125,3 +125,35 @@ def test_two_input_arguments_are_checked():
                      samples=2, holdout=1, exhaust_velocity=3.0)  # fmt: skip
     with pytest.raises(ValueError, match="propellant_fraction"):
         ej.fit_model(lambda e, p: e, jnp.zeros(1), "propellant_fraction", (1e-3, 1e-2))
+
+
+def test_a_model_without_a_finite_prediction_or_parameters_is_refused():
+    # Each used to fail silently or deep inside: NaN predictions returned the initial
+    # parameters and a NaN holdout error; no parameters, an IndexError in optax; a model
+    # of the wrong shape, NumPy's broadcast error.
+    rng = (1e-3, 1e-2)
+    kw = dict(samples=12, holdout=6, steps=3)
+    with pytest.raises(
+        ValueError, match=r"model is not finite at the initial parameters .*12 of 12"
+    ):
+        ej.fit_model(lambda e, p: jnp.nan * p[0] + e, jnp.zeros(1), "delta_v", rng, **kw)
+    for params in ({}, jnp.zeros(0)):
+        with pytest.raises(ValueError, match=r"params must hold at least one parameter"):
+            ej.fit_model(lambda e, p: 1 - 0.8 * e**0.25, params, "delta_v", rng, **kw)
+    with pytest.raises(ValueError, match=r"params must be a pytree of float arrays"):
+        ej.fit_model(battin_dv, ["a", "b"], "delta_v", rng, **kw)
+    with pytest.raises(ValueError, match=r"shape \(12,\) \(or a scalar\), got shape \(2,\)"):
+        ej.fit_model(lambda e, p: 1 - p[0] * jnp.ones(2), jnp.zeros(1), "delta_v", rng, **kw)
+    with pytest.raises(ValueError, match=r"a dict with the keys delta_v, time .*\['delta_v'\]"):
+        ej.fit_model(lambda e, p: {"delta_v": battin_dv(e, p)}, jnp.zeros(2),
+                     ("delta_v", "time"), rng, **kw)  # fmt: skip
+    # Finite on the training eps alone: the held-out predictions are named, not a NaN
+    # error returned.
+    train = ej.fit_model(battin_dv, jnp.zeros(2), "delta_v", rng, **kw).table
+    seen = jnp.asarray(train["eps"][~train["holdout"]])
+
+    def partial(e, p):
+        return jnp.where(jnp.isin(e, seen), battin_dv(e, p), jnp.nan)
+
+    with pytest.raises(ValueError, match=r"not finite at the fitted parameters .*6 of 18"):
+        ej.fit_model(partial, jnp.zeros(2), "delta_v", rng, **kw)

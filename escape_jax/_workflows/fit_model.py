@@ -298,6 +298,65 @@ def _least_squares(model, params, eps, y, names, single, kappa=None):
     return unravel(jnp.asarray(coef, dtype=flat.dtype))
 
 
+def _checked_params(params):
+    """`params` as float64 arrays, refused where it holds no parameter or no numbers."""
+    try:
+        params = jax.tree_util.tree_map(lambda p: jnp.asarray(p, dtype=jnp.float64), params)
+    except (TypeError, ValueError):
+        raise ValueError(
+            f"params must be a pytree of float arrays (the model's parameters), got "
+            f"params={params!r}"
+        ) from None
+    if ravel_pytree(params)[0].size == 0:
+        raise ValueError(
+            f"params must hold at least one parameter to fit, got params={params!r} (none)"
+        )
+    return params
+
+
+def _first_bad(values, eps) -> str:
+    bad = ~np.isfinite(values)
+    i = int(np.argmax(bad))
+    return (
+        f"{int(bad.sum())} of {bad.size} values are not finite (eps={float(eps[i])!r}: "
+        f"{float(values[i])!r})"
+    )
+
+
+def _check_model(model, params, eps, kappa, names, single, where: str) -> None:
+    """Refuse a model whose prediction at `params` is not a finite array that broadcasts
+    to the shape of `eps`, or not a dict with a key per quantity (for several)."""
+    call = "model(eps, params)" if kappa is None else "model(eps, kappa, params)"
+    out = _bind(model, eps, kappa)(params)
+    if not single:
+        if not isinstance(out, dict) or not set(names) <= set(out):
+            got = sorted(out) if isinstance(out, dict) else type(out).__name__
+            raise ValueError(
+                f"model must return a dict with the keys {', '.join(names)} for "
+                f"quantity={names!r}, got {got!r} from {call}"
+            )
+    elif isinstance(out, dict):
+        raise ValueError(
+            f"model must return an array for quantity={names[0]!r} (a dict for a tuple of "
+            f"quantities), got a dict with the keys {sorted(out)!r} from {call}"
+        )
+    for q in names:
+        value = out[q] if not single else out
+        shape = np.shape(value)
+        if shape not in ((), (1,), tuple(eps.shape)):
+            raise ValueError(
+                f"model must return one value per eps: shape {tuple(eps.shape)} (or a "
+                f"scalar), got shape {shape} for {q} from {call} with eps of shape "
+                f"{tuple(eps.shape)}"
+            )
+        value = np.broadcast_to(np.asarray(value, dtype=np.float64), eps.shape)
+        if not np.all(np.isfinite(value)):
+            raise ValueError(
+                f"model is not finite at {where} for {q}: {_first_bad(value, np.asarray(eps))}; "
+                "a fit from there would stop at once"
+            )
+
+
 def checked_range(name, value, least: float, strict: bool) -> tuple[float, float]:
     """`(lo, hi)` of a range argument, checked: `least < lo < hi` (strict) or
     `least <= lo <= hi`, both finite."""
@@ -380,21 +439,23 @@ def fit_model(
         if not (isinstance(value, int) and not isinstance(value, bool) and value >= least):
             raise ValueError(f"{name} must be an integer >= {least}, got {name}={value!r}")
     t0 = time.perf_counter()
-    params = jax.tree_util.tree_map(lambda p: jnp.asarray(p, dtype=jnp.float64), params)
+    params = _checked_params(params)
     if kappa_range is None:
         train, test = sample_eps(samples, (lo, hi), seed), sample_eps(holdout, (lo, hi), seed + 1)
         k_train = k_test = None
     else:
         train, k_train = sample_pairs(samples, (lo, hi), kappa_range, seed)
         test, k_test = sample_pairs(holdout, (lo, hi), kappa_range, seed + 1)
-    y_train = exact(train, k_train, **solve_kwargs)
-    y_test = exact(test, k_test, **solve_kwargs)
     e_train = jnp.asarray(train)
     kj_train = None if k_train is None else jnp.asarray(k_train)
+    _check_model(model, params, e_train, kj_train, names, single, "the initial parameters")
+    y_train = exact(train, k_train, **solve_kwargs)
+    y_test = exact(test, k_test, **solve_kwargs)
     if linear is None:
         linear = is_linear(model, params, e_train, names, single, seed, kappa=kj_train)
     if linear:
         params = _least_squares(model, params, e_train, y_train, names, single, kappa=kj_train)
+        _check_model(model, params, e_train, kj_train, names, single, "the least-squares start")
     start = params
     y = {q: jnp.asarray(y_train[q]) for q in names}
 
@@ -411,6 +472,11 @@ def fit_model(
             new, state, _ = step(params, state)
             value = float(loss(new))
             if not np.isfinite(value):
+                logger.warning(
+                    "fit_model: the loss is %s after step %d; the best parameters so far are kept",
+                    value,
+                    len(history),
+                )
                 break
             params = new
             history.append(value)
@@ -433,6 +499,10 @@ def fit_model(
     for q in names:
         target = np.concatenate([y_train[q], y_test[q]])
         p = np.broadcast_to(np.asarray(pred[q]), target.shape)
+        if not np.all(np.isfinite(p)):
+            raise ValueError(
+                f"model is not finite at the fitted parameters for {q}: {_first_bad(p, eps_all)}"
+            )
         err = (target - p) / target
         table[f"target_{q}"], table[f"prediction_{q}"] = target, p
         table[f"relative_error_{q}"] = err
