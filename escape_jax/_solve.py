@@ -20,7 +20,7 @@ from ._core.defaults import (
     DEFAULT_RTOL as DEFAULT_RTOL,
     MIN_TOL as MIN_TOL,
 )
-from ._core.inputs import all_inputs, ORBIT_DEFAULTS
+from ._core.inputs import all_inputs, ORBIT_DEFAULTS, positive_integer
 from ._core.problem import Problem
 from ._core.result import EscapeResult, EscapeSolveError, Status, without_value
 from ._engines.base import AbstractEngine
@@ -114,9 +114,8 @@ def _as_float(x) -> float:
         return math.nan
 
 
-def _check_settings(rtol, atol, max_steps) -> None:
-    if not (isinstance(max_steps, int) and max_steps > 0):
-        raise ValueError(f"max_steps must be a positive integer, got max_steps={max_steps!r}")
+def _check_settings(rtol, atol, max_steps) -> int:
+    max_steps = positive_integer("max_steps", max_steps)
     for name, tol in (("rtol", rtol), ("atol", atol)):
         if isinstance(tol, (str, bytes)) or not 0 < _as_float(tol) < 1:
             raise ValueError(
@@ -129,6 +128,7 @@ def _check_settings(rtol, atol, max_steps) -> None:
                 f"fall below about 1e-16 of the state, so the integrator would spend its whole "
                 f"step budget; use {name} >= {MIN_TOL:g}"
             )
+    return max_steps
 
 
 def _describe(problem: Problem, i: int) -> str:
@@ -335,6 +335,11 @@ def solve(
     a relative accuracy of 1e-9, never looser than 1e-13 (tighter from eccentric orbits
     at small eps); the diffrax engine runs at rtol = atol = 1e-13 as given.
 
+    xarray DataArrays among the inputs broadcast against each other by dimension name
+    (`xarray.broadcast`, the dimensions in their order of first appearance: `a` along
+    `"a"` and `r0` along `"r0"` give an `(a, r0)` grid), and must carry the same
+    coordinates along the dimensions they share; other arrays broadcast by position.
+
     **Returns:** an `EscapeResult` of the broadcast shape of the inputs.
 
     Differentiable with `jax.grad`, `jax.jvp`, `jax.jacfwd` with respect to `a`, `r0`
@@ -350,13 +355,12 @@ def solve(
     a, r0, mu, given, input_code = all_inputs(a, r0, mu, others, throw=throw)
     bad = input_code != Status.ok
     raise_now = throw if throw is not None else a.shape == ()
-    _check_settings(rtol, atol, max_steps)
+    max_steps = _check_settings(rtol, atol, max_steps)
     if devices is None:
         devices = jax.local_devices()
     if bucket_size is None:
         bucket_size = DEFAULT_BUCKET_SIZE.get(devices[0].platform, 1024)
-    if not (isinstance(bucket_size, int) and bucket_size > 0):
-        raise ValueError(f"bucket_size must be a positive integer, got bucket_size={bucket_size!r}")
+    bucket_size = positive_integer("bucket_size", bucket_size)
     max_pf = given.pop("max_propellant_fraction", None)
 
     problem = _problem(a, r0, mu, given)
@@ -419,7 +423,7 @@ def estimated_cost(a: ArrayLike, r0: ArrayLike, mu: ArrayLike = MU_EARTH, **opti
         get("controller"),
         get("rtol", DEFAULT_RTOL),
         get("atol", DEFAULT_ATOL),
-        get("max_steps", DEFAULT_MAX_STEPS),
+        positive_integer("max_steps", get("max_steps", DEFAULT_MAX_STEPS)),
         get("accuracy"),
     )
     steps = np.asarray(_estimated_steps(run, problem), float).reshape(a.shape)

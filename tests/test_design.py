@@ -10,6 +10,7 @@ import json
 import math
 
 import numpy as np
+import pytest
 
 import escape_jax as ej
 from escape_jax import cli
@@ -129,3 +130,23 @@ def test_the_smallest_of_several_crossings_against_a_fine_scan():
     first = crossings[0]
     assert eps[first] <= float(d.a) <= eps[first + 1], (float(d.a), eps[crossings])
     np.testing.assert_allclose(float(d.solution.radius), 12.0, rtol=1e-9)
+
+
+def test_an_unreachable_propellant_fraction_is_refused_before_any_solve(monkeypatch):
+    # A spiral never spends all of its mass, nor more than max_propellant_fraction: the
+    # target 1.5 used to be searched for (16 s) until every solve ran out of propellant.
+    from escape_jax._workflows import design as module
+
+    calls = []
+    real = module.solve
+    monkeypatch.setattr(module, "solve", lambda *a, **k: calls.append(1) or real(*a, **k))
+    kw = dict(solve_for="exhaust_velocity", a=1e-3, r0=R0)
+    for target in (1.5, 1.0, -0.1):
+        with pytest.raises(ValueError, match=rf"target must be a fraction .*target={target!r}"):
+            ej.design("propellant_fraction", target, **kw)
+    with pytest.raises(ValueError, match=r"below max_propellant_fraction .*target=0.3"):
+        ej.design("propellant_fraction", 0.3, max_propellant_fraction=0.2, **kw)
+    assert calls == []
+    d = ej.design("propellant_fraction", np.array([1.5, 0.3]), max_propellant_fraction=0.2, **kw)
+    assert np.asarray(d.status).tolist() == [ej.Status.invalid_input] * 2
+    assert len(calls) == 1  # the one solve that assembles the (empty) solution

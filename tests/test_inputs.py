@@ -247,3 +247,38 @@ def test_a_true_anomaly_beyond_the_asymptote_is_refused():
     assert np.asarray(r.status).tolist() == [ej.Status.invalid_input] * 2
     with pytest.raises(ValueError, match=r"true_anomaly=2.5 is no point .*asymptote"):
         ej.solve(0.05, 1.0, 1.0, eccentricity=1.5, true_anomaly=2.5)
+
+
+def test_max_steps_takes_numpy_integers_and_refuses_bools(seed):
+    r = ej.solve(SEED["a"], SEED["r0"], max_steps=np.int64(2**24), bucket_size=np.int32(8))
+    assert float(r.radius) == float(seed.radius)
+    for bad in (True, np.bool_(True), 10**20, 2.0**20, 0):
+        with pytest.raises(ValueError, match=r"max_steps must be a positive integer"):
+            ej.solve(SEED["a"], SEED["r0"], max_steps=bad)
+    with pytest.raises(ValueError, match=r"bucket_size must be a positive integer .*False"):
+        ej.solve(SEED["a"], SEED["r0"], bucket_size=False)
+
+
+def test_xarray_inputs_broadcast_by_dimension_name():
+    # a along "a" and r0 along "r0": the grid, as with a[:, None] and r0[None, :] (they
+    # used to be paired element by element, or refused for different lengths); the
+    # units in attrs survive; shared dimensions must agree in their coordinates.
+    a, r0 = np.array([4e-3, 5e-3]), np.array([7e6, 8e6, 9e6])
+    grid = ej.solve(a[:, None], r0[None, :])
+    xa = xr.DataArray(a * 1e3, dims="a", attrs={"units": "mm/s^2"})
+    xr0 = xr.DataArray(r0 / 1e3, dims="r0", attrs={"units": "km"})
+    r = ej.solve(xa, xr0)
+    assert r.shape == (2, 3)
+    np.testing.assert_allclose(r.radius, grid.radius, rtol=1e-13)
+    same = ej.solve(xr.DataArray(a, dims="x"), xr.DataArray(r0[:2], dims="x"))
+    np.testing.assert_array_equal(same.radius, ej.solve(a, r0[:2]).radius)
+    c = xr.DataArray([1e4, 2e4], dims="c")
+    general = ej.solve(xr.DataArray(a, dims="a"), 7e6, exhaust_velocity=c)
+    assert general.shape == (2, 2)
+    np.testing.assert_array_equal(
+        general.radius, ej.solve(a[:, None], 7e6, exhaust_velocity=c.values[None, :]).radius
+    )
+    left = xr.DataArray(a, dims="x", coords={"x": [0, 1]})
+    right = xr.DataArray(r0[:2], dims="x", coords={"x": [0, 2]})
+    with pytest.raises(ValueError, match=r"xarray inputs a\('x',\), r0\('x',\) differ"):
+        ej.solve(left, right)

@@ -9,6 +9,7 @@ dropped. NumPy masked arrays keep their mask: masked elements get their own stat
 
 import functools
 import math
+import numbers
 import os
 import sys
 
@@ -178,6 +179,40 @@ def _body_radius(mu: Array) -> Array:
     return radius
 
 
+def positive_integer(name: str, value) -> int:
+    """`value` as a Python int, refused unless it is a positive integer below 2^63
+    (NumPy's integers are integers; `True` is not)."""
+    integral = isinstance(value, numbers.Integral) and not isinstance(value, (bool, np.bool_))
+    if not (integral and 0 < int(value) < 2**63):
+        why = "a bool is not a count" if isinstance(value, (bool, np.bool_)) else "below 2^63"
+        raise ValueError(f"{name} must be a positive integer ({why}), got {name}={value!r}")
+    return int(value)
+
+
+def broadcast_named(values: dict) -> dict:
+    """`values` with the xarray DataArrays among them broadcast against each other by
+    dimension name (`xarray.broadcast`; the dimensions in their order of first
+    appearance), so that `a` along `"a"` and `r0` along `"r0"` make a grid instead of
+    being paired element by element. Shared dimensions must carry the same coordinates
+    (`xarray.align(join="exact")`). Other values are left as they are (plain arrays
+    broadcast by position against the result)."""
+    xr = sys.modules.get("xarray")
+    if xr is None:
+        return values
+    named = {k: v for k, v in values.items() if isinstance(v, xr.DataArray)}
+    if len(named) < 2:
+        return values
+    try:
+        xr.align(*named.values(), join="exact")
+    except ValueError as exc:
+        dims = ", ".join(f"{k}{tuple(v.dims)}" for k, v in named.items())
+        raise ValueError(
+            f"the xarray inputs {dims} differ in the coordinates of a shared dimension "
+            f"({exc}); align them first (xarray.align)"
+        ) from None
+    return {**values, **dict(zip(named, xr.broadcast(*named.values())))}
+
+
 def as_inputs(
     a: ArrayLike, r0: ArrayLike, mu: ArrayLike, *, throw: bool | None
 ) -> tuple[Array, Array, Array, Int[Array, "*batch"]]:
@@ -198,6 +233,7 @@ def as_inputs(
     **Returns:** `(a, r0, mu, code)`, `code` an int32 `Status` per element.
     """
     require_x64()
+    a, r0, mu = broadcast_named({"a": a, "r0": r0, "mu": mu}).values()
     converted = [as_float_array(n, v) for n, v in zip(_NAMES, (a, r0, mu))]
     arrays = [x for x, _ in converted]
     try:
@@ -330,6 +366,9 @@ def all_inputs(a, r0, mu, others: dict, *, throw: bool | None):
     **Returns:** `(a, r0, mu, given, code)`: float64 arrays of one broadcast shape, the
     active arguments by name (broadcast too) and an int32 `Status` code per element.
     """
+    named = broadcast_named({"a": a, "r0": r0, "mu": mu, **others})
+    a, r0, mu = (named.pop(n) for n in _NAMES)
+    others = named
     a, r0, mu, code = as_inputs(a, r0, mu, throw=throw)
     given = {}
     for name, value in others.items():

@@ -430,7 +430,7 @@ def design(
     inputs = {k: np.broadcast_to(x, shape).reshape(-1).copy() for k, x in zip(values, arrays)}
     n = target.size
 
-    good_target = np.isfinite(target) & (target > 0)
+    good_target = _good_targets(quantity, target, shape, solve_kwargs)
     x = np.full(n, np.nan)
     iterations = np.zeros(n, int)
     multiple = np.zeros(n, bool)
@@ -476,6 +476,30 @@ def design(
         iterations=jnp.asarray(iterations.reshape(shape)),
         multiple=jnp.asarray(multiple.reshape(shape)),
     )
+
+
+def _good_targets(quantity, target, shape, solve_kwargs) -> np.ndarray:
+    """Which targets can be reached at all: positive and finite, and a propellant
+    fraction below 1 and below `max_propellant_fraction` (refused at once, rather than
+    searched for until every solve runs out of propellant). A scalar target that cannot
+    be is refused with a `ValueError`; in an array, its element gets
+    `Status.invalid_input`."""
+    good = np.isfinite(target) & (target > 0)
+    why = "a positive, finite number"
+    if quantity == "propellant_fraction":
+        bound = np.asarray(as_si("max_propellant_fraction", solve_kwargs.get(
+            "max_propellant_fraction", 1.0)), dtype=np.float64)  # fmt: skip
+        bound = np.broadcast_to(np.minimum(bound, 1.0), shape).reshape(-1)
+        good &= target < bound
+        why = (
+            "a fraction of the initial mass in (0, 1), below max_propellant_fraction "
+            "(a spiral never spends all of it)"
+        )
+    if shape == () and not bool(good[0]):
+        raise ValueError(
+            f"target must be {why} for quantity={quantity!r}, got target={float(target[0])!r}"
+        )
+    return good
 
 
 def _with_status(result: EscapeResult, status) -> EscapeResult:
