@@ -184,8 +184,12 @@ def positive_integer(name: str, value) -> int:
     (NumPy's integers are integers; `True` is not)."""
     integral = isinstance(value, numbers.Integral) and not isinstance(value, (bool, np.bool_))
     if not (integral and 0 < int(value) < 2**63):
-        why = "a bool is not a count" if isinstance(value, (bool, np.bool_)) else "below 2^63"
-        raise ValueError(f"{name} must be a positive integer ({why}), got {name}={value!r}")
+        why = ""
+        if isinstance(value, (bool, np.bool_)):
+            why = " (a bool is not a count)"
+        elif integral and int(value) > 0:
+            why = " below 2^63"
+        raise ValueError(f"{name} must be a positive integer{why}, got {name}={value!r}")
     return int(value)
 
 
