@@ -20,9 +20,9 @@ from ._core.defaults import (
     DEFAULT_RTOL as DEFAULT_RTOL,
     MIN_TOL as MIN_TOL,
 )
-from ._core.inputs import all_inputs, law_inputs, ORBIT_DEFAULTS, v_inf_of_c3
+from ._core.inputs import all_inputs, law_inputs, ORBIT_DEFAULTS, positive_integer, v_inf_of_c3
 from ._core.problem import Problem
-from ._core.result import EscapeResult, EscapeSolveError, Status
+from ._core.result import EscapeResult, EscapeSolveError, Status, without_value
 from ._core.steering import AbstractSteering
 from ._core.throttle import AbstractThrottle
 from ._engines.base import AbstractEngine
@@ -116,14 +116,8 @@ def _as_float(x) -> float:
         return math.nan
 
 
-_INT64_MAX = 2**63 - 1
-
-
-def _check_settings(rtol, atol, max_steps) -> None:
-    if not (isinstance(max_steps, int) and max_steps > 0):
-        raise ValueError(f"max_steps must be a positive integer, got max_steps={max_steps!r}")
-    if max_steps > _INT64_MAX:  # JAX cannot take it (OverflowError)
-        raise ValueError(f"max_steps must be at most 2^63 - 1, got max_steps={max_steps!r}")
+def _check_settings(rtol, atol, max_steps) -> int:
+    max_steps = positive_integer("max_steps", max_steps)
     for name, tol in (("rtol", rtol), ("atol", atol)):
         if isinstance(tol, (str, bytes)) or not 0 < _as_float(tol) < 1:
             raise ValueError(
@@ -136,6 +130,7 @@ def _check_settings(rtol, atol, max_steps) -> None:
                 f"fall below about 1e-16 of the state, so the integrator would spend its whole "
                 f"step budget; use {name} >= {MIN_TOL:g}"
             )
+    return max_steps
 
 
 def _describe(problem: Problem, i: int) -> str:
@@ -204,19 +199,22 @@ def _status(out, bad, input_code, over, max_pf):
 
 
 @eqx.filter_jit
-def _assemble(out, a, r0, mu, bad, status, constant_acceleration: bool) -> EscapeResult:
+def _assemble(out, a, r0, mu, bad, status, inputs, constant_acceleration: bool) -> EscapeResult:
     ok = status == Status.ok
     shape = bad.shape
+    # NaN in value and in every derivative where an element has no result: the masks
+    # below would give a derivative of 0 there (`without_value`).
+    lost = without_value(~ok, a, r0, mu, *inputs)
 
     def col(name):
-        return jnp.where(ok, out[:, COL[name]].reshape(shape), jnp.nan)
+        return jnp.where(ok, out[:, COL[name]].reshape(shape), jnp.nan) + lost
 
     v0 = jnp.sqrt(mu / r0)
     time = col("time") * r0 / v0
     # Constant acceleration: the delta-v is `a t` exactly.
     delta_v = a * time if constant_acceleration else col("delta_v") * v0
     return EscapeResult(
-        eps=jnp.where(bad, jnp.nan, a * r0**2 / mu),
+        eps=jnp.where(bad, jnp.nan, a * r0**2 / mu) + without_value(bad, a, r0, mu, *inputs),
         path=col("path") * r0,
         radius=col("radius") * r0,
         time=time,
@@ -324,8 +322,10 @@ def solve(
     - `v_inf`: the target hyperbolic excess speed, m/s (default 0: zero energy).
     - `eccentricity`, `true_anomaly`: the initial orbit, an ellipse with `r0` the radius
       at the start point and `true_anomaly` (rad) its true anomaly there (default 0, 0:
-      the circular orbit of radius `r0`). An eccentricity of 1 or more gives
-      `Status.no_escape_needed`.
+      the circular orbit of radius `r0`). An unbound start (eccentricity 1 or more) is
+      solved when its specific energy is below the target `v_inf^2/2`, and gives
+      `Status.no_escape_needed` at or above it; a true anomaly at or beyond a
+      hyperbola's asymptote (`1 + e cos(true_anomaly) <= 0`) is invalid input.
     - `max_propellant_fraction`: the largest fraction of the initial mass that may be
       spent (default 1); beyond it, `Status.propellant_exhausted`.
     - `steering`: how the thrust is pointed: `Tangential()` (default, along the
@@ -351,6 +351,11 @@ def solve(
     a relative accuracy of 1e-9, never looser than 1e-13 (tighter from eccentric orbits
     at small eps); the diffrax engine runs at rtol = atol = 1e-13 as given.
 
+    xarray DataArrays among the inputs broadcast against each other by dimension name
+    (`xarray.broadcast`, the dimensions in their order of first appearance: `a` along
+    `"a"` and `r0` along `"r0"` give an `(a, r0)` grid), and must carry the same
+    coordinates along the dimensions they share; other arrays broadcast by position.
+
     **Returns:** an `EscapeResult` of the broadcast shape of the inputs.
 
     Differentiable with `jax.grad`, `jax.jvp`, `jax.jacfwd` with respect to `a`, `r0`
@@ -370,7 +375,7 @@ def solve(
     )
     bad = input_code != Status.ok
     raise_now = throw if throw is not None else a.shape == ()
-    _check_settings(rtol, atol, max_steps)
+    max_steps = _check_settings(rtol, atol, max_steps)
     if devices is None:
         devices = jax.local_devices()
     elif not len(devices):
@@ -380,8 +385,7 @@ def solve(
         )
     if bucket_size is None:
         bucket_size = DEFAULT_BUCKET_SIZE.get(devices[0].platform, 1024)
-    if not (isinstance(bucket_size, int) and bucket_size > 0):
-        raise ValueError(f"bucket_size must be a positive integer, got bucket_size={bucket_size!r}")
+    bucket_size = positive_integer("bucket_size", bucket_size)
     max_pf = given.pop("max_propellant_fraction", None)
 
     problem = _problem(a, r0, mu, given, laws)
@@ -413,7 +417,8 @@ def solve(
         )
     # Constant acceleration, the engine always on: the delta-v is `a t` exactly.
     constant = problem.kappa is None and problem.throttle is None
-    result = _assemble(out, a, r0, mu, bad, status, constant)
+    inputs = (*given.values(), *(() if max_pf is None else (max_pf,)), *jax.tree.leaves(laws))
+    result = _assemble(out, a, r0, mu, bad, status, inputs, constant)
     if raise_now and not concrete:
         # Under jit the status is known only at run time; the error names it. It guards
         # the returned arrays themselves, so that XLA cannot drop the check where it
@@ -447,7 +452,7 @@ def estimated_cost(a: ArrayLike, r0: ArrayLike, mu: ArrayLike = MU_EARTH, **opti
         get("controller"),
         get("rtol", DEFAULT_RTOL),
         get("atol", DEFAULT_ATOL),
-        get("max_steps", DEFAULT_MAX_STEPS),
+        positive_integer("max_steps", get("max_steps", DEFAULT_MAX_STEPS)),
         get("accuracy"),
     )
     steps = np.asarray(_estimated_steps(run, problem), float).reshape(a.shape)

@@ -171,3 +171,69 @@ def test_an_engine_in_the_seeds_interface_runs_through_its_adapter():
         np.testing.assert_array_equal(getattr(ours, name), getattr(fast, name), err_msg=name)
     with pytest.raises(ValueError, match="runs the seed's case only .* lam"):
         ej.solve(eps, 1.0, 1.0, v_inf=0.1, engine=ej.EpsEngine(old))
+
+
+def test_an_exhaust_velocity_too_small_for_any_escape_is_refused_at_once():
+    # Tangential thrust never lowers the perigee, so the delta-v is at least the
+    # impulsive burn there: (sqrt(2) - 1) v0 = 3,125.7 m/s from 7000 km. The propellant
+    # gives at most c ln(1/(1 - f)), and float64 leaves at least 2^-53 of the mass: c ln
+    # 2^53 = 36.7 c. At 1 and 3 m/s the mass ratio leaves float64 (the integration used
+    # to run its whole step budget and report max_steps_reached); each element gets its
+    # status without spoiling the valid one beside it.
+    v0 = np.sqrt(ej.MU_EARTH / 7e6)
+    from escape_jax._core.inputs import impulsive_delta_v
+
+    np.testing.assert_allclose(float(impulsive_delta_v(7e6, ej.MU_EARTH)), (2**0.5 - 1) * v0)
+    c = np.array([1.0, 3.0, 3000.0, 100.0])
+    bound = np.array([1.0, 1.0, 0.5, 1.0])  # 3000 m/s with half the mass: 2,079 m/s
+    r = ej.solve(0.005, 7e6, exhaust_velocity=c, max_propellant_fraction=bound, throw=False)
+    S = ej.Status
+    assert np.asarray(r.status).tolist() == [S.propellant_exhausted] * 3 + [S.ok]
+    alone = ej.solve(0.005, 7e6, exhaust_velocity=100.0)
+    assert float(r.delta_v[3]) == float(alone.delta_v) >= (2**0.5 - 1) * v0
+    with pytest.raises(ValueError, match=r"exhaust_velocity=3.0 m/s is too small .* 3,125.68 "):
+        ej.solve(0.005, 7e6, exhaust_velocity=3.0)
+    with pytest.raises(ValueError, match=r"max_propellant_fraction=0.5 allows m0/m = 2, a delta-v"):
+        ej.solve(0.005, 7e6, exhaust_velocity=3000.0, max_propellant_fraction=0.5)
+
+
+def test_the_impulsive_delta_v_bounds_every_spiral():
+    # The bound against solves from eccentric starts, to v_inf > 0 (mu = r0 = 1), and its
+    # limit: at large eps the spiral is nearly a burn at the start (a perigee here).
+    from escape_jax._core.inputs import impulsive_delta_v
+
+    e = np.array([0.0, 0.5, 0.5, 0.9, 0.0])
+    nu = np.array([0.0, 0.0, 2.0, 3.0, 0.0])
+    v = np.array([0.0, 0.3, 0.0, 0.5, 0.0])
+    a = np.array([0.05, 0.05, 0.05, 0.01, 1e3])
+    kw = dict(eccentricity=e, true_anomaly=nu, v_inf=v)
+    r = ej.solve(a, 1.0, 1.0, exhaust_velocity=5.0, **kw)
+    least = np.asarray(impulsive_delta_v(1.0, 1.0, e, nu, v))
+    assert np.all(np.asarray(r.delta_v) > least), (r.delta_v, least)
+    np.testing.assert_allclose(float(r.delta_v[-1]), 2**0.5 - 1, rtol=2e-3)
+
+
+def test_the_macro_step_budget_rises_with_max_steps(monkeypatch):
+    # Below eps of about 1e-11 the multi-revolution engine's macro steps grow like 1/eps
+    # (about 6,700 at 3e-14): a fixed macro budget of 4096 failed there with "raise
+    # max_steps", which changed nothing. Its budget now follows max_steps, a macro step
+    # costing 13 evaluations of dX/dk of 32 micro steps. Cheaply: at eps = 1e-6 the macro
+    # phase takes 12 steps; with the floor lowered to 4, max_steps = 4096 pays for 9 (the
+    # run stops short, max_steps_reached) and 2^14 for 39 (it escapes, to the radius of
+    # the solve at the default budget).
+    from escape_jax._core.problem import Problem
+    from escape_jax._engines import multirev
+    from escape_jax._engines.fast import FastEngine
+    from escape_jax._physics.formulation import COL
+
+    monkeypatch.setattr(multirev, "MAX_MACRO_STEPS", 4)
+    assert multirev.macro_budget(4096) == 9 and multirev.macro_budget(2**14) == 39
+    assert multirev.macro_budget(2**24) == 2**24 // 416
+    problem = Problem(eps=jnp.array([1e-6]))
+    codes = []
+    for max_steps in (4096, 2**14):
+        out = multirev.MultirevEngine(FastEngine(1e-13, 1e-13, max_steps, "dopri8"))(problem)
+        codes.append(int(out[0, COL["code"]]))
+    assert codes == [ej.Status.max_steps_reached, ej.Status.ok]
+    reference = ej.solve(1e-6, 1.0, 1.0, engine="multirev")
+    np.testing.assert_allclose(float(out[0, COL["radius"]]), float(reference.radius), rtol=1e-12)

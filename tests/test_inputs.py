@@ -311,3 +311,74 @@ def test_an_orbit_is_differentiable_through_its_apsides():
     np.testing.assert_allclose(
         float(jax.grad(dv)(1.0)), float((dv(1.0 + h) - dv(1.0 - h)) / (2 * h)), rtol=1e-7
     )
+
+
+def test_an_unbound_start_below_the_target_energy_is_solved():
+    # A parabola's specific energy is 0 and a hyperbola's mu (e^2 - 1)/(2 p), p = r0 (1
+    # + e cos nu): below the target v_inf^2/2 there is a spiral to fly. Here (mu = r0 = 1,
+    # nu = 0) e = 1.5 has energy 1.25/5 = 0.25, so the target v_inf = sqrt(0.5) is the
+    # boundary: just below it no spiral is needed, just above a tiny one.
+    edge = np.sqrt(0.5)
+    e = np.array([1.0, 1.0, 1.5, 1.5, 1.5])
+    nu = np.array([0.3, 0.0, 0.0, 0.0, 0.0])
+    v = np.array([0.5, 0.0, edge * (1 - 1e-6), edge * (1 + 1e-6), 0.8])
+    r = ej.solve(0.05, 1.0, 1.0, v_inf=v, eccentricity=e, true_anomaly=nu, throw=False)
+    S = ej.Status
+    assert np.asarray(r.status).tolist() == [S.ok, S.no_escape_needed, S.no_escape_needed, 0, 0]
+    # Against an independent integration of the same start (Cartesian coordinates in
+    # time; the default engine integrates in energy).
+    solved = np.array([0, 3, 4])
+    cart = ej.solve(
+        0.05, 1.0, 1.0, v_inf=v[solved], eccentricity=e[solved], true_anomaly=nu[solved],
+        formulation=ej.Cartesian(), rtol=1e-12, atol=1e-12,
+    )  # fmt: skip
+    for q in ("delta_v", "time", "radius", "revolutions"):
+        np.testing.assert_allclose(getattr(r, q)[solved], getattr(cart, q), rtol=1e-8, err_msg=q)
+    # The tiny spiral: the energy gain 0.5 (v_inf^2 - edge^2) = 0.25 (2e-6 + 1e-12) at
+    # the start speed sqrt(2 (0.25 + 1)) (dE = v dw), so delta_v = 5e-7 / sqrt(2.5).
+    np.testing.assert_allclose(float(r.delta_v[3]), 5e-7 / np.sqrt(2.5), rtol=1e-5)
+    with pytest.raises(ValueError, match=r"energy 0.25 J/kg is at or above the target"):
+        ej.solve(0.05, 1.0, 1.0, eccentricity=1.5, v_inf=0.5)
+
+
+def test_a_true_anomaly_beyond_the_asymptote_is_refused():
+    # 1 + e cos nu <= 0: no point of the hyperbola (the asymptote at acos(-1/e)).
+    r = ej.solve(0.05, 1.0, 1.0, eccentricity=1.5, true_anomaly=np.array([2.5, -2.5]))
+    assert np.asarray(r.status).tolist() == [ej.Status.invalid_input] * 2
+    with pytest.raises(ValueError, match=r"true_anomaly=2.5 is no point .*asymptote"):
+        ej.solve(0.05, 1.0, 1.0, eccentricity=1.5, true_anomaly=2.5)
+
+
+def test_max_steps_takes_numpy_integers_and_refuses_bools(seed):
+    r = ej.solve(SEED["a"], SEED["r0"], max_steps=np.int64(2**24), bucket_size=np.int32(8))
+    assert float(r.radius) == float(seed.radius)
+    for bad in (True, np.bool_(True), 10**20, 2.0**20, 0):
+        with pytest.raises(ValueError, match=r"max_steps must be a positive integer"):
+            ej.solve(SEED["a"], SEED["r0"], max_steps=bad)
+    with pytest.raises(ValueError, match=r"bucket_size must be a positive integer .*False"):
+        ej.solve(SEED["a"], SEED["r0"], bucket_size=False)
+
+
+def test_xarray_inputs_broadcast_by_dimension_name():
+    # a along "a" and r0 along "r0": the grid, as with a[:, None] and r0[None, :] (they
+    # used to be paired element by element, or refused for different lengths); the
+    # units in attrs survive; shared dimensions must agree in their coordinates.
+    a, r0 = np.array([4e-3, 5e-3]), np.array([7e6, 8e6, 9e6])
+    grid = ej.solve(a[:, None], r0[None, :])
+    xa = xr.DataArray(a * 1e3, dims="a", attrs={"units": "mm/s^2"})
+    xr0 = xr.DataArray(r0 / 1e3, dims="r0", attrs={"units": "km"})
+    r = ej.solve(xa, xr0)
+    assert r.shape == (2, 3)
+    np.testing.assert_allclose(r.radius, grid.radius, rtol=1e-13)
+    same = ej.solve(xr.DataArray(a, dims="x"), xr.DataArray(r0[:2], dims="x"))
+    np.testing.assert_array_equal(same.radius, ej.solve(a, r0[:2]).radius)
+    c = xr.DataArray([1e4, 2e4], dims="c")
+    general = ej.solve(xr.DataArray(a, dims="a"), 7e6, exhaust_velocity=c)
+    assert general.shape == (2, 2)
+    np.testing.assert_array_equal(
+        general.radius, ej.solve(a[:, None], 7e6, exhaust_velocity=c.values[None, :]).radius
+    )
+    left = xr.DataArray(a, dims="x", coords={"x": [0, 1]})
+    right = xr.DataArray(r0[:2], dims="x", coords={"x": [0, 2]})
+    with pytest.raises(ValueError, match=r"xarray inputs a\('x',\), r0\('x',\) differ"):
+        ej.solve(left, right)

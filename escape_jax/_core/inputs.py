@@ -10,6 +10,7 @@ dropped. NumPy masked arrays keep their mask: masked elements get their own stat
 import dataclasses
 import functools
 import math
+import numbers
 import os
 import sys
 from collections.abc import Mapping
@@ -184,6 +185,44 @@ def _body_radius(mu: Array) -> Array:
     return radius
 
 
+def positive_integer(name: str, value) -> int:
+    """`value` as a Python int, refused unless it is a positive integer below 2^63
+    (NumPy's integers are integers; `True` is not)."""
+    integral = isinstance(value, numbers.Integral) and not isinstance(value, (bool, np.bool_))
+    if not (integral and 0 < int(value) < 2**63):
+        why = ""
+        if isinstance(value, (bool, np.bool_)):
+            why = " (a bool is not a count)"
+        elif integral and int(value) > 0:
+            why = " below 2^63"
+        raise ValueError(f"{name} must be a positive integer{why}, got {name}={value!r}")
+    return int(value)
+
+
+def broadcast_named(values: dict) -> dict:
+    """`values` with the xarray DataArrays among them broadcast against each other by
+    dimension name (`xarray.broadcast`; the dimensions in their order of first
+    appearance), so that `a` along `"a"` and `r0` along `"r0"` make a grid instead of
+    being paired element by element. Shared dimensions must carry the same coordinates
+    (`xarray.align(join="exact")`). Other values are left as they are (plain arrays
+    broadcast by position against the result)."""
+    xr = sys.modules.get("xarray")
+    if xr is None:
+        return values
+    named = {k: v for k, v in values.items() if isinstance(v, xr.DataArray)}
+    if len(named) < 2:
+        return values
+    try:
+        xr.align(*named.values(), join="exact")
+    except ValueError as exc:
+        dims = ", ".join(f"{k}{tuple(v.dims)}" for k, v in named.items())
+        raise ValueError(
+            f"the xarray inputs {dims} differ in the coordinates of a shared dimension "
+            f"({exc}); align them first (xarray.align)"
+        ) from None
+    return {**values, **dict(zip(named, xr.broadcast(*named.values())))}
+
+
 def as_inputs(
     a: ArrayLike, r0: ArrayLike, mu: ArrayLike, *, throw: bool | None
 ) -> tuple[Array, Array, Array, Int[Array, "*batch"]]:
@@ -204,6 +243,7 @@ def as_inputs(
     **Returns:** `(a, r0, mu, code)`, `code` an int32 `Status` per element.
     """
     require_x64()
+    a, r0, mu = broadcast_named({"a": a, "r0": r0, "mu": mu}).values()
     converted = [as_float_array(n, v) for n, v in zip(_NAMES, (a, r0, mu))]
     arrays = [x for x, _ in converted]
     try:
@@ -336,6 +376,9 @@ def all_inputs(a, r0, mu, others: dict, *, throw: bool | None):
     **Returns:** `(a, r0, mu, given, code)`: float64 arrays of one broadcast shape, the
     active arguments by name (broadcast too) and an int32 `Status` code per element.
     """
+    named = broadcast_named({"a": a, "r0": r0, "mu": mu, **others})
+    a, r0, mu = (named.pop(n) for n in _NAMES)
+    others = named
     a, r0, mu, code = as_inputs(a, r0, mu, throw=throw)
     given = {}
     for name, value in others.items():
@@ -368,18 +411,104 @@ def all_inputs(a, r0, mu, others: dict, *, throw: bool | None):
             )
         code = jnp.where((code == Status.ok) & bad, Status.invalid_input, code)
     if "eccentricity" in given:
-        e0 = given["eccentricity"]
-        unbound = e0 >= 1.0
-        if raise_now and concrete and bool(np.any(np.asarray(unbound & (code == Status.ok)))):
-            i = int(np.argmax(np.asarray(unbound).reshape(-1)))
-            raise ValueError(
-                f"eccentricity={float(np.asarray(e0).reshape(-1)[i])!r}: "
-                f"{Status.no_escape_needed.message} (the initial orbit must be an ellipse, "
-                "0 <= eccentricity < 1)"
-            )
-        code = jnp.where((code == Status.ok) & unbound, Status.no_escape_needed, code)
-        code = _check_perigee(r0, mu, e0, given.get("true_anomaly", 0.0), code, raise_now, concrete)
+        e0, nu0 = given["eccentricity"], given.get("true_anomaly", 0.0)
+        code = _check_unbound(r0, mu, e0, nu0, given.get("v_inf", 0.0), code, raise_now, concrete)
+        code = _check_perigee(r0, mu, e0, nu0, code, raise_now, concrete)
+    if "exhaust_velocity" in given:
+        code = _check_mass_ratio(r0, mu, given, code, raise_now, concrete)
     return a, r0, mu, given, code
+
+
+_LAST_FRACTION = 1.0 - 2.0**-53  # the largest float64 below 1: a mass of 2^-53 m0 is left
+
+
+def impulsive_delta_v(r0, mu, eccentricity=0.0, true_anomaly=0.0, v_inf=0.0):
+    """A lower bound on the delta-v from the start orbit to the target energy
+    `v_inf^2/2`: the impulsive burn at the start orbit's perigee, `sqrt(v_inf^2 + 2 mu/r_p)
+    - v_p` (`(sqrt(2) - 1) v0` from a circle to zero energy).
+
+    Thrust along the velocity never lowers the perigee (Gauss's equations give `dr_p/dt =
+    2 a a_t (1 - e)(1 - cos nu)/(v (1 + e)) >= 0`), so the speed at energy `E` is at most
+    `sqrt(2 (E + mu/r_p))`, and `delta_v = integral dE/v` is at least the integral of its
+    inverse: the burn at the perigee.
+    """
+    p = 1.0 + eccentricity * jnp.cos(true_anomaly)
+    perigee = r0 * p / (1.0 + eccentricity)
+    energy0 = mu * (eccentricity * eccentricity - 1.0) / (2.0 * r0 * p)
+    v_perigee = jnp.sqrt(2.0 * (energy0 + mu / perigee))
+    return jnp.sqrt(jnp.square(v_inf) + 2.0 * mu / perigee) - v_perigee
+
+
+def _check_mass_ratio(r0, mu, given, code, raise_now: bool, concrete: bool):
+    """`Status.propellant_exhausted` at once where even the impulsive delta-v
+    (`impulsive_delta_v`) needs more propellant than allowed: `c ln(1/(1 - f))`, with `f`
+    the `max_propellant_fraction` and at most `1 - 2^-53` (beyond it the spent fraction
+    is 1 in float64, and the mass ratio soon leaves float64 altogether: the integration
+    would stall until its step budget was spent)."""
+    c = given["exhaust_velocity"]
+    fraction = jnp.minimum(given.get("max_propellant_fraction", 1.0), _LAST_FRACTION)
+    orbit = {n: given.get(n, 0.0) for n in ("eccentricity", "true_anomaly", "v_inf")}
+    needed = impulsive_delta_v(r0, mu, **orbit)
+    reach = -c * jnp.log1p(-fraction)  # the most delta-v the propellant gives
+    short = (code == Status.ok) & (needed >= reach)
+    if raise_now and concrete and bool(np.any(np.asarray(short))):
+        i = int(np.argmax(np.asarray(short).reshape(-1)))
+        shape = np.shape(r0)
+        dv, cv, most, f = (
+            float(np.broadcast_to(np.asarray(x), shape).reshape(-1)[i])
+            for x in (needed, c, reach, given.get("max_propellant_fraction", 1.0))
+        )
+        limit = (
+            f"max_propellant_fraction={f!r} allows m0/m = {1 / (1 - f):.6g}"
+            if f < _LAST_FRACTION
+            else "float64 represents m0/m up to 2^53 (a spent fraction below 1)"
+        )
+        raise ValueError(
+            f"exhaust_velocity={cv!r} m/s is too small for this escape: it needs a delta-v "
+            f"of at least {dv:,.6g} m/s (an impulsive burn at the perigee), a mass ratio m0/m "
+            f">= exp(delta_v/c) = exp({dv / cv:.6g}), and {limit}, a delta-v of at most "
+            f"{most:,.6g} m/s; {Status.propellant_exhausted.message.split(';')[0]}"
+        )
+    return jnp.where(short, Status.propellant_exhausted, code)
+
+
+def _check_unbound(r0, mu, e0, nu0, v_inf, code, raise_now: bool, concrete: bool):
+    """The codes of unbound start orbits (`eccentricity >= 1`).
+
+    Such a start is solved like any other when its specific energy, `mu (e^2 - 1)/(2 p)`
+    with `p = r0 (1 + e cos nu)`, is below the target `v_inf^2/2` (a parabola's is 0);
+    at or above it there is no spiral to fly (`Status.no_escape_needed`). A true anomaly
+    at or beyond the asymptote of a hyperbola (`1 + e cos nu <= 0`) is no point of the
+    orbit: `Status.invalid_input`.
+    """
+    p = 1.0 + e0 * jnp.cos(nu0)  # the semi-latus rectum over r0
+    off = (code == Status.ok) & (p <= 0.0)
+    energy0 = mu * (e0 * e0 - 1.0) / (2.0 * r0 * jnp.where(off, 1.0, p))
+    target = 0.5 * jnp.asarray(v_inf) ** 2
+    reached = (code == Status.ok) & ~off & (e0 >= 1.0) & (energy0 >= target)
+    if raise_now and concrete:
+        values = {"e": e0, "nu": nu0, "v": v_inf, "E": energy0, "T": target}
+        at = {
+            k: np.broadcast_to(np.asarray(x), np.shape(r0)).reshape(-1) for k, x in values.items()
+        }
+        if bool(np.any(np.asarray(off))):
+            i = int(np.argmax(np.asarray(off).reshape(-1)))
+            e, nu = float(at["e"][i]), float(at["nu"][i])
+            raise ValueError(
+                f"true_anomaly={nu!r} is no point of the start orbit with eccentricity={e!r}: "
+                f"1 + e cos(true_anomaly) = {1 + e * math.cos(nu):.6g} <= 0, at or beyond the "
+                f"asymptote of the hyperbola (|true_anomaly| < {math.acos(-1 / e):.6g} rad)"
+            )
+        if bool(np.any(np.asarray(reached))):
+            i = int(np.argmax(np.asarray(reached).reshape(-1)))
+            e, v, energy, goal = (float(at[k][i]) for k in ("e", "v", "E", "T"))
+            raise ValueError(
+                f"eccentricity={e!r}: {Status.no_escape_needed.message} (its specific energy "
+                f"{energy:.6g} J/kg is at or above the target v_inf^2/2 = {goal:.6g} J/kg for "
+                f"v_inf={v!r})"
+            )
+    code = jnp.where(off, Status.invalid_input, code)
+    return jnp.where(reached, Status.no_escape_needed, code)
 
 
 def _check_perigee(r0, mu, e0, nu0, code, raise_now: bool, concrete: bool):
