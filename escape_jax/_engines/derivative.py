@@ -27,7 +27,7 @@ from .schedule import run_sorted
 
 class OnRows(eqx.Module):
     """An engine on the scheduler's arrays: a `[n]` eps in the seed's case, else a
-    `[n, p]` matrix of the active parameters and the steering law's (`Problem.rows`)."""
+    `[n, p]` matrix of the active parameters and the laws' (`Problem.rows`)."""
 
     engine: AbstractEngine
     layout: Layout = eqx.field(static=True)

@@ -66,9 +66,9 @@ def fast_general(
 
 
 def check_known(problem: Problem) -> None:
-    """Refuse a problem with a parameter or a steering law the arc-length and energy
-    systems do not know (one that only another formulation integrates, through the
-    diffrax engine)."""
+    """Refuse a problem with a parameter or a law the arc-length and energy systems do
+    not know (one that only another formulation integrates, through the diffrax engine:
+    radial thrust, a throttle)."""
     Energy().for_problem(problem)
 
 
