@@ -199,3 +199,23 @@ def test_closed_forms_have_nan_derivatives_where_they_have_no_value(form):
             h = 1e-6
             fd = float(getattr(f(0.01 + h, 1.0, 1.0), q)) - float(getattr(f(0.01 - h, 1.0, 1.0), q))
             np.testing.assert_allclose(g[0], fd / (2 * h), rtol=1e-6, err_msg=q)
+
+
+def test_reverse_mode_of_the_finite_exhaust_velocity_forms():
+    # corrected() picks between its two families of forms; the NaN derivative of the
+    # family not picked must not reach jax.grad (a zero cotangent times NaN). Against
+    # forward mode and central differences, at a point where the forms have a value.
+    def delta_v(a, c):
+        return ej.corrected(a, 7e6, exhaust_velocity=c).delta_v
+
+    a, c = 0.005, 30000.0
+    rev = jax.grad(delta_v, argnums=(0, 1))(a, c)
+    fwd = jax.jacfwd(delta_v, argnums=(0, 1))(a, c)
+    fd = (
+        (delta_v(a * (1 + 1e-6), c) - delta_v(a * (1 - 1e-6), c)) / (2e-6 * a),
+        (delta_v(a, c * (1 + 1e-6)) - delta_v(a, c * (1 - 1e-6))) / (2e-6 * c),
+    )
+    for r, f, d in zip(rev, fwd, fd):
+        assert np.isfinite(float(r))
+        np.testing.assert_allclose(float(r), float(f), rtol=1e-12)
+        np.testing.assert_allclose(float(r), float(d), rtol=1e-6)

@@ -534,7 +534,9 @@ def _check_perigee(r0, mu, e0, nu0, code, raise_now: bool, concrete: bool):
 
 
 def seed_case(a, r0, mu, code, exhaust_velocity, v_inf, eccentricity, true_anomaly):
-    """`a, r0, mu, code` broadcast with the new parameters, and where they are the seed's.
+    """`a, r0, mu, code` broadcast with the new parameters, where they are the seed's,
+    and the new parameters as float64 arrays (for the derivatives where a closed form
+    has no value).
 
     The closed forms (Battin's, the corrected ones) describe constant acceleration from
     a circular orbit to zero energy only: elsewhere they are not applicable. The true
@@ -542,11 +544,12 @@ def seed_case(a, r0, mu, code, exhaust_velocity, v_inf, eccentricity, true_anoma
     """
     names = ("exhaust_velocity", "v_inf", "eccentricity", "true_anomaly")
     values = (exhaust_velocity, v_inf, eccentricity, true_anomaly)
-    c, v, e, _ = (as_float_array(n, x)[0] for n, x in zip(names, values))
+    others = tuple(as_float_array(n, x)[0] for n, x in zip(names, values))
+    c, v, e, _ = others
     seed = (c == jnp.inf) & (v == 0.0) & (e == 0.0)
-    shape = jnp.broadcast_shapes(a.shape, seed.shape)
+    shape = jnp.broadcast_shapes(a.shape, seed.shape, *(x.shape for x in others))
     a, r0, mu, code, seed = (jnp.broadcast_to(x, shape) for x in (a, r0, mu, code, seed))
-    return a, r0, mu, code, seed
+    return a, r0, mu, code, seed, tuple(jnp.broadcast_to(x, shape) for x in others)
 
 
 _LAWS = {

@@ -185,7 +185,17 @@ def without_value(bad, *inputs) -> Float[Array, "*batch"]:
 
 
 def closed_form_result(
-    a, r0, mu, code, valid, forms, fallback_eps: float, kappa=None, fallback_kappa: float = 0.0
+    a,
+    r0,
+    mu,
+    code,
+    valid,
+    forms,
+    fallback_eps: float,
+    kappa=None,
+    fallback_kappa: float = 0.0,
+    others=(),
+    mark: bool = True,
 ) -> EscapeResult:
     """An `EscapeResult` in SI units from dimensionless closed forms.
 
@@ -196,7 +206,10 @@ def closed_form_result(
 
     With `kappa` (an array of the inputs' shape), `forms(eps, kappa)` is called instead
     (`fallback_kappa` where an element is not kept), and may return a
-    `propellant_fraction` too (else 0).
+    `propellant_fraction` too (else 0). `others` are further inputs (of the inputs'
+    shape) whose derivatives are NaN too where there is no value (`mark=False` leaves
+    that to the caller, `with_nan_derivatives`, where it picks between two results:
+    reverse mode would carry the NaN of the branch not picked).
     """
     eps = a * r0**2 / mu
     bad = code != Status.ok
@@ -206,15 +219,34 @@ def closed_form_result(
     d = forms(e) if kappa is None else forms(e, jnp.where(keep, kappa, fallback_kappa))
     v0 = jnp.sqrt(mu / r0)
     scale = {"path": r0, "radius": r0, "time": r0 / v0, "delta_v": v0, "revolutions": 1.0}
-    inputs = (a, r0, mu) if kappa is None else (a, r0, mu, kappa)
-    lost = without_value(~keep, *inputs)  # NaN derivatives where there is no value
-    return EscapeResult(
-        eps=jnp.where(bad, jnp.nan, eps) + without_value(bad, *inputs),
-        flight_path_angle=without_value(jnp.ones(eps.shape, bool), *inputs),  # not modelled
+    result = EscapeResult(
+        eps=jnp.where(bad, jnp.nan, eps),
+        flight_path_angle=jnp.full(eps.shape, jnp.nan),  # not modelled
         status=status.astype(jnp.int32),
         num_steps=jnp.zeros(eps.shape, jnp.int32),
-        propellant_fraction=jnp.where(keep, d.get("propellant_fraction", 0.0), jnp.nan) + lost,
-        **{q: jnp.where(keep, d[q] * scale[q], jnp.nan) + lost for q in QUANTITIES},
+        propellant_fraction=jnp.where(keep, d.get("propellant_fraction", 0.0), jnp.nan),
+        **{q: jnp.where(keep, d[q] * scale[q], jnp.nan) for q in QUANTITIES},
+    )
+    if not mark:
+        return result
+    inputs = (a, r0, mu, *others) if kappa is None else (a, r0, mu, kappa, *others)
+    return with_nan_derivatives(result, bad, inputs)
+
+
+def with_nan_derivatives(result: EscapeResult, bad, inputs) -> EscapeResult:
+    """`result` of a closed form with NaN derivatives, with respect to each of
+    `inputs`, wherever an output has no value (`status` not ok; `eps` where `bad`, an
+    invalid input) and for the flight-path angle, which no closed form models."""
+    lost = without_value(result.status != Status.ok, *inputs)
+    fields = {q: getattr(result, q) + lost for q in (*QUANTITIES, "propellant_fraction")}
+    return eqx.tree_at(
+        lambda r: (r.eps, r.flight_path_angle, *(getattr(r, q) for q in fields)),
+        result,
+        (
+            result.eps + without_value(bad, *inputs),
+            result.flight_path_angle + without_value(jnp.ones(bad.shape, bool), *inputs),
+            *fields.values(),
+        ),
     )
 
 

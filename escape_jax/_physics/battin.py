@@ -64,7 +64,7 @@ def battin(
     `throttle` law other than `Continuous()`): NaN with `Status.outside_validity` there.
     """
     a, r0, mu, code = as_inputs(a, r0, mu, throw=None)
-    a, r0, mu, code, seed = seed_case(
+    a, r0, mu, code, seed, others = seed_case(
         a, r0, mu, code, exhaust_velocity, v_inf, eccentricity, true_anomaly
     )
     valid = (
@@ -73,4 +73,4 @@ def battin(
         & is_tangential(steering)
         & is_continuous(throttle)
     )
-    return closed_form_result(a, r0, mu, code, valid, battin_dimensionless, 0.1)
+    return closed_form_result(a, r0, mu, code, valid, battin_dimensionless, 0.1, others=others)

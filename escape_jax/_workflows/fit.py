@@ -37,7 +37,13 @@ from .._core.defaults import (
     DEFAULT_FIT_STEPS,
 )
 from .._core.inputs import as_float_array, as_inputs, as_si, eps_of, seed_case
-from .._core.result import closed_form_result, EscapeResult, QUANTITIES, Status
+from .._core.result import (
+    closed_form_result,
+    EscapeResult,
+    QUANTITIES,
+    Status,
+    with_nan_derivatives,
+)
 from .._core.steering import AbstractSteering, is_tangential
 from .._core.throttle import AbstractThrottle, is_continuous
 from .._io.progress import logger
@@ -100,7 +106,7 @@ def corrected(
     """
     c = default_corrections() if corrections is None else corrections
     a, r0, mu, code = as_inputs(a, r0, mu, throw=None)
-    a, r0, mu, code, seed = seed_case(
+    a, r0, mu, code, seed, others = seed_case(
         a, r0, mu, code, exhaust_velocity, v_inf, eccentricity, true_anomaly
     )
     eps = eps_of(a, r0, mu)
@@ -115,7 +121,7 @@ def corrected(
     )
     concrete = not isinstance(ev, jax.core.Tracer)
     if concrete and bool(np.all(np.asarray(ev) == np.inf)):  # constant acceleration
-        return closed_form_result(a, r0, mu, code, valid, c.dimensionless, fallback)
+        return closed_form_result(a, r0, mu, code, valid, c.dimensionless, fallback, others=others)
 
     bad = ~(ev > 0)
     if concrete and eps.shape == () and bool(bad):
@@ -124,7 +130,7 @@ def corrected(
             f"exhaust_velocity={float(ev)!r}"
         )
     code = jnp.where((code == Status.ok) & bad, Status.invalid_input, code)
-    constant = closed_form_result(a, r0, mu, code, valid, c.dimensionless, fallback)
+    constant = closed_form_result(a, r0, mu, code, valid, c.dimensionless, fallback, mark=False)
     k = default_kappa_corrections() if kappa_corrections is None else kappa_corrections
     names = ("v_inf", "eccentricity")
     v, e = (as_float_array(n, as_si(n, x))[0] for n, x in zip(names, (v_inf, eccentricity)))
@@ -143,10 +149,13 @@ def corrected(
     )
     with_mass = closed_form_result(
         a, r0, mu, code, valid_k, k.dimensionless, math.sqrt(elo * ehi), kappa=kappa,
-        fallback_kappa=0.5 * (klo + khi),
+        fallback_kappa=0.5 * (klo + khi), mark=False,
     )  # fmt: skip
     pick = finite | bad
-    return jax.tree_util.tree_map(lambda m, n: jnp.where(pick, m, n), with_mass, constant)
+    result = jax.tree_util.tree_map(lambda m, n: jnp.where(pick, m, n), with_mass, constant)
+    # The NaN derivatives after the pick: on either branch before it, reverse mode would
+    # carry the NaN of the one not picked (a zero cotangent times NaN).
+    return with_nan_derivatives(result, bad, (a, r0, mu, kappa, *others))
 
 
 @dataclass
