@@ -76,7 +76,9 @@ class EscapeResult(eqx.Module):
             raise ValueError(
                 f"dims must name each of the {len(self.shape)} axes, got dims={dims!r}"
             )
-        return dataset(self.to_dict(), dims, coords)
+        # A result does not record its problem (only eps): the title claims no more.
+        title = "Escape of a low-thrust spiral (escape_jax); the inputs say which problem"
+        return dataset(self.to_dict(), dims, coords, title=title)
 
     def to_dataframe(self, dims: tuple[str, ...] | None = None, coords: dict | None = None):
         """The result as a `pandas.DataFrame`, a row per element (see `to_xarray`).

@@ -26,11 +26,21 @@ def variable_attrs(name: str) -> dict:
     return {"long_name": f.long_name, **({"units": f.unit} if f.unit else {})}
 
 
-def dataset(variables: dict, dims: tuple[str, ...], coords: dict | None = None, settings=None):
+SEED_TITLE = "Escape from a circular orbit under tangential thrust (escape_jax)"
+
+
+def dataset(
+    variables: dict,
+    dims: tuple[str, ...],
+    coords: dict | None = None,
+    settings=None,
+    title: str = SEED_TITLE,
+):
     """An xarray Dataset of `variables` (arrays of one shape over `dims`), CF-labelled.
 
     `coords` maps a dimension (or any name) to its values; known names (`a`, `r0`, ...)
-    get their units. `settings` (a dict) goes into the `history` attribute.
+    get their units. `settings` (a dict) goes into the `history` attribute; `title`
+    says what was solved (by default the seed's problem).
     """
     import xarray as xr
 
@@ -44,7 +54,7 @@ def dataset(variables: dict, dims: tuple[str, ...], coords: dict | None = None, 
         coords=coords,
         attrs={
             "Conventions": CONVENTIONS,
-            "title": "Escape from a circular orbit under tangential thrust (escape_jax)",
+            "title": title,
             "history": history(settings or {}),
             "relative_error": "(numeric - approximation) / numeric",
         },
