@@ -449,3 +449,72 @@ def test_derivatives_are_nan_exactly_where_there_is_no_value(changes):
         for n, g in grads[q].items():
             np.testing.assert_array_equal(np.isnan(g), np.isnan(values[q]), err_msg=f"d{q}/d{n}")
     values, grads, status, reverse = derivatives([VALID, *({**VALID, **c} for c in changes)])
+
+
+# ---- empty arrays for every argument; start orbits whose perigee crosses the surface ----
+
+# Every array argument of solve, with a valid scalar value for it.
+ARGUMENTS = {
+    "a": 0.05,
+    "r0": 7e6,
+    "mu": ej.MU_EARTH,
+    "exhaust_velocity": 3e4,
+    "v_inf": 100.0,
+    "eccentricity": 0.1,
+    "true_anomaly": 0.5,
+    "max_propellant_fraction": 0.9,
+}
+
+
+@settings(PROFILE, max_examples=EXAMPLES or 20)
+@given(
+    st.sampled_from(sorted(ARGUMENTS)),
+    st.sampled_from([(0,), (0, 3), (2, 0)]),
+    st.sampled_from(sorted(ARGUMENTS)),
+    st.sampled_from([(), (1,), (2,)]),
+)
+def test_an_empty_array_for_any_argument_broadcasts_or_is_refused(name, empty, other, shape):
+    # An empty array takes part in the broadcast like any array: an empty result of the
+    # broadcast shape, or the broadcast refused; never the answer of another problem.
+    kwargs = dict(ARGUMENTS)
+    kwargs[name] = np.zeros(empty)
+    if other != name:
+        kwargs[other] = np.full(shape, ARGUMENTS[other])
+    shapes = [np.shape(v) for v in kwargs.values()]
+    try:
+        expected = np.broadcast_shapes(*shapes)
+    except ValueError:
+        with pytest.raises(ValueError, match="broadcast"):
+            ej.solve(**kwargs, throw=False)
+        return
+    r = ej.solve(**kwargs, throw=False)
+    assert r.shape == expected and np.size(r.delta_v) == 0
+
+
+R_EARTH = ej.RADII["earth"]
+
+
+@settings(PROFILE, max_examples=EXAMPLES or 20)
+@given(
+    st.lists(
+        st.tuples(
+            st.floats(0.8, 4.0),  # r0 in Earth radii
+            st.floats(0.0, 0.95),  # eccentricity
+            st.floats(-math.pi, math.pi),  # true anomaly
+        ),
+        min_size=4,
+        max_size=4,
+    )
+)
+def test_a_start_orbit_whose_perigee_is_inside_the_body_is_refused(orbits):
+    # The osculating perigee r0 (1 + e cos nu)/(1 + e) (r0 itself included) is checked
+    # against Earth's mean radius: below it, Status.inside_body; above it, a result.
+    r0, e, nu = (np.array(x) for x in zip(*orbits))
+    r0 = r0 * R_EARTH
+    perigee = r0 * (1 + e * np.cos(nu)) / (1 + e)
+    margin = np.abs(perigee / R_EARTH - 1) > 1e-9  # not within rounding of the surface
+    r = ej.solve(3.0, r0, eccentricity=e, true_anomaly=nu, max_steps=MAX_STEPS, throw=False)
+    status = np.asarray(r.status)
+    inside = (perigee < R_EARTH) | (r0 < R_EARTH)
+    assert np.all((status == ej.Status.inside_body)[margin] == inside[margin])
+    assert np.all(np.isfinite(np.asarray(r.delta_v))[margin] == ~inside[margin])
