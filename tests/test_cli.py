@@ -499,7 +499,8 @@ def test_max_steps_beyond_int64_and_no_devices_are_refused(capsys):
     r = ej.solve(0.01, 1.0, 1.0, max_steps=2**63 - 1)
     assert float(r.radius) == float(ej.solve(0.01, 1.0, 1.0).radius)
     with pytest.raises(
-        ValueError, match=rf"max_steps must be at most 2\^63 - 1, got max_steps={2**63}"
+        ValueError,
+        match=rf"max_steps must be a positive integer below 2\^63, got max_steps={2**63}",
     ):
         ej.solve(0.01, 1.0, 1.0, max_steps=2**63)
     argv = ["solve", "--a", "0.01", "--r0", "1", "--mu", "1", "--max-steps", str(2**63)]

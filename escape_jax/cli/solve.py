@@ -128,7 +128,8 @@ def run(args) -> int:
     rel, rel_cor = c.relative_error, c.corrected_relative_error
     eps = float(num.eps)
     case = {k: given[k] for k in _CASE}
-    seed_case = is_seed_case(**case) and bool(_any_value(bat))
+    along = strategy["steering"] == "tangential" and strategy["perigee_arcs"] is None
+    seed_case = is_seed_case(**case) and along
     battin_valid = eps < EPS_BATTIN_MAX and seed_case
     orbit = start_orbit(r0, mu, given["eccentricity"], given["true_anomaly"])
     name = body_of_mu(mu)
