@@ -57,6 +57,7 @@ nav:
       - Fitting corrections: notebooks/04_fitting_corrections.ipynb
       - A real spacecraft: notebooks/05_real_spacecraft.ipynb
       - Design and margins: notebooks/06_design_and_margins.ipynb
+      - Thrust strategies: notebooks/07_thrust_strategies.ipynb
 
 markdown_extensions:
   - admonition

@@ -37,6 +37,7 @@ PAGES = (
     "",
     "physics/",
     "method/",
+    "steering/",
     "study/",
     "cli/",
     "formats/",

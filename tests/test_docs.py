@@ -33,7 +33,7 @@ from mkdocs.exceptions import PluginError
 
 
 ROOT = Path(__file__).resolve().parent.parent
-PAGES = ("index", "physics", "method", "study", "cli", "formats", "performance", "api")
+PAGES = ("index", "physics", "method", "steering", "study", "cli", "formats", "performance", "api")
 NOTEBOOKS = sorted(p.stem for p in (ROOT / "notebooks").glob("*.ipynb"))
 
 
@@ -74,7 +74,7 @@ def test_every_page_is_built(site):
     for page in PAGES:
         html = site / ("index.html" if page == "index" else f"{page}/index.html")
         assert html.is_file(), page
-    assert len(NOTEBOOKS) == 6
+    assert len(NOTEBOOKS) == 7
     for name in NOTEBOOKS:
         html = (site / "notebooks" / name / "index.html").read_text()
         # Rendered from the committed outputs (not executed): printed text and figures.
