@@ -109,14 +109,17 @@ def test_well_posed_as_the_orbit_approaches_a_circle():
         np.testing.assert_allclose(x[1], x[0], rtol=1e-6, atol=1e-6, err_msg=q)
 
 
-def test_derivative_in_the_half_width():
-    # Smooth while escape stays on the same arc: against central differences.
+@pytest.mark.parametrize("eps, h, rtol", [(2e-2, 1e-4, 1e-6), (1e-3, 1e-5, 1e-4)])
+def test_derivative_in_the_half_width(eps, h, rtol):
+    # Smooth while escape stays on the same arc: against central differences, over a
+    # few arcs and over 40 (the coasts on Kepler's solution; integrated, they gave a
+    # derivative twice the true one there). The results' rounding, about 2e-13, is 1e-6
+    # of a difference at h = 1e-6; at eps = 1e-3 the curvature limits h = 1e-5 to 1e-4.
     def delta_v(hw):
-        return ej.solve(2e-2, 1.0, 1.0, eccentricity=0.7, throttle=ej.PerigeeArcs(hw)).delta_v
+        return ej.solve(eps, 1.0, 1.0, eccentricity=0.7, throttle=ej.PerigeeArcs(hw)).delta_v
 
     g = jax.grad(delta_v)(2.0)
-    h = 1e-4  # the results' rounding, about 2e-13, is 1e-6 of a difference at h = 1e-6
-    np.testing.assert_allclose(g, (delta_v(2.0 + h) - delta_v(2.0 - h)) / (2 * h), rtol=1e-6)
+    np.testing.assert_allclose(g, (delta_v(2.0 + h) - delta_v(2.0 - h)) / (2 * h), rtol=rtol)
 
 
 def test_statuses_and_refusals():

@@ -36,6 +36,12 @@ class AbstractThrottle(eqx.Module):
         eccentricity `e0` (scales the revolutions that the budget expects)."""
         return 1.0
 
+    def on_at(self):
+        """The osculating true anomaly (rad) at which a coast ends, where the law says
+        so in closed form: the coasts are then flown on Kepler's solution, with nothing
+        to integrate or to locate. `None` (the default): coasts are integrated."""
+        return None
+
     def never_escapes(self):
         """Which trajectories never fire the engine (`Status.no_escape` at once)."""
         return False
@@ -85,6 +91,9 @@ class PerigeeArcs(AbstractThrottle):
 
     def never_escapes(self):
         return ~(self.half_width > 0.0)
+
+    def on_at(self):
+        return -self.half_width
 
 
 THROTTLES = {"continuous": Continuous, "perigee-arcs": PerigeeArcs}

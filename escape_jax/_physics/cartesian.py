@@ -9,6 +9,7 @@ delta-v and the propellant follow from the time by the rocket equation.
 import diffrax as dfx
 import jax
 import jax.numpy as jnp
+import numpy as np
 import optimistix as optx
 
 from .._core import x64 as _x64  # noqa: F401 (switches JAX to 64-bit floats; see _x64)
@@ -92,6 +93,69 @@ def _switch(t, y, args, **kwargs):
     return jnp.where(args[3] > 0, s, -s)
 
 
+# Gauss-Legendre nodes for a coast's path length: the integrand sqrt(1 - e^2 cos^2 E)
+# is analytic, and a coast keeps clear of periapsis, where it is sharpest.
+_NODES, _WEIGHTS = (jnp.asarray(x) for x in np.polynomial.legendre.leggauss(96))
+
+
+def kepler_coast(y, nu_on):
+    """A coast on the fixed osculating ellipse of the state `y = (x, y, vx, vy, s,
+    theta, tau)` (energy below zero, prograde) to the true anomaly `nu_on`, the next
+    time it is reached: the state there and the time of flight (Kepler's equation).
+
+    The polar angle sweeps the change of true anomaly; the path is `a int sqrt(1 - e^2
+    cos^2 E) dE` over the eccentric anomaly, by Gauss-Legendre quadrature; the burn time
+    stays. `E(nu) = nu - 2 atan(b sin nu/(1 + b cos nu))`, `b = e/(1 + sqrt(1 - e^2))`,
+    is continuous in `nu`, so the anomalies need no unwrapping.
+    """
+    x, yy, vx, vy, s, theta, tau = y
+    r = jnp.sqrt(x * x + yy * yy)
+    rv, h = x * vx + yy * vy, x * vy - yy * vx
+    v2 = vx * vx + vy * vy
+    c = v2 - 1.0 / r
+    ex, ey = c * x - rv * vx, c * yy - rv * vy  # the eccentricity vector
+    e = jnp.sqrt(ex * ex + ey * ey)
+    semi = 1.0 / (2.0 / r - v2)  # the semi-major axis (mu = 1)
+    p = h * h
+    nu0 = jnp.arctan2(h * rv / r, p / r - 1.0)  # e sin(nu) = h v_r, e cos(nu) = p/r - 1
+    turn = jnp.mod(nu_on - nu0, 2.0 * jnp.pi)
+    nu1 = nu0 + turn
+    b = e / (1.0 + jnp.sqrt(1.0 - e * e))
+
+    def anomaly(nu):
+        return nu - 2.0 * jnp.arctan(b * jnp.sin(nu) / (1.0 + b * jnp.cos(nu)))
+
+    big0, big1 = anomaly(nu0), anomaly(nu1)
+    mean = (big1 - e * jnp.sin(big1)) - (big0 - e * jnp.sin(big0))
+    dt = mean * semi**1.5
+    half, mid = 0.5 * (big1 - big0), 0.5 * (big1 + big0)
+    cos_e = jnp.cos(mid + half * _NODES)
+    path = semi * half * jnp.sum(_WEIGHTS * jnp.sqrt(1.0 - e * e * cos_e * cos_e))
+    r1 = p / (1.0 + e * jnp.cos(nu1))
+    phi = jnp.arctan2(yy, x) + turn
+    vr, vt = e * jnp.sin(nu1) / h, h / r1
+    cos_p, sin_p = jnp.cos(phi), jnp.sin(phi)
+    out = [r1 * cos_p, r1 * sin_p, vr * cos_p - vt * sin_p, vr * sin_p + vt * cos_p]
+    return jnp.stack([*out, s + path, theta + turn, tau]), dt
+
+
+def _coast(t, y, code, done, nu_on):
+    # After a thrust arc that ended at a switch: the coast to the next arc, on Kepler's
+    # solution. An unbound coast never returns to periapsis (`Status.no_escape`).
+    energy = specific_energy(t, y[:6], (0.0, 0.0, 0.0))
+    bound = energy < 0.0
+    coasted, dt = kepler_coast(y, nu_on)
+    go = ~done & bound
+    code = jnp.where(~done & ~bound, CODE_NO_ESCAPE, code)
+    return go, jnp.where(go, t + dt, t), jnp.where(go, coasted, y), code, done | ~bound
+
+
+def _coast_from(y0, on0, code, nu_on):
+    # The start's coast to the first arc, where the start is off the arcs.
+    go, t, y, code, done = _coast(jnp.zeros(()), y0, code, on0 > 0, nu_on)
+    return t, y, code, done & ~(on0 > 0)
+
+
 class Cartesian(AbstractFormulation):
     """Time-domain Cartesian integration, stopped by an event at the target energy:
     every problem and every steering law.
@@ -150,10 +214,15 @@ class Cartesian(AbstractFormulation):
         event = dfx.Event((_energy_reached, _switch), self.arc_root_finder, direction=(True, False))
         on0 = jnp.where(throttle.switching(1.0, 0.0, vx0, vy0) >= 0.0, 1.0, 0.0)
 
+        nu_on = throttle.on_at()
+        kepler = nu_on is not None
+
         def arc(carry):
             t, y, on, steps, _, _ = carry
             energy = specific_energy(t, y[:6], (0.0, 0.0, 0.0))
             bound = energy < 0.0
+            if kepler:  # a thrust arc, then the coast on Kepler's solution
+                on = jnp.ones_like(on)
             period = 2.0 * jnp.pi / jnp.where(bound, -2.0 * energy, 1.0) ** 1.5
             coast_end = jnp.where(bound, t + 1.01 * period, t)
             t1 = jnp.where(on > 0, t + (burn_bound - y[6]), coast_end)
@@ -187,10 +256,17 @@ class Cartesian(AbstractFormulation):
             done = escaped | ended | ~good
             over = ~done & (steps >= max_steps)
             code = jnp.where(over, CODE_MAX_STEPS, code)
-            on = jnp.where(good & switched & ~reached, 1.0 - on, on)
-            return t + sol.ts[-1], sol.ys[-1], on, steps, done | over, code
+            t, y = t + sol.ts[-1], sol.ys[-1]
+            if not kepler:
+                on = jnp.where(good & switched & ~reached, 1.0 - on, on)
+                return t, y, on, steps, done | over, code
+            coast, t, y, code, done = _coast(t, y, code, done | over, nu_on)
+            return t, y, on, steps, done, code
 
-        start = (jnp.zeros(()), y0, on0, jnp.zeros((), jnp.int32), jnp.array(False), CODE_OK)
+        t0, done0, code0 = jnp.zeros(()), jnp.array(False), jnp.asarray(CODE_OK)
+        if kepler:  # a start off the arcs coasts to the first one
+            t0, y0, code0, done0 = _coast_from(y0, on0, code0, nu_on)
+        start = (t0, y0, on0, jnp.zeros((), jnp.int32), done0, code0)
         t, y, _, steps, _, code = jax.lax.while_loop(lambda c: ~c[4], arc, start)
         x, yy, vx, vy, path, theta, tau = y
         propellant = eps * kappa * tau
