@@ -187,3 +187,20 @@ def test_the_seed_case_sweep_records_its_settings_too(tmp_path):
             ds.attrs["title"] == "Escape from a circular orbit under tangential thrust (escape_jax)"
         )
         assert math.isinf(float(ds["exhaust_velocity"])) and float(ds["v_inf"]) == 0.0
+
+
+def test_a_sweep_with_a_steering_law_records_and_names_it(tmp_path):
+
+    a, r0 = np.array([0.01, 0.02]), np.array([7e6, 8e6])
+    law = ej.FixedAngle(0.3)
+    sweep = ej.Sweep.from_grid(a, r0, ej.MU_EARTH)
+    table = ej.run_sweep(
+        sweep, tmp_path / "s.csv", netcdf=tmp_path / "s.nc", solve_kwargs={"steering": law},
+        progress=False,
+    )  # fmt: skip
+    aa, rr = np.meshgrid(a, r0, indexing="ij")
+    direct = ej.solve(aa.ravel(), rr.ravel(), steering=law)
+    np.testing.assert_array_equal(np.asarray(table["delta_v"]), np.asarray(direct.delta_v))
+    ds = xr.open_dataset(tmp_path / "s.nc")
+    assert ds.attrs["steering"] == "FixedAngle(alpha=0.3)"
+    assert "thrust steered by FixedAngle(alpha=0.3)" in ds.attrs["title"]

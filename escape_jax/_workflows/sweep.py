@@ -576,7 +576,7 @@ def _write_netcdf(path: Path, sweep: Sweep, table: dict[str, np.ndarray], settin
     variables = {k: v.reshape(shape) for k, v in table.items() if k not in ("a", "r0", *scalars)}
     coords = {"a": a_values, "r0": r0_values, **scalars}
     ds = dataset(variables, ("a", "r0"), coords, settings)
-    ds.attrs["title"] = _title(sweep)
+    ds.attrs["title"] = _title(sweep, settings)
     # The solver's settings as attributes (the problem's are the coordinates above).
     for k, v in settings.items():
         if k not in scalars:
@@ -587,10 +587,11 @@ def _write_netcdf(path: Path, sweep: Sweep, table: dict[str, np.ndarray], settin
     ds.to_netcdf(path, engine="h5netcdf")
 
 
-def _title(sweep: Sweep) -> str:
+def _title(sweep: Sweep, settings: dict | None = None) -> str:
     """What a sweep solves, in words (the NetCDF `title`): the seed's case is "Escape
     from a circular orbit under tangential thrust"; a finite exhaust velocity, a target
-    v_inf and an elliptic start are named with their values (SI)."""
+    v_inf, an elliptic start and a steering or throttle law (from `settings`) are named
+    with their values (SI)."""
     target = "Escape" if sweep.v_inf == 0 else f"Escape to v_inf = {sweep.v_inf:.10g} m/s"
     start = "a circular orbit"
     if sweep.eccentricity != 0:
@@ -598,7 +599,13 @@ def _title(sweep: Sweep) -> str:
             f"an orbit of eccentricity {sweep.eccentricity:.10g} at true anomaly "
             f"{sweep.true_anomaly:.10g} rad"
         )
+    settings = settings or {}
+    steering, throttle = settings.get("steering"), settings.get("throttle")
     thrust = "tangential thrust"
+    if steering not in (None, "None", "Tangential()"):
+        thrust = f"thrust steered by {steering}"
+    if throttle not in (None, "None", "Continuous()"):
+        thrust += f" on {throttle}"
     if math.isfinite(sweep.exhaust_velocity):
         thrust += f" with exhaust velocity {sweep.exhaust_velocity:.10g} m/s"
     return f"{target} from {start} under {thrust} (escape_jax)"
