@@ -147,12 +147,12 @@ def _coast(t, y, code, done, nu_on):
     coasted, dt = kepler_coast(y, nu_on)
     go = ~done & bound
     code = jnp.where(~done & ~bound, CODE_NO_ESCAPE, code)
-    return go, jnp.where(go, t + dt, t), jnp.where(go, coasted, y), code, done | ~bound
+    return jnp.where(go, t + dt, t), jnp.where(go, coasted, y), code, done | ~bound
 
 
 def _coast_from(y0, on0, code, nu_on):
     # The start's coast to the first arc, where the start is off the arcs.
-    go, t, y, code, done = _coast(jnp.zeros(()), y0, code, on0 > 0, nu_on)
+    t, y, code, done = _coast(jnp.zeros(()), y0, code, on0 > 0, nu_on)
     return t, y, code, done & ~(on0 > 0)
 
 
@@ -198,12 +198,13 @@ class Cartesian(AbstractFormulation):
         return self._solve_arcs(problem, solver, controller, max_steps)
 
     def _solve_arcs(self, problem, solver, controller, max_steps):
-        # Arc by arc: each a diffeqsolve with the engine on or off, stopped by the next
-        # switch (a zero of the throttle's switching function, located by the root
-        # finder) or, on a thrust arc, by the target energy or the burn-time bound. A
-        # coast lasts less than a period of its (fixed) orbit; one that is unbound never
-        # returns to periapsis: `Status.no_escape`. `max_steps` bounds the steps of
-        # all arcs together.
+        # Arc by arc: each thrust arc a diffeqsolve stopped by the next switch (a zero of
+        # the throttle's switching function, located by the root finder), the target
+        # energy or the burn-time bound. Where the throttle says where its coasts end
+        # (`on_at`), each coast is Kepler's solution (`kepler_coast`); otherwise a
+        # diffeqsolve with the engine off, to the next switch, within a period of its
+        # (fixed) orbit. An unbound coast never returns to periapsis: `Status.no_escape`.
+        # `max_steps` bounds the steps of all arcs together.
         eps, kappa, lam = problem.eps, problem.value("kappa"), problem.value("lam")
         energy0, gamma0 = initial_energy(problem.value("e0"), problem.value("nu0"))
         speed = jnp.sqrt(2.0 * (energy0 + 1.0))
@@ -260,7 +261,7 @@ class Cartesian(AbstractFormulation):
             if not kepler:
                 on = jnp.where(good & switched & ~reached, 1.0 - on, on)
                 return t, y, on, steps, done | over, code
-            coast, t, y, code, done = _coast(t, y, code, done | over, nu_on)
+            t, y, code, done = _coast(t, y, code, done | over, nu_on)
             return t, y, on, steps, done, code
 
         t0, done0, code0 = jnp.zeros(()), jnp.array(False), jnp.asarray(CODE_OK)
