@@ -185,8 +185,14 @@ def _prepare(problem, bad, run, max_steps):
     skip = flat_bad | over  # solved cheaply (eps = 1, the defaults), then discarded
     if problem.is_seed:
         return over, jnp.where(skip, 1.0, problem.eps)
+    rows = problem.rows()
     dummy = jnp.array([1.0] + [0.0] * (problem.layout.width - 1))
-    return over, jnp.where(skip[:, None], dummy, problem.rows())
+    if problem.laws:
+        # A law's parameters at 0 may be no trajectory at all (a half-width of 0 never
+        # fires the engine, and its run would take the whole step budget, holding up
+        # its bucket): a skipped element takes the first valid element's row instead.
+        dummy = jnp.where(jnp.any(~skip), rows[jnp.argmax(~skip)], dummy)
+    return over, jnp.where(skip[:, None], dummy, rows)
 
 
 @jax.jit

@@ -139,3 +139,18 @@ def test_statuses_and_refusals():
     # Continuous() is no law at all: the seed's case, bit for bit.
     seed, cont = ej.solve(5e-3, 7e6), ej.solve(5e-3, 7e6, throttle=ej.Continuous())
     assert np.array_equal(np.asarray(seed.delta_v), np.asarray(cont.delta_v))
+
+
+def test_a_skipped_element_does_not_hold_up_its_bucket():
+    # An element that is never solved (a half-width of 0 never fires) does not spoil its
+    # neighbour: the valid element's steps and result are those it has alone. (Its
+    # placeholder row in the bucket is the valid element's, not a half-width of 0.)
+    alone = ej.solve(2e-2, 1.0, 1.0, eccentricity=0.5, throttle=ej.PerigeeArcs(1.0))
+    both = ej.solve(2e-2, 1.0, 1.0, eccentricity=0.5, throttle=ej.PerigeeArcs([1.0, 0.0]),
+                    throw=False)  # fmt: skip
+    assert list(np.asarray(both.status)) == [ej.Status.ok, ej.Status.no_escape]
+    assert int(both.num_steps[0]) == int(alone.num_steps)
+    np.testing.assert_allclose(float(both.delta_v[0]), float(alone.delta_v), rtol=1e-13)
+    # From an unbound start, perigee arcs are refused (their coasts are an ellipse's).
+    with pytest.raises(ValueError, match="from an unbound start"):
+        ej.solve(2e-2, 1.0, 1.0, eccentricity=1.2, v_inf=0.9, throttle=ej.PerigeeArcs(1.0))

@@ -581,6 +581,8 @@ def law_inputs(laws: dict, a, r0, mu, given: dict, code, *, throw: bool | None):
     A law that stands for none (`None`, `Tangential()`, `Continuous()`) is dropped: the
     problem is as without it. A parameter that is not finite is `Status.invalid_input`,
     and where a law can never escape (`never_escapes`) the status is `Status.no_escape`.
+    A throttle law from an unbound start (eccentricity 1 or more) is
+    `Status.invalid_input`: its coasts are flown on an ellipse's solution.
 
     **Returns:** `(laws, a, r0, mu, given, code)`, `laws` those that remain by name.
     """
@@ -644,6 +646,18 @@ def law_inputs(laws: dict, a, r0, mu, given: dict, code, *, throw: bool | None):
             )
         code = jnp.where(hopeless, Status.no_escape, code)
         result[kind] = law
+    if "throttle" in result and "eccentricity" in given:
+        # The coasts are flown on an ellipse's solution: from an unbound start (a coast
+        # on a hyperbola to its periapsis) they are not, yet.
+        unbound = (given["eccentricity"] >= 1.0) & (code == Status.ok)
+        if raise_now and concrete and bool(np.any(np.asarray(unbound))):
+            i = int(np.argmax(np.asarray(unbound).reshape(-1)))
+            e = float(np.asarray(given["eccentricity"]).reshape(-1)[i])
+            raise ValueError(
+                f"throttle={type(result['throttle']).__name__}(...) from an unbound start "
+                f"(eccentricity={e!r}) is not supported: its coasts are flown on an ellipse"
+            )
+        code = jnp.where(unbound, Status.invalid_input, code)
     return result, a, r0, mu, given, code
 
 
@@ -653,7 +667,9 @@ def v_inf_of_c3(v_inf, c3, *, throw: bool | None):
     `c3` (m^2/s^2, or a quantity of specific energy) is the target's characteristic
     energy `v_inf^2`; with it, `v_inf` must be left at 0. A negative or non-finite C3 is
     refused (`throw=True`, or `throw=None` and a scalar `c3`) or gives NaN, hence
-    `Status.invalid_input`, for its elements alone.
+    `Status.invalid_input`, for its elements alone. A derivative with respect to `c3` at
+    `c3 = 0` is NaN (that of the square root; the outputs' own derivative there is
+    finite): differentiate with respect to `v_inf` there, or at a small positive C3.
     """
     if c3 is None:
         return v_inf

@@ -16,6 +16,7 @@ from .._core import x64 as _x64  # noqa: F401 (switches JAX to 64-bit floats; se
 from .energy import initial_energy, steering_efficiency
 from .formulation import (
     AbstractFormulation,
+    CODE_FAILED,
     CODE_MAX_STEPS,
     CODE_NO_ESCAPE,
     code_of,
@@ -141,13 +142,17 @@ def kepler_coast(y, nu_on):
 
 def _coast(t, y, code, done, nu_on):
     # After a thrust arc that ended at a switch: the coast to the next arc, on Kepler's
-    # solution. An unbound coast never returns to periapsis (`Status.no_escape`).
+    # solution. An unbound coast never returns to periapsis (`Status.no_escape`). The
+    # solution is written for prograde motion; a law that has turned the motion
+    # retrograde gets `Status.solver_failed` rather than a coast the wrong way round.
     energy = specific_energy(t, y[:6], (0.0, 0.0, 0.0))
     bound = energy < 0.0
+    prograde = y[0] * y[3] - y[1] * y[2] > 0.0
     coasted, dt = kepler_coast(y, nu_on)
-    go = ~done & bound
+    go = ~done & bound & prograde
     code = jnp.where(~done & ~bound, CODE_NO_ESCAPE, code)
-    return jnp.where(go, t + dt, t), jnp.where(go, coasted, y), code, done | ~bound
+    code = jnp.where(~done & bound & ~prograde, CODE_FAILED, code)
+    return jnp.where(go, t + dt, t), jnp.where(go, coasted, y), code, done | ~go
 
 
 def _coast_from(y0, on0, code, nu_on):
@@ -204,7 +209,8 @@ class Cartesian(AbstractFormulation):
         # (`on_at`), each coast is Kepler's solution (`kepler_coast`); otherwise a
         # diffeqsolve with the engine off, to the next switch, within a period of its
         # (fixed) orbit. An unbound coast never returns to periapsis: `Status.no_escape`.
-        # `max_steps` bounds the steps of all arcs together.
+        # `max_steps` bounds the steps of all arcs together (a run stops once past it; its
+        # last arc may take up to `max_steps` more).
         eps, kappa, lam = problem.eps, problem.value("kappa"), problem.value("lam")
         energy0, gamma0 = initial_energy(problem.value("e0"), problem.value("nu0"))
         speed = jnp.sqrt(2.0 * (energy0 + 1.0))

@@ -237,7 +237,7 @@ def _scan_below(problem, k, root, period, lo, glo, searched, max_rounds):
     side = np.sign(glo)
     lower = np.full((n, 2), np.nan)
     rounds = np.zeros(n, int)
-    complete = ~searched
+    complete = ~searched | (root <= lo)  # nothing lies below a root at the bracket's end
     top = root.copy()
     v_top = np.ones(n)  # the root's own crossing is not a new one
     period = np.where(np.isfinite(period) & (period > 0), period, np.inf)
@@ -405,7 +405,9 @@ def design(
     `v0`, for constant acceleration from a circular orbit. Where the ripple makes the
     target reachable more than once, the smallest value in the searched bracket is
     returned and `multiple` is True (see the module documentation for the rule: a scan
-    below the first root, 16 samples per revolution of the ripple).
+    below the first root, 16 samples per revolution of the ripple). The search is in
+    the acceleration (or the exhaust velocity): with `solve_for="mass"` the smallest
+    acceleration is the largest mass, `thrust/a`.
     """
     if quantity not in DESIGN_QUANTITIES:
         raise ValueError(

@@ -269,10 +269,11 @@ def _print_header(args, a, r0, mu, body, given, orbit, target, strategy) -> None
     else:
         rp, ra = orbit["perigee"], orbit["apogee"]
         where = {0.0: "at perigee", math.pi: "at apogee"}.get(nu, f"at true anomaly {nu:g} rad")
-        print(
-            f"from an elliptic orbit, perigee {km(rp)} x apogee {km(ra)} (e = {e:.10g}) "
-            f"({body}, mu = {mu:.10g} m^3/s^2)"
-        )
+        if e < 1:
+            shape = f"an elliptic orbit, perigee {km(rp)} x apogee {km(ra)}"
+        else:
+            shape = f"a{' parabolic' if e == 1 else ' hyperbolic'} orbit, perigee {km(rp)}"
+        print(f"from {shape} (e = {e:.10g}) ({body}, mu = {mu:.10g} m^3/s^2)")
         print(
             f"  start {where}: r0 = {r0 / 1e3:,.3f} km, {speed} (the circular speed there "
             f"is v0 = {orbit['circular_speed']:,.3f} m/s)"
