@@ -23,7 +23,7 @@ from ._core.defaults import (
 from ._core.inputs import all_inputs, law_inputs, ORBIT_DEFAULTS, positive_integer, v_inf_of_c3
 from ._core.problem import Problem
 from ._core.result import EscapeResult, EscapeSolveError, Status, without_value
-from ._core.steering import AbstractSteering
+from ._core.steering import AbstractSteering, is_tangential
 from ._core.throttle import AbstractThrottle
 from ._engines.base import AbstractEngine
 from ._engines.derivative import dimensionless, OnRows
@@ -375,7 +375,9 @@ def solve(
         "true_anomaly": true_anomaly,
         "max_propellant_fraction": max_propellant_fraction,
     }
-    a, r0, mu, given, input_code = all_inputs(a, r0, mu, others, throw=throw)
+    a, r0, mu, given, input_code = all_inputs(
+        a, r0, mu, others, throw=throw, tangential=is_tangential(steering)
+    )
     laws, a, r0, mu, given, input_code = law_inputs(
         {"steering": steering, "throttle": throttle}, a, r0, mu, given, input_code, throw=throw
     )
@@ -445,7 +447,8 @@ def estimated_cost(a: ArrayLike, r0: ArrayLike, mu: ArrayLike = MU_EARTH, **opti
     """
     get = options.get
     others = {n: get(n, default) for n, default in ORBIT_DEFAULTS.items()}
-    a, r0, mu, given, code = all_inputs(a, r0, mu, others, throw=False)
+    tangential = is_tangential(get("steering"))
+    a, r0, mu, given, code = all_inputs(a, r0, mu, others, throw=False, tangential=tangential)
     laws = {"steering": get("steering"), "throttle": get("throttle")}
     laws, a, r0, mu, given, code = law_inputs(laws, a, r0, mu, given, code, throw=False)
     given.pop("max_propellant_fraction", None)

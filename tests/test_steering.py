@@ -230,3 +230,18 @@ def test_compare_and_trajectory_take_a_law():
     np.testing.assert_allclose(t["s"][-1], float(r.path), rtol=1e-9)
     np.testing.assert_allclose(t["theta"][-1] / (2 * np.pi), float(r.revolutions), rtol=1e-9)
     assert np.all(np.diff(t["t"]) > 0) and t["t"][0] == 0.0
+
+
+def test_an_exhaust_velocity_too_small_for_any_law_is_refused_at_once():
+    # Any law's delta-v is at least (E1 - E0)/sqrt(2 (E1 + mu/R)) (the energy rises at
+    # most at a v; above the surface v^2 <= 2 (E + mu/R)): at c = 1 m/s no propellant
+    # reaches it, refused before any integration; and the bound lies below real solves.
+    from escape_jax._core.inputs import any_law_delta_v
+
+    law = ej.FixedAngle(0.2)
+    r = ej.solve(0.005, 7e6, exhaust_velocity=1.0, steering=law, throw=False)
+    assert int(r.status) == ej.Status.propellant_exhausted
+    with pytest.raises(ValueError, match=r"at least 2,545.25 m/s \(at the body's surface\)"):
+        ej.solve(0.005, 7e6, exhaust_velocity=1.0, steering=law)
+    solved = ej.solve(0.005, 7e6, exhaust_velocity=3e4, steering=law)
+    assert float(any_law_delta_v(7e6, ej.MU_EARTH)) < float(solved.delta_v)

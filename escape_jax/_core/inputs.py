@@ -366,12 +366,15 @@ def _at_default(x, value) -> bool:
         return False
 
 
-def all_inputs(a, r0, mu, others: dict, *, throw: bool | None):
+def all_inputs(a, r0, mu, others: dict, *, throw: bool | None, tangential: bool = True):
     """One validation pass over every argument of a solve.
 
     `others` maps names of `ORBIT_DEFAULTS` to the values given. Each is converted to SI
     once (`as_float_array`); those at their default for every element (concretely) are
     dropped: they are inactive, and the call stays the seed's case as far as they go.
+    `tangential`: whether the thrust is along the velocity (no steering law), whose
+    delta-v `impulsive_delta_v` bounds from below; for any other law the bound is that
+    of `any_law_delta_v`.
 
     **Returns:** `(a, r0, mu, given, code)`: float64 arrays of one broadcast shape, the
     active arguments by name (broadcast too) and an int32 `Status` code per element.
@@ -415,7 +418,7 @@ def all_inputs(a, r0, mu, others: dict, *, throw: bool | None):
         code = _check_unbound(r0, mu, e0, nu0, given.get("v_inf", 0.0), code, raise_now, concrete)
         code = _check_perigee(r0, mu, e0, nu0, code, raise_now, concrete)
     if "exhaust_velocity" in given:
-        code = _check_mass_ratio(r0, mu, given, code, raise_now, concrete)
+        code = _check_mass_ratio(r0, mu, given, code, raise_now, concrete, tangential)
     return a, r0, mu, given, code
 
 
@@ -439,7 +442,20 @@ def impulsive_delta_v(r0, mu, eccentricity=0.0, true_anomaly=0.0, v_inf=0.0):
     return jnp.sqrt(jnp.square(v_inf) + 2.0 * mu / perigee) - v_perigee
 
 
-def _check_mass_ratio(r0, mu, given, code, raise_now: bool, concrete: bool):
+def any_law_delta_v(r0, mu, eccentricity=0.0, true_anomaly=0.0, v_inf=0.0):
+    """A lower bound on the delta-v from the start orbit to the target energy
+    `v_inf^2/2` for any thrust direction: the energy rises at most at `a v`, and while
+    the spacecraft stays above the body's mean radius `R`, `v^2 <= 2 (E + mu/R)`; so
+    `delta_v >= (E1 - E0)/sqrt(2 (E1 + mu/R))` (0 about a body of unknown radius)."""
+    p = 1.0 + eccentricity * jnp.cos(true_anomaly)
+    energy0 = mu * (eccentricity * eccentricity - 1.0) / (2.0 * r0 * p)
+    energy1 = 0.5 * jnp.square(v_inf)
+    radius = _body_radius(mu)
+    fastest = jnp.sqrt(2.0 * (energy1 + mu / jnp.where(radius > 0, radius, 0.0)))
+    return jnp.maximum(energy1 - energy0, 0.0) / fastest
+
+
+def _check_mass_ratio(r0, mu, given, code, raise_now: bool, concrete: bool, tangential=True):
     """`Status.propellant_exhausted` at once where even the impulsive delta-v
     (`impulsive_delta_v`) needs more propellant than allowed: `c ln(1/(1 - f))`, with `f`
     the `max_propellant_fraction` and at most `1 - 2^-53` (beyond it the spent fraction
@@ -448,7 +464,7 @@ def _check_mass_ratio(r0, mu, given, code, raise_now: bool, concrete: bool):
     c = given["exhaust_velocity"]
     fraction = jnp.minimum(given.get("max_propellant_fraction", 1.0), _LAST_FRACTION)
     orbit = {n: given.get(n, 0.0) for n in ("eccentricity", "true_anomaly", "v_inf")}
-    needed = impulsive_delta_v(r0, mu, **orbit)
+    needed = (impulsive_delta_v if tangential else any_law_delta_v)(r0, mu, **orbit)
     reach = -c * jnp.log1p(-fraction)  # the most delta-v the propellant gives
     short = (code == Status.ok) & (needed >= reach)
     if raise_now and concrete and bool(np.any(np.asarray(short))):
@@ -458,6 +474,7 @@ def _check_mass_ratio(r0, mu, given, code, raise_now: bool, concrete: bool):
             float(np.broadcast_to(np.asarray(x), shape).reshape(-1)[i])
             for x in (needed, c, reach, given.get("max_propellant_fraction", 1.0))
         )
+        how = "an impulsive burn at the perigee" if tangential else "at the body's surface"
         limit = (
             f"max_propellant_fraction={f!r} allows m0/m = {1 / (1 - f):.6g}"
             if f < _LAST_FRACTION
@@ -465,7 +482,7 @@ def _check_mass_ratio(r0, mu, given, code, raise_now: bool, concrete: bool):
         )
         raise ValueError(
             f"exhaust_velocity={cv!r} m/s is too small for this escape: it needs a delta-v "
-            f"of at least {dv:,.6g} m/s (an impulsive burn at the perigee), a mass ratio m0/m "
+            f"of at least {dv:,.6g} m/s ({how}), a mass ratio m0/m "
             f">= exp(delta_v/c) = exp({dv / cv:.6g}), and {limit}, a delta-v of at most "
             f"{most:,.6g} m/s; {Status.propellant_exhausted.message.split(';')[0]}"
         )
