@@ -161,6 +161,21 @@ def _coast_from(y0, on0, code, nu_on):
     return t, y, code, done & ~(on0 > 0)
 
 
+def _start(problem):
+    """The state `(x, y, vx, vy, s, theta)` at the start, `r = 1` on the +x axis."""
+    energy0, gamma0 = initial_energy(problem.value("e0"), problem.value("nu0"))
+    speed = jnp.sqrt(2.0 * (energy0 + 1.0))
+    return jnp.stack([1.0, 0.0, speed * jnp.sin(gamma0), speed * jnp.cos(gamma0), 0.0, 0.0])
+
+
+def _rocket(eps, kappa, burn):
+    """`(delta_v, propellant_fraction)` after a burn time `burn` at `a = eps/(1 - eps
+    kappa t)`: the rocket equation, `m/m0 = 1 - eps kappa t` (`eps t` at `kappa = 0`)."""
+    propellant = eps * kappa * burn
+    safe = jnp.where(kappa > 0, kappa, 1.0)
+    return jnp.where(kappa > 0, -jnp.log1p(-propellant) / safe, eps * burn), propellant
+
+
 class Cartesian(AbstractFormulation):
     """Time-domain Cartesian integration, stopped by an event at the target energy:
     every problem and every steering law.
@@ -212,10 +227,8 @@ class Cartesian(AbstractFormulation):
         # `max_steps` bounds the steps of all arcs together (a run stops once past it; its
         # last arc may take up to `max_steps` more).
         eps, kappa, lam = problem.eps, problem.value("kappa"), problem.value("lam")
-        energy0, gamma0 = initial_energy(problem.value("e0"), problem.value("nu0"))
-        speed = jnp.sqrt(2.0 * (energy0 + 1.0))
-        vx0, vy0 = speed * jnp.sin(gamma0), speed * jnp.cos(gamma0)
-        y0 = jnp.stack([1.0, 0.0, vx0, vy0, 0.0, 0.0, 0.0])
+        y0 = jnp.concatenate([_start(problem), jnp.zeros(1)])  # and the burn time
+        vx0, vy0 = y0[2], y0[3]
         burn_bound, by_propellant = self._bounds(problem)
         throttle, target = problem.throttle, 0.5 * lam * lam
         event = dfx.Event((_energy_reached, _switch), self.arc_root_finder, direction=(True, False))
@@ -226,13 +239,14 @@ class Cartesian(AbstractFormulation):
 
         def arc(carry):
             t, y, on, steps, _, _ = carry
-            energy = specific_energy(t, y[:6], (0.0, 0.0, 0.0))
-            bound = energy < 0.0
+            t1 = t + (burn_bound - y[6])  # a thrust arc ends by its burn-time bound
             if kepler:  # a thrust arc, then the coast on Kepler's solution
                 on = jnp.ones_like(on)
-            period = 2.0 * jnp.pi / jnp.where(bound, -2.0 * energy, 1.0) ** 1.5
-            coast_end = jnp.where(bound, t + 1.01 * period, t)
-            t1 = jnp.where(on > 0, t + (burn_bound - y[6]), coast_end)
+            else:  # a coast within a period of its orbit
+                energy = specific_energy(t, y[:6], (0.0, 0.0, 0.0))
+                bound = energy < 0.0
+                period = 2.0 * jnp.pi / jnp.where(bound, -2.0 * energy, 1.0) ** 1.5
+                t1 = jnp.where(on > 0, t1, jnp.where(bound, t + 1.01 * period, t))
             args = (eps, kappa, target, on, throttle, problem.steering)
             # Each arc on its own clock from 0 (the field does not depend on time): the
             # derivative of a solve with respect to its start time is not taken, the
@@ -276,9 +290,7 @@ class Cartesian(AbstractFormulation):
         start = (t0, y0, on0, jnp.zeros((), jnp.int32), done0, code0)
         t, y, _, steps, _, code = jax.lax.while_loop(lambda c: ~c[4], arc, start)
         x, yy, vx, vy, path, theta, tau = y
-        propellant = eps * kappa * tau
-        safe = jnp.where(kappa > 0, kappa, 1.0)
-        delta_v = jnp.where(kappa > 0, -jnp.log1p(-propellant) / safe, eps * tau)
+        delta_v, propellant = _rocket(eps, kappa, tau)
         gamma = jnp.arctan2(x * vx + yy * vy, x * vy - yy * vx)
         r = jnp.sqrt(x * x + yy * yy)
         return pack(path, r, t, delta_v, theta, gamma, propellant, steps, jnp.asarray(code))
@@ -302,9 +314,7 @@ class Cartesian(AbstractFormulation):
         """As every formulation's; with `until` (a time), up to that time and not to the
         target energy (dense output up to a known escape time)."""
         lam = problem.value("lam")
-        energy0, gamma0 = initial_energy(problem.value("e0"), problem.value("nu0"))
-        speed = jnp.sqrt(2.0 * (energy0 + 1.0))
-        y0 = jnp.stack([1.0, 0.0, speed * jnp.sin(gamma0), speed * jnp.cos(gamma0), 0.0, 0.0])
+        y0 = _start(problem)
         t1, _ = self._bounds(problem)
         args = (problem.eps, problem.value("kappa"), 0.5 * lam * lam)
         if problem.steering is not None:
@@ -322,9 +332,7 @@ class Cartesian(AbstractFormulation):
         t = sol.ts[-1]
         r = jnp.sqrt(x * x + y * y)
         v = jnp.sqrt(vx * vx + vy * vy)
-        propellant = eps * kappa * t
-        safe = jnp.where(kappa > 0, kappa, 1.0)
-        delta_v = jnp.where(kappa > 0, -jnp.log1p(-propellant) / safe, eps * t)
+        delta_v, propellant = _rocket(eps, kappa, t)
         _, by_propellant = self._bounds(problem)
         code = code_of(sol.result)
         missed = (code == CODE_OK) & ~sol.event_mask
