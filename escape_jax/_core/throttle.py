@@ -19,6 +19,15 @@ import equinox as eqx
 import jax.numpy as jnp
 
 
+def eccentricity_vector(x, y, vx, vy):
+    """`(ex, ey, r)`: the osculating eccentricity vector of a planar state (`mu = 1`),
+    `(v^2 - 1/r) r - (r . v) v`, and the radius."""
+    r = jnp.sqrt(x * x + y * y)
+    c = vx * vx + vy * vy - 1.0 / r
+    rv = x * vx + y * vy
+    return c * x - rv * vx, c * y - rv * vy, r
+
+
 class AbstractThrottle(eqx.Module):
     """A throttle law: where the engine is on.
 
@@ -70,11 +79,7 @@ class PerigeeArcs(AbstractThrottle):
     half_width: object = eqx.field(metadata={"unit": "rad"})
 
     def switching(self, x, y, vx, vy):
-        r = jnp.sqrt(x * x + y * y)
-        v2 = vx * vx + vy * vy
-        rv = x * vx + y * vy
-        c = v2 - 1.0 / r
-        ex, ey = c * x - rv * vx, c * y - rv * vy  # the eccentricity vector
+        ex, ey, r = eccentricity_vector(x, y, vx, vy)
         e = jnp.sqrt(ex * ex + ey * ey)
         s = (ex * x + ey * y) / r - e * jnp.cos(self.half_width)
         # From pi on, continuous: no switch at the apoapsis, where s only touches zero.

@@ -13,6 +13,7 @@ import numpy as np
 import optimistix as optx
 
 from .._core import x64 as _x64  # noqa: F401 (switches JAX to 64-bit floats; see _x64)
+from .._core.throttle import eccentricity_vector
 from .energy import initial_energy, steering_efficiency
 from .formulation import (
     AbstractFormulation,
@@ -110,12 +111,10 @@ def kepler_coast(y, nu_on):
     is continuous in `nu`, so the anomalies need no unwrapping.
     """
     x, yy, vx, vy, s, theta, tau = y
-    r = jnp.sqrt(x * x + yy * yy)
+    ex, ey, r = eccentricity_vector(x, yy, vx, vy)
+    e = jnp.sqrt(ex * ex + ey * ey)
     rv, h = x * vx + yy * vy, x * vy - yy * vx
     v2 = vx * vx + vy * vy
-    c = v2 - 1.0 / r
-    ex, ey = c * x - rv * vx, c * yy - rv * vy  # the eccentricity vector
-    e = jnp.sqrt(ex * ex + ey * ey)
     semi = 1.0 / (2.0 / r - v2)  # the semi-major axis (mu = 1)
     p = h * h
     nu0 = jnp.arctan2(h * rv / r, p / r - 1.0)  # e sin(nu) = h v_r, e cos(nu) = p/r - 1
