@@ -150,6 +150,14 @@ def as_float_array(name: str, value, unit: str | None = None) -> tuple[Array, np
     return jnp.asarray(arr, dtype=jnp.float64), mask
 
 
+def _first(bad, raise_now: bool, concrete: bool) -> int | None:
+    """The flat index of the first element of `bad` to refuse with an exception (where
+    the call raises and the values are known), else None."""
+    if raise_now and concrete and bool(np.any(np.asarray(bad))):
+        return int(np.argmax(np.asarray(bad).reshape(-1)))
+    return None
+
+
 def _where(name: str, shape, flat_index: int) -> str:
     if shape == ():
         return name
@@ -406,8 +414,7 @@ def all_inputs(a, r0, mu, others: dict, *, throw: bool | None, tangential: bool 
     concrete = not any(isinstance(x, jax.core.Tracer) for x in (a, *given.values()))
     for name, x in given.items():
         bad = ~_CHECKS[name][0](x)
-        if raise_now and concrete and bool(np.any(np.asarray(bad))):
-            i = int(np.argmax(np.asarray(bad).reshape(-1)))
+        if (i := _first(bad, raise_now, concrete)) is not None:
             value = np.asarray(x).reshape(-1)[i].item()
             raise ValueError(
                 f"{name} must be {_CHECKS[name][1]}, got {_where(name, shape, i)}={value!r}"
@@ -467,8 +474,7 @@ def _check_mass_ratio(r0, mu, given, code, raise_now: bool, concrete: bool, tang
     needed = (impulsive_delta_v if tangential else any_law_delta_v)(r0, mu, **orbit)
     reach = -c * jnp.log1p(-fraction)  # the most delta-v the propellant gives
     short = (code == Status.ok) & (needed >= reach)
-    if raise_now and concrete and bool(np.any(np.asarray(short))):
-        i = int(np.argmax(np.asarray(short).reshape(-1)))
+    if (i := _first(short, raise_now, concrete)) is not None:
         shape = np.shape(r0)
         dv, cv, most, f = (
             float(np.broadcast_to(np.asarray(x), shape).reshape(-1)[i])
@@ -535,8 +541,7 @@ def _check_perigee(r0, mu, e0, nu0, code, raise_now: bool, concrete: bool):
     perigee = r0 * (1.0 + e0 * jnp.cos(nu0)) / (1.0 + e0)
     radius = _body_radius(mu)
     inside = (code == Status.ok) & (perigee < radius)
-    if raise_now and concrete and bool(np.any(np.asarray(inside))):
-        i = int(np.argmax(np.asarray(inside).reshape(-1)))
+    if (i := _first(inside, raise_now, concrete)) is not None:
         rp, rv, mv = (float(np.asarray(x).reshape(-1)[i]) for x in (perigee, r0, mu))
         e, nu = (
             float(np.broadcast_to(np.asarray(x), np.shape(r0)).reshape(-1)[i]) for x in (e0, nu0)
@@ -645,15 +650,13 @@ def law_inputs(laws: dict, a, r0, mu, given: dict, code, *, throw: bool | None):
         leaves = [jnp.broadcast_to(x, shape) for x in leaves]
         for name, x in zip(names, leaves):
             bad = ~jnp.isfinite(x)
-            if raise_now and concrete and bool(np.any(np.asarray(bad))):
-                i = int(np.argmax(np.asarray(bad).reshape(-1)))
+            if (i := _first(bad, raise_now, concrete)) is not None:
                 value = np.asarray(x).reshape(-1)[i].item()
                 raise ValueError(f"{name} must be finite, got {_where(name, shape, i)}={value!r}")
             code = jnp.where((code == Status.ok) & bad, Status.invalid_input, code)
         law = jax.tree_util.tree_unflatten(treedef, leaves)
         hopeless = jnp.broadcast_to(law.never_escapes(), shape) & (code == Status.ok)
-        if raise_now and concrete and bool(np.any(np.asarray(hopeless))):
-            i = int(np.argmax(np.asarray(hopeless).reshape(-1)))
+        if (i := _first(hopeless, raise_now, concrete)) is not None:
             values = ", ".join(
                 f"{n.split('.', 1)[1]}={np.asarray(x).reshape(-1)[i].item()!r}"
                 for n, x in zip(names, leaves)
@@ -667,8 +670,7 @@ def law_inputs(laws: dict, a, r0, mu, given: dict, code, *, throw: bool | None):
         # The coasts are flown on an ellipse's solution: from an unbound start (a coast
         # on a hyperbola to its periapsis) they are not, yet.
         unbound = (given["eccentricity"] >= 1.0) & (code == Status.ok)
-        if raise_now and concrete and bool(np.any(np.asarray(unbound))):
-            i = int(np.argmax(np.asarray(unbound).reshape(-1)))
+        if (i := _first(unbound, raise_now, concrete)) is not None:
             e = float(np.asarray(given["eccentricity"]).reshape(-1)[i])
             raise ValueError(
                 f"throttle={type(result['throttle']).__name__}(...) from an unbound start "
