@@ -616,6 +616,7 @@ def law_inputs(laws: dict, a, r0, mu, given: dict, code, *, throw: bool | None):
         if not isinstance(law, base):
             raise ValueError(f"{kind} must be {what}, got {kind}={law!r}")
         units = {f.name: f.metadata.get("unit", "1") for f in dataclasses.fields(law)}
+        lengths = {f.name for f in dataclasses.fields(law) if f.metadata.get("length")}
         for field in dataclasses.fields(law):  # a list is an array, as for every input
             value = getattr(law, field.name)
             if isinstance(value, (list, tuple)):
@@ -626,16 +627,17 @@ def law_inputs(laws: dict, a, r0, mu, given: dict, code, *, throw: bool | None):
             as_float_array(n, leaf, units.get(n.split(".")[1].split("[")[0], "1"))[0]
             for n, (_, leaf) in zip(names, paths)
         ]
-        out[kind] = (treedef, names, leaves)
+        is_length = [n.split(".")[1].split("[")[0] in lengths for n in names]
+        out[kind] = (treedef, names, leaves, is_length)
     if not out:
         return {}, a, r0, mu, given, code
-    everything = [x for _, _, leaves in out.values() for x in leaves]
+    everything = [x for _, _, leaves, _ in out.values() for x in leaves]
     try:
         shape = jnp.broadcast_shapes(a.shape, *(x.shape for x in everything))
     except ValueError:
         shapes = ", ".join(
             f"{n}{tuple(x.shape)}"
-            for _, names, leaves in out.values()
+            for _, names, leaves, _ in out.values()
             for n, x in zip(names, leaves)
         )
         raise ValueError(
@@ -646,20 +648,24 @@ def law_inputs(laws: dict, a, r0, mu, given: dict, code, *, throw: bool | None):
     raise_now = throw if throw is not None else shape == ()
     concrete = not any(isinstance(x, jax.core.Tracer) for x in everything)
     result = {}
-    for kind, (treedef, names, leaves) in out.items():
+    for kind, (treedef, names, leaves, is_length) in out.items():
         leaves = [jnp.broadcast_to(x, shape) for x in leaves]
-        for name, x in zip(names, leaves):
-            bad = ~jnp.isfinite(x)
+        given_leaves = list(leaves)  # SI, for the messages
+        for j, (name, x, length) in enumerate(zip(names, given_leaves, is_length)):
+            bad = ~jnp.isfinite(x) | (length & ~(x > 0.0))
             if (i := _first(bad, raise_now, concrete)) is not None:
                 value = np.asarray(x).reshape(-1)[i].item()
-                raise ValueError(f"{name} must be finite, got {_where(name, shape, i)}={value!r}")
+                what = "a finite positive length" if length else "finite"
+                raise ValueError(f"{name} must be {what}, got {_where(name, shape, i)}={value!r}")
             code = jnp.where((code == Status.ok) & bad, Status.invalid_input, code)
+            if length:  # in units of the start radius, as every length of the problem
+                leaves[j] = x / r0
         law = jax.tree_util.tree_unflatten(treedef, leaves)
         hopeless = jnp.broadcast_to(law.never_escapes(), shape) & (code == Status.ok)
         if (i := _first(hopeless, raise_now, concrete)) is not None:
             values = ", ".join(
                 f"{n.split('.', 1)[1]}={np.asarray(x).reshape(-1)[i].item()!r}"
-                for n, x in zip(names, leaves)
+                for n, x in zip(names, given_leaves)
             )
             raise ValueError(
                 f"{kind}={type(law).__name__}({values}) never escapes: {_LAWS[kind][3]}"

@@ -74,16 +74,31 @@ class PerigeeArcs(AbstractThrottle):
     defined): on an exact circle it is zero and the engine is on; on a near circle the
     arcs are those of its osculating ellipse, wherever the thrust itself has put the
     periapsis. The switches are its zeros, located exactly.
+
+    `max_apoapsis` (m, or a length quantity; default `None`, no limit): coast only
+    while the osculating apoapsis radius is below it, and thrust on all round once it
+    is passed (or once the orbit is unbound). Without a limit the last coasts fly out
+    to the apoapses of nearly parabolic orbits, whose periods can be years: the escape
+    time then jumps by such a period wherever the escape moves to the next arc. With a
+    limit (the Moon's distance, say) a coast lasts at most about one period of an orbit
+    of that apoapsis, and an unbound orbit below a target `c3 > 0` keeps thrusting
+    rather than coasting away.
     """
 
     half_width: object = eqx.field(metadata={"unit": "rad"})
+    max_apoapsis: object = eqx.field(default=None, metadata={"unit": "m", "length": True})
 
     def switching(self, x, y, vx, vy):
         ex, ey, r = eccentricity_vector(x, y, vx, vy)
         e = jnp.sqrt(ex * ex + ey * ey)
         s = (ex * x + ey * y) / r - e * jnp.cos(self.half_width)
         # From pi on, continuous: no switch at the apoapsis, where s only touches zero.
-        return jnp.where(self.half_width >= jnp.pi, jnp.ones_like(s), s)
+        on = self.half_width >= jnp.pi
+        if self.max_apoapsis is not None:
+            # The apoapsis (1 + e)/(-2 E) at or beyond the limit, or an unbound orbit.
+            minus_2e = 2.0 / r - (vx * vx + vy * vy)
+            on = on | (1.0 + e >= minus_2e * self.max_apoapsis)
+        return jnp.where(on, jnp.ones_like(s), s)
 
     def duty(self, e0):
         # The fraction of a period spent within `half_width` of periapsis on an ellipse
