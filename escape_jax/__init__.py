@@ -97,6 +97,9 @@ _MODULES = {
     "run_sweep": "_workflows.sweep",
     "Sweep": "_workflows.sweep",
     "trajectory": "_workflows.trajectory",
+    "tradeoff": "_workflows.tradeoff",
+    "Tradeoff": "_workflows.tradeoff",
+    "TradeFront": "_workflows.tradeoff",
     "Vern9": "_physics.tableaus",
 }
 
@@ -200,6 +203,11 @@ if TYPE_CHECKING:  # what the lazy names are, for type checkers and documentatio
     from ._workflows.sweep import (
         run_sweep as run_sweep,
         Sweep as Sweep,
+    )
+    from ._workflows.tradeoff import (
+        TradeFront as TradeFront,
+        Tradeoff as Tradeoff,
+        tradeoff as tradeoff,
     )
     from ._workflows.trajectory import (
         trajectory as trajectory,

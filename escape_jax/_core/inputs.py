@@ -22,7 +22,7 @@ import numpy as np
 from jaxtyping import Array, ArrayLike, Float, Int
 
 from . import x64 as _x64  # switches JAX to 64-bit floats (see _x64)
-from .bodies import BODIES, body_mu, body_radius, RADII
+from .bodies import BODIES, body_mu, body_radius, G0, RADII
 from .fields import SI_UNITS
 from .result import Status
 from .steering import AbstractSteering, is_tangential
@@ -684,6 +684,31 @@ def law_inputs(laws: dict, a, r0, mu, given: dict, code, *, throw: bool | None):
             )
         code = jnp.where(unbound, Status.invalid_input, code)
     return result, a, r0, mu, given, code
+
+
+def spacecraft(a, thrust, mass, exhaust_velocity, isp):
+    """`(a, exhaust_velocity)` of a spacecraft given as `a` or as `thrust` (N) with
+    `mass` (kg), and as `exhaust_velocity` (m/s) or `isp` (s, `c = isp G0`); each pair
+    once (`a` stays None where neither is given)."""
+    given = [n for n, x in (("thrust", thrust), ("mass", mass)) if x is not None]
+    if given:
+        if a is not None:
+            raise ValueError(f"give a or thrust with mass, not both (got a and {given[0]})")
+        if len(given) == 1:
+            missing = "mass" if given[0] == "thrust" else "thrust"
+            raise ValueError(
+                f"{given[0]} needs the {missing} too: the thrust acceleration is "
+                "a = thrust/mass (or give a)"
+            )
+        t, m = (
+            np.asarray(as_si(n, x), np.float64) for n, x in (("thrust", thrust), ("mass", mass))
+        )
+        a = t / m
+    if isp is not None:
+        if not np.all(np.isinf(np.asarray(as_si("exhaust_velocity", exhaust_velocity)))):
+            raise ValueError("give exhaust_velocity or isp (exhaust_velocity = isp G0), not both")
+        exhaust_velocity = np.asarray(as_si("isp", isp), np.float64) * G0
+    return a, exhaust_velocity
 
 
 def v_inf_of_c3(v_inf, c3, *, throw: bool | None):

@@ -41,7 +41,7 @@ import numpy as np
 
 from .._core import x64 as _x64  # noqa: F401 (switches JAX to 64-bit floats; see _x64)
 from .._core.bodies import G0, MU_EARTH
-from .._core.inputs import as_si, v_inf_of_c3
+from .._core.inputs import as_si, spacecraft, v_inf_of_c3
 from .._core.result import EscapeResult, Status
 from .._solve import solve
 from .roots import newton_bracketed
@@ -517,25 +517,9 @@ def _spacecraft(solve_for, a, thrust, mass, exhaust_velocity, isp):
         if solve_for == "thrust":
             return None, exhaust_velocity, lambda found: found * known  # thrust = a m
         return None, exhaust_velocity, lambda found: known / found  # mass = T / a
-    if given:
-        if a is not None:
-            raise ValueError(f"give a or thrust with mass, not both (got a and {given[0]})")
-        if len(given) == 1:
-            missing = "mass" if given[0] == "thrust" else "thrust"
-            raise ValueError(
-                f"{given[0]} needs the {missing} too: the thrust acceleration is "
-                "a = thrust/mass (or give a)"
-            )
-        t, m = (
-            np.asarray(as_si(n, x), np.float64) for n, x in (("thrust", thrust), ("mass", mass))
-        )
-        a = t / m
-    if isp is not None:
-        if solve_for in ("exhaust_velocity", "isp"):
-            raise ValueError(f"isp is the unknown (solve_for={solve_for!r}); do not pass it")
-        if not np.all(np.isinf(np.asarray(as_si("exhaust_velocity", exhaust_velocity)))):
-            raise ValueError("give exhaust_velocity or isp (exhaust_velocity = isp G0), not both")
-        exhaust_velocity = np.asarray(as_si("isp", isp), np.float64) * G0
+    if solve_for in ("exhaust_velocity", "isp") and isp is not None:
+        raise ValueError(f"isp is the unknown (solve_for={solve_for!r}); do not pass it")
+    a, exhaust_velocity = spacecraft(a, thrust, mass, exhaust_velocity, isp)
     if solve_for == "isp":
         return a, exhaust_velocity, lambda found: found / G0
     return a, exhaust_velocity, lambda found: found

@@ -1,5 +1,5 @@
 """The `escape-jax` command: `build_parser` and `main`; a module per command
-(solve, sweep, boundary, study, figures, fit, design, bodies), each with its
+(solve, sweep, boundary, study, figures, fit, design, tradeoff, bodies), each with its
 `add_parser(sub)` and `run(args)`, and the shared options (args) and printing (output).
 
 Nothing here imports JAX: each command's `run` loads what it needs, so `--help` and
@@ -10,7 +10,7 @@ import argparse
 import sys
 
 from .._core.fields import VERSION as __version__
-from . import bodies, boundary, design, figures, fit, solve, study, sweep
+from . import bodies, boundary, design, figures, fit, solve, study, sweep, tradeoff
 from .args import attach_negative_values, Parser
 
 
@@ -28,7 +28,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="also print what escape_jax logs (stages, resumed chunks, caches) to stderr",
     )
     sub = parser.add_subparsers(dest="command", required=True)
-    for command in (solve, sweep, boundary, study, figures, fit, design, bodies):
+    for command in (solve, sweep, boundary, study, figures, fit, design, tradeoff, bodies):
         command.add_parser(sub)
     return parser
 

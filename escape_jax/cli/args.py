@@ -120,6 +120,12 @@ def add_strategy_options(p: argparse.ArgumentParser) -> None:
         help="thrust only within this true anomaly of periapsis (the half-width of the "
         "arcs: rad, or deg, 90deg), coasting elsewhere",
     )
+    g.add_argument(
+        "--max-apoapsis",
+        dest="max_apoapsis",
+        help="with perigee arcs: coast only while the apoapsis radius is below this (m, km, "
+        "384400km), thrust all round beyond it",
+    )
 
 
 def strategy_args(args) -> dict:
@@ -138,7 +144,13 @@ def strategy_args(args) -> dict:
     arcs = getattr(args, "perigee_arcs", None)
     if arcs is not None:
         arcs = parse_quantity(arcs, ANGLE_UNITS, "perigee_arcs", sign="positive")
-    return {"steering": steering or "tangential", "thrust_angle": angle, "perigee_arcs": arcs}
+    out = {"steering": steering or "tangential", "thrust_angle": angle, "perigee_arcs": arcs}
+    apo = getattr(args, "max_apoapsis", None)
+    if apo is not None:
+        if arcs is None and not getattr(args, "arcs_implied", False):
+            raise ValueError("--max-apoapsis goes with --perigee-arcs (it limits their coasts)")
+        out["max_apoapsis"] = parse_quantity(apo, LENGTH_UNITS, "max_apoapsis", sign="positive")
+    return out
 
 
 def strategy_laws(strategy: dict) -> dict:
@@ -150,7 +162,26 @@ def strategy_laws(strategy: dict) -> dict:
     name = strategy["steering"]
     law = STEERING[name](strategy["thrust_angle"]) if name == "angle" else STEERING[name]()
     arcs = strategy["perigee_arcs"]
-    return {"steering": law, "throttle": None if arcs is None else PerigeeArcs(arcs)}
+    throttle = None if arcs is None else PerigeeArcs(arcs, strategy.get("max_apoapsis"))
+    return {"steering": law, "throttle": throttle}
+
+
+def strategy_text(strategy: dict) -> str:
+    """How the thrust is pointed and when it is on, in words."""
+    name = strategy["steering"]
+    text = {
+        "tangential": "Tangential thrust",
+        "circumferential": "Circumferential thrust (along the local horizontal)",
+        "radial": "Radial thrust (outward)",
+    }.get(name)
+    if text is None:
+        text = f"Thrust at {math.degrees(strategy['thrust_angle']):.6g} deg from the velocity"
+    arcs = strategy["perigee_arcs"]
+    if arcs is not None:
+        text += f" on arcs within {math.degrees(arcs):.6g} deg of periapsis (coasting elsewhere"
+        apo = strategy.get("max_apoapsis")
+        text += ")" if apo is None else f" while the apoapsis is below {apo / 1e3:,.0f} km)"
+    return text
 
 
 def mu_from_args(args) -> tuple[float, str]:

@@ -18,6 +18,7 @@ from .args import (
     start_args,
     strategy_args,
     strategy_laws,
+    strategy_text,
 )
 from .output import c3_text, fmt, km, label, number, pct, print_json
 
@@ -234,22 +235,6 @@ def _any_value(result) -> bool:
     return result is not None and any(math.isfinite(float(getattr(result, k))) for k in OUTPUTS)
 
 
-def _strategy_text(strategy: dict) -> str:
-    """How the thrust is pointed and when it is on, in words."""
-    name = strategy["steering"]
-    text = {
-        "tangential": "Tangential thrust",
-        "circumferential": "Circumferential thrust (along the local horizontal)",
-        "radial": "Radial thrust (outward)",
-    }.get(name)
-    if text is None:
-        text = f"Thrust at {math.degrees(strategy['thrust_angle']):.6g} deg from the velocity"
-    arcs = strategy["perigee_arcs"]
-    if arcs is not None:
-        text += f" on arcs within {math.degrees(arcs):.6g} deg of periapsis (coasting elsewhere)"
-    return text
-
-
 def _print_header(args, a, r0, mu, body, given, orbit, target, strategy) -> None:
     thrust = ""
     if args.thrust is not None:
@@ -258,7 +243,7 @@ def _print_header(args, a, r0, mu, body, given, orbit, target, strategy) -> None
     engine = "constant acceleration (infinite exhaust velocity)"
     if math.isfinite(c):
         engine = f"exhaust velocity {c:,.6g} m/s (Isp {c / G0:,.6g} s)"
-    print(f"{_strategy_text(strategy)}: a = {a:g} m/s^2{thrust}, {engine}")
+    print(f"{strategy_text(strategy)}: a = {a:g} m/s^2{thrust}, {engine}")
     e, nu = given["eccentricity"], given["true_anomaly"]
     speed = f"start speed {orbit['start_speed']:,.3f} m/s"
     if e == 0:

@@ -1,0 +1,429 @@
+"""The propellant-time trade of thrusting on arcs around perigee.
+
+From an eccentric orbit, thrusting only near periapsis (`PerigeeArcs(half_width)`)
+spends less propellant than thrusting all the way round (the Oberth effect) and takes
+longer. `tradeoff` maps that trade over the half-width, batched over spacecraft and
+starting orbits, and finds its constrained optima:
+
+```python
+gto = ej.Orbit(perigee=6678e3, apogee=42164e3)
+t = ej.tradeoff(0.2 / 500, isp=1600, **gto, time_limit=365 * 86400, max_apoapsis=384.4e6)
+t.half_width, t.solution.propellant_fraction, t.front.pareto
+```
+
+1. **The front.** Every element is solved at `samples` half-widths evenly spaced over
+   the searched range (one batched solve); the samples that no other sample beats in
+   both propellant and time are its Pareto front (`TradeFront.pareto`).
+2. **The constraint.** With `time_limit`, the least propellant that escapes within it;
+   with `propellant_limit` (a fraction of the initial mass) or `delta_v_limit`, the
+   shortest time within it. The first sample pair that brackets the limit is bisected
+   on feasibility down to `xtol` in half-width.
+3. **The polish, by gradients.** The outputs are not smooth in the half-width: each
+   time the escape moves to the next arc, the time jumps by a coast and the delta-v by
+   the thrust it saves (a sawtooth whose teeth are one arc wide, about `1e-3` rad from
+   GTO at `1e-3` m/s^2). Inside a tooth the derivatives (`jax.jvp` through `solve`) can
+   point the other way from the trend: there a wider arc costs time and saves
+   propellant. From the bisection's feasible end, safeguarded Newton steps on the
+   constraint along the derivative move to where the limit is met exactly, taking a
+   step only where it lowers the objective and stays feasible.
+
+The optimum is the best point seen (samples, bisection, polish). The sawtooth makes the
+feasible set a union of many short intervals; a tooth outside the bracketing sample
+pair is not searched, so the optimum is resolved to about one tooth's ripple (a per
+cent or two of delta-v from GTO), not proven global.
+"""
+
+import math
+from dataclasses import dataclass
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from .._core import x64 as _x64  # noqa: F401 (switches JAX to 64-bit floats; see _x64)
+from .._core.bodies import MU_EARTH
+from .._core.inputs import as_si, spacecraft, v_inf_of_c3
+from .._core.result import EscapeResult, Status
+from .._core.throttle import PerigeeArcs
+from .._io.progress import progress_bar
+from .._solve import solve
+from .roots import newton_bracketed
+
+
+OBJECTIVES = ("front", "propellant", "time")
+"""What `tradeoff` minimises: nothing (the front only), the propellant within a time
+limit, the time within a propellant limit."""
+
+
+@dataclass
+class TradeFront:
+    """The trade sampled over the half-width; arrays `[*shape, samples]`.
+
+    - `half_width`: the samples (rad), `[samples]`.
+    - `delta_v` (m/s), `propellant_fraction`, `time` (s), `revolutions`, `status`: the
+      solves at the samples.
+    - `pareto`: True at the samples that no other escaping sample of the element beats
+      in both propellant and time.
+    """
+
+    half_width: np.ndarray
+    delta_v: np.ndarray
+    propellant_fraction: np.ndarray
+    time: np.ndarray
+    revolutions: np.ndarray
+    status: np.ndarray
+    pareto: np.ndarray
+
+
+@dataclass
+class Tradeoff:
+    """What `tradeoff` returns; arrays have the broadcast shape of the inputs.
+
+    - `objective`: `"propellant"` (the least propellant within `limit`, a time in s),
+      `"time"` (the shortest time within `limit`, a delta-v in m/s) or `"front"`.
+    - `limit`: the constraint (s or m/s), or None.
+    - `half_width`: the optimal half-width (rad); NaN where there is none.
+    - `solution`: the `EscapeResult` there (None for the front alone).
+    - `status`: `Status.ok`; `Status.unreachable_target` where no half-width in the
+      range meets the limit; or the solve's status where no sample escapes.
+    - `at_bound`: True where the optimum is an end of the searched range (the limit is
+      not active: even the narrowest arcs escape in time, or the widest stay within
+      the propellant).
+    - `front`: the `TradeFront`.
+    - `evaluations`: solves each element took.
+    """
+
+    objective: str
+    limit: np.ndarray | None
+    half_width: jax.Array
+    solution: EscapeResult | None
+    status: jax.Array
+    at_bound: jax.Array
+    front: TradeFront
+    evaluations: jax.Array
+
+    @property
+    def ok(self) -> jax.Array:
+        return self.status == Status.ok
+
+
+def pareto_mask(cost: np.ndarray, time: np.ndarray) -> np.ndarray:
+    """Along the last axis, the points that no other finite point beats in both `cost`
+    and `time` (ties kept once)."""
+    cost = np.where(np.isfinite(cost) & np.isfinite(time), cost, np.inf)
+    order = np.lexsort((time, cost), axis=-1)
+    t_sorted = np.take_along_axis(np.where(np.isfinite(cost), time, np.inf), order, -1)
+    best = np.minimum.accumulate(t_sorted, axis=-1)
+    earlier = np.concatenate([np.full(best.shape[:-1] + (1,), np.inf), best[..., :-1]], -1)
+    keep_sorted = np.isfinite(t_sorted) & (t_sorted < earlier)
+    mask = np.zeros_like(keep_sorted)
+    np.put_along_axis(mask, order, keep_sorted, -1)
+    return mask
+
+
+class _Trade:
+    """The flattened inputs of a trade and its batched evaluations."""
+
+    def __init__(self, inputs: dict, max_apoapsis, steering, solve_kwargs):
+        self.inputs, self.max_apoapsis = inputs, max_apoapsis
+        self.steering, self.solve_kwargs = steering, solve_kwargs
+
+    def solve(self, w, idx, *, tangent=False, progress=False):
+        """`(delta_v, time, revolutions, status)` at half-widths `w` of the elements
+        `idx` (any shape ending with theirs), and with `tangent` their derivatives in
+        `w` too."""
+        w = jnp.asarray(w, dtype=jnp.float64)
+        kw = {k: jnp.broadcast_to(jnp.asarray(v[idx]), w.shape) for k, v in self.inputs.items()}
+        limit = None
+        if self.max_apoapsis is not None:
+            limit = jnp.broadcast_to(jnp.asarray(self.max_apoapsis[idx]), w.shape)
+
+        def run(width):
+            law = PerigeeArcs(width, max_apoapsis=limit)
+            r = solve(
+                kw["a"], kw["r0"], kw["mu"], throw=False, throttle=law, steering=self.steering,
+                progress=progress, **{k: kw[k] for k in _PASSED}, **self.solve_kwargs,
+            )  # fmt: skip
+            return r.delta_v, r.time, r.revolutions, r.status, r
+
+        if not tangent:
+            dv, t, n, status, r = run(w)
+            return [np.asarray(x) for x in (dv, t, n, status)], None, r
+        primal, tangents = jax.jvp(run, (w,), (jnp.ones_like(w),))
+        dv, t, n, status, r = primal
+        return [np.asarray(x) for x in (dv, t, n, status)], [np.asarray(x) for x in tangents[:2]], r
+
+
+_PASSED = ("exhaust_velocity", "v_inf", "eccentricity", "true_anomaly")
+
+
+def tradeoff(
+    a=None,
+    *,
+    r0,
+    mu=MU_EARTH,
+    thrust=None,
+    mass=None,
+    exhaust_velocity=math.inf,
+    isp=None,
+    v_inf=0.0,
+    c3=None,
+    eccentricity=0.0,
+    true_anomaly=0.0,
+    time_limit=None,
+    propellant_limit=None,
+    delta_v_limit=None,
+    half_width=(0.2, math.pi),
+    max_apoapsis=None,
+    steering=None,
+    samples: int = 16,
+    xtol: float = 1e-4,
+    max_iterations: int = 40,
+    polish_steps: int = 8,
+    progress: bool = False,
+    **solve_kwargs,
+) -> Tradeoff:
+    """The propellant-time trade of `PerigeeArcs` over the half-width (see the module
+    documentation for the method).
+
+    **Arguments:**
+
+    - `a` (m/s^2), or `thrust` (N) with `mass` (kg); `r0`, `mu`, `exhaust_velocity` or
+      `isp` (s), `v_inf` or `c3`, `eccentricity`, `true_anomaly`: as in
+      `escape_jax.solve` (an `Orbit` unpacked gives the orbit); everything broadcasts.
+    - `time_limit` (s): find the least propellant that escapes within it; or
+      `propellant_limit` (a fraction of the initial mass) or `delta_v_limit` (m/s):
+      find the shortest time within it. At most one; none gives the front alone.
+    - `half_width`: the searched range `(low, high)`, rad (default `(0.2, pi)`; `pi` is
+      continuous thrust).
+    - `max_apoapsis` (m): passed to `PerigeeArcs` (continuous thrust beyond it);
+      broadcasts with the inputs.
+    - `steering`: the steering law during the arcs (default tangential).
+    - `samples`: half-widths sampled for the front and the first bracket (at least 2).
+    - `xtol`: the bisection's final bracket, rad.
+    - `max_iterations`, `polish_steps`: limits of the bisection and of the polish.
+    - `progress`: progress bars over the solves.
+    - `solve_kwargs`: passed to `escape_jax.solve` (tolerances, budget, engine, ...).
+
+    **Returns:** a `Tradeoff`.
+    """
+    limits = {"time_limit": time_limit, "propellant_limit": propellant_limit}
+    limits["delta_v_limit"] = delta_v_limit
+    named = [k for k, v in limits.items() if v is not None]
+    if len(named) > 1:
+        raise ValueError(
+            "give at most one of time_limit, propellant_limit and delta_v_limit, got "
+            + ", ".join(named)
+        )
+    lo_w, hi_w = _range(half_width)
+    if not (isinstance(samples, (int, np.integer)) and samples >= 2):
+        raise ValueError(f"samples must be an integer of at least 2, got samples={samples!r}")
+    if not (isinstance(xtol, (int, float)) and 0 < xtol < hi_w - lo_w):
+        raise ValueError(
+            f"xtol must be a positive number below the range's width, got xtol={xtol!r}"
+        )
+    a, exhaust_velocity = spacecraft(a, thrust, mass, exhaust_velocity, isp)
+    v_inf = v_inf_of_c3(v_inf, c3, throw=True)
+    values = {
+        "a": a, "r0": r0, "mu": mu, "exhaust_velocity": exhaust_velocity, "v_inf": v_inf,
+        "eccentricity": eccentricity, "true_anomaly": true_anomaly,
+    }  # fmt: skip
+    arrays = {k: np.asarray(as_si(k, v), dtype=np.float64) for k, v in values.items()}
+    objective, limit = "front", None
+    if named:
+        name = named[0]
+        unit = {"time_limit": "s", "propellant_limit": "1", "delta_v_limit": "m/s"}[name]
+        limit = np.asarray(as_si(name, limits[name], unit), dtype=np.float64)
+        if not np.all(np.isfinite(limit) & (limit > 0)):
+            raise ValueError(f"{name} must be positive and finite, got {name}={limits[name]!r}")
+        if name == "propellant_limit" and not np.all(limit < 1):
+            raise ValueError(
+                f"propellant_limit must be a fraction of the mass below 1, got "
+                f"propellant_limit={limits[name]!r}"
+            )
+        objective = "propellant" if name == "time_limit" else "time"
+    apo = None
+    if max_apoapsis is not None:
+        apo = np.asarray(as_si("max_apoapsis", max_apoapsis, "m"), dtype=np.float64)
+    shapes = [x.shape for x in arrays.values()] + [() if limit is None else limit.shape]
+    shape = np.broadcast_shapes(*shapes, () if apo is None else apo.shape)
+    flat = {k: np.broadcast_to(x, shape).reshape(-1).copy() for k, x in arrays.items()}
+    n = int(np.prod(shape, dtype=int))
+    if apo is not None:
+        apo = np.broadcast_to(apo, shape).reshape(-1).copy()
+    trade = _Trade(flat, apo, steering, solve_kwargs)
+    idx = np.arange(n)
+
+    widths = np.linspace(lo_w, hi_w, samples)
+    grid = np.broadcast_to(widths, (n, samples))
+    (dv, t, revs, st), _, _ = trade.solve(grid, idx[:, None], progress=progress)
+    good = st == Status.ok
+    propellant = _propellant(dv, flat["exhaust_velocity"][:, None])
+    front = TradeFront(
+        half_width=widths,
+        delta_v=dv.reshape(*shape, samples),
+        propellant_fraction=propellant.reshape(*shape, samples),
+        time=t.reshape(*shape, samples),
+        revolutions=revs.reshape(*shape, samples),
+        status=st.reshape(*shape, samples),
+        pareto=pareto_mask(np.where(good, dv, np.nan), np.where(good, t, np.nan)).reshape(
+            *shape, samples
+        ),
+    )
+    evaluations = np.full(n, samples)
+    if objective == "front":
+        nan = jnp.full(shape, jnp.nan)
+        none_ok = ~good.any(axis=1)
+        status = np.where(none_ok, st[:, 0], Status.ok).reshape(shape)
+        return Tradeoff("front", None, nan, None, jnp.asarray(status), jnp.zeros(shape, bool),
+                        front, jnp.asarray(evaluations.reshape(shape)))  # fmt: skip
+
+    limit = np.broadcast_to(limit, shape).reshape(-1)
+    given_limit = limit.reshape(shape)
+    if named[0] == "propellant_limit":  # the same limit on the delta-v, by the rocket equation
+        c = flat["exhaust_velocity"]  # (constant acceleration spends no propellant)
+        limit = np.where(np.isinf(c), np.inf, -c * np.log1p(-limit))
+    # The constraint `q <= limit` on the time (least propellant) or the delta-v (least
+    # time); the objective the other. The trend: the time falls with the half-width,
+    # the delta-v rises, so the first feasible sample (least propellant) or the last one
+    # (least time) brackets the optimum with its infeasible neighbour.
+    least_propellant = objective == "propellant"
+    q = t if least_propellant else dv
+    feasible = good & (q <= limit[:, None])
+    cost = np.where(good, dv if least_propellant else t, np.nan)
+    best_w = np.full(n, np.nan)
+    best_cost = np.full(n, np.inf)
+    at_bound = np.zeros(n, bool)
+    status = np.full(n, int(Status.unreachable_target))
+    for i in range(n):  # the best feasible sample (the bisection and the polish improve it)
+        if feasible[i].any():
+            k = np.nanargmin(np.where(feasible[i], cost[i], np.nan))
+            best_w[i], best_cost[i], status[i] = widths[k], cost[i, k], Status.ok
+        elif not good[i].any():
+            status[i] = st[i, 0]
+    if least_propellant:
+        first = np.where(feasible.any(1), np.argmax(feasible, axis=1), -1)
+        bracket = first >= 1
+        at_bound = first == 0
+        inner, outer = first - 1, first  # infeasible, feasible
+    else:
+        last = np.where(feasible.any(1), samples - 1 - np.argmax(feasible[:, ::-1], axis=1), -1)
+        bracket = (last >= 0) & (last < samples - 1)
+        at_bound = last == samples - 1
+        inner, outer = last + 1, last  # infeasible, feasible
+    k = np.nonzero(bracket)[0]
+    if k.size:
+        w_ok, c_ok, its = _bisect(trade, k, widths[inner[k]], widths[outer[k]], limit[k],
+                                  least_propellant, xtol, max_iterations, progress)  # fmt: skip
+        evaluations[k] += its
+        better = c_ok < best_cost[k]
+        best_w[k[better]], best_cost[k[better]] = w_ok[better], c_ok[better]
+        w_polished, c_polished, its = _polish(
+            trade, k, w_ok, limit[k], least_propellant, (lo_w, hi_w), xtol, polish_steps, progress
+        )
+        evaluations[k] += its
+        better = c_polished < best_cost[k]
+        best_w[k[better]], best_cost[k[better]] = w_polished[better], c_polished[better]
+
+    ok = status == Status.ok
+    where = np.where(ok, best_w, 0.5 * (lo_w + hi_w))
+    (_, _, _, final_status), _, r = trade.solve(where, idx)
+    okj = jnp.asarray(ok)
+    solution = jax.tree_util.tree_map(
+        lambda f: jnp.where(okj, f, jnp.nan) if jnp.issubdtype(f.dtype, jnp.floating) else f, r
+    )
+    status = np.where(ok, final_status, status)
+    solution = jax.tree_util.tree_map(lambda f: f.reshape(shape), solution)
+    return Tradeoff(
+        objective=objective,
+        limit=given_limit,
+        half_width=jnp.asarray(np.where(ok, best_w, np.nan).reshape(shape)),
+        solution=solution,
+        status=jnp.asarray(status.reshape(shape)),
+        at_bound=jnp.asarray((at_bound & ok).reshape(shape)),
+        front=front,
+        evaluations=jnp.asarray(evaluations.reshape(shape)),
+    )
+
+
+def _range(half_width) -> tuple[float, float]:
+    try:
+        lo, hi = (float(as_si("half_width", x, "rad")) for x in half_width)
+    except (TypeError, ValueError):
+        raise ValueError(
+            f"half_width must be a range (low, high) in rad, got half_width={half_width!r}"
+        ) from None
+    if not (0 < lo < hi <= math.pi):
+        raise ValueError(
+            f"half_width must be a range 0 < low < high <= pi, got half_width={half_width!r}"
+        )
+    return lo, hi
+
+
+def _propellant(dv, c):
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(np.isinf(c), 0.0, -np.expm1(-dv / c))
+
+
+def _bisect(trade, k, infeasible, feasible, limit, least_propellant, xtol, iterations, progress):
+    """Bisection on feasibility between each element's infeasible and feasible sample:
+    the feasible end (within `xtol` of an infeasible point), its objective, and the
+    solves it took."""
+    best_w = np.array(feasible, dtype=np.float64)
+    best_cost = np.full(k.size, np.inf)
+
+    def residual(x, j):
+        (dv, t, _, st), _, _ = trade.solve(x, k[j])
+        q, cost = (t, dv) if least_propellant else (dv, t)
+        ok = st == Status.ok
+        fits = ok & (q <= limit[j])
+        # The sign of `q - limit` (a failed solve counts as infeasible), as a residual
+        # without a slope: every step bisects.
+        g = np.where(fits, -1.0, 1.0)
+        take = fits & (cost < best_cost[j])
+        best_w[j[take]], best_cost[j[take]] = x[take], cost[take]
+        bar.update(1)
+        return g, np.full(x.shape, np.nan)
+
+    lo, hi = np.minimum(infeasible, feasible), np.maximum(infeasible, feasible)
+    sign_lo = np.where(infeasible < feasible, 1.0, -1.0)
+    with progress_bar(progress, desc="bisection", total=iterations, leave=False) as bar:
+        roots = newton_bracketed(residual, lo, hi, sign_lo, xtol=xtol, max_iterations=iterations)
+    return best_w, best_cost, roots.iterations
+
+
+def _polish(trade, k, w, limit, least_propellant, bounds, xtol, steps, progress):
+    """Safeguarded Newton steps from the feasible points `w` to where the constraint is
+    met exactly, along the derivative, where that lowers the objective: the best
+    feasible half-widths, their objectives, and the solves taken."""
+    w = np.array(w, dtype=np.float64)
+    best_cost = np.full(k.size, np.inf)
+    step = np.full(k.size, np.nan)
+    evaluations = np.zeros(k.size, int)
+
+    def evaluate(x, j):
+        (dv, t, _, st), (ddv, dt), _ = trade.solve(x, k[j], tangent=True)
+        evaluations[j] += 1
+        q, dq, cost, dcost = (t, dt, dv, ddv) if least_propellant else (dv, ddv, t, dt)
+        fits = (st == Status.ok) & (q <= limit[j])
+        with np.errstate(divide="ignore", invalid="ignore"):
+            newton = (np.log(limit[j]) - np.log(q)) * q / dq  # to q = limit
+        useful = fits & np.isfinite(newton) & (newton * dcost < 0) & (newton != 0)
+        return fits, cost, np.where(useful, newton, np.nan)
+
+    j = np.arange(k.size)
+    fits, cost, newton = evaluate(w, j)
+    best_cost = np.where(fits, cost, np.inf)
+    step = newton
+    with progress_bar(progress, desc="polish", total=steps, leave=False) as bar:
+        for _ in range(steps):
+            j = np.nonzero(np.isfinite(step) & (np.abs(step) > 1e-3 * xtol))[0]
+            if not j.size:
+                break
+            x = np.clip(w[j] + step[j], *bounds)
+            fits, cost, newton = evaluate(x, j)
+            take = fits & (cost < best_cost[j])
+            w[j[take]], best_cost[j[take]] = x[take], cost[take]
+            step[j] = np.where(take, newton, 0.5 * step[j])
+            bar.update(1)
+    return w, best_cost, evaluations
