@@ -177,6 +177,8 @@ def tradeoff(
     max_apoapsis=None,
     steering=None,
     samples: int = 16,
+    refine: int = 8,
+    teeth: int = 3,
     xtol: float = 1e-4,
     max_iterations: int = 40,
     polish_steps: int = 8,
@@ -199,7 +201,9 @@ def tradeoff(
     - `max_apoapsis` (m): passed to `PerigeeArcs` (continuous thrust beyond it);
       broadcasts with the inputs.
     - `steering`: the steering law during the arcs (default tangential).
-    - `samples`: half-widths sampled for the front and the first bracket (at least 2).
+    - `samples`: half-widths sampled for the front (at least 2).
+    - `refine`: half-widths sampled again in the window by the optimum (at least 1).
+    - `teeth`: brackets by the feasibility frontier searched for the edge of a tooth.
     - `xtol`: the bisection's final bracket, rad.
     - `max_iterations`, `polish_steps`: limits of the bisection and of the polish.
     - `progress`: progress bars over the solves.
@@ -218,6 +222,9 @@ def tradeoff(
     lo_w, hi_w = _range(half_width)
     if not (isinstance(samples, (int, np.integer)) and samples >= 2):
         raise ValueError(f"samples must be an integer of at least 2, got samples={samples!r}")
+    for name, value in (("refine", refine), ("teeth", teeth)):
+        if not (isinstance(value, (int, np.integer)) and value >= 1):
+            raise ValueError(f"{name} must be an integer of at least 1, got {name}={value!r}")
     if not (isinstance(xtol, (int, float)) and 0 < xtol < hi_w - lo_w):
         raise ValueError(
             f"xtol must be a positive number below the range's width, got xtol={xtol!r}"
@@ -283,48 +290,61 @@ def tradeoff(
     if named[0] == "propellant_limit":  # the same limit on the delta-v, by the rocket equation
         c = flat["exhaust_velocity"]  # (constant acceleration spends no propellant)
         limit = np.where(np.isinf(c), np.inf, -c * np.log1p(-limit))
-    # The constraint `q <= limit` on the time (least propellant) or the delta-v (least
-    # time); the objective the other. The trend: the time falls with the half-width,
-    # the delta-v rises, so the first feasible sample (least propellant) or the last one
-    # (least time) brackets the optimum with its infeasible neighbour.
     least_propellant = objective == "propellant"
-    q = t if least_propellant else dv
-    feasible = good & (q <= limit[:, None])
-    cost = np.where(good, dv if least_propellant else t, np.nan)
-    best_w = np.full(n, np.nan)
-    best_cost = np.full(n, np.inf)
-    at_bound = np.zeros(n, bool)
-    status = np.full(n, int(Status.unreachable_target))
-    for i in range(n):  # the best feasible sample (the bisection and the polish improve it)
-        if feasible[i].any():
-            k = np.nanargmin(np.where(feasible[i], cost[i], np.nan))
-            best_w[i], best_cost[i], status[i] = widths[k], cost[i, k], Status.ok
-        elif not good[i].any():
-            status[i] = st[i, 0]
+    best = _Incumbent(n, limit, least_propellant)
+    best.consider(idx, grid, dv, t, st)
+    status = np.where(best.found, Status.ok, Status.unreachable_target)
+    status = np.where(good.any(axis=1), status, st[:, 0])
+    # The trend: the time falls with the half-width, the delta-v rises, so the optimum
+    # lies by the first feasible sample (least propellant) or the last (least time). A
+    # window of two sample spacings on its infeasible side is sampled again, `refine`
+    # times, for the teeth of the sawtooth that dip below the limit between samples.
+    feasible = best.feasible(dv, t, st, limit[:, None])
     if least_propellant:
-        first = np.where(feasible.any(1), np.argmax(feasible, axis=1), -1)
-        bracket = first >= 1
-        at_bound = first == 0
-        inner, outer = first - 1, first  # infeasible, feasible
+        edge = np.argmax(feasible, axis=1)
+        ends = np.stack([np.maximum(edge - 2, 0), np.maximum(edge, 1)], -1)
+        at_bound = edge == 0
     else:
-        last = np.where(feasible.any(1), samples - 1 - np.argmax(feasible[:, ::-1], axis=1), -1)
-        bracket = (last >= 0) & (last < samples - 1)
-        at_bound = last == samples - 1
-        inner, outer = last + 1, last  # infeasible, feasible
-    k = np.nonzero(bracket)[0]
+        edge = samples - 1 - np.argmax(feasible[:, ::-1], axis=1)
+        ends = np.stack([np.minimum(edge, samples - 2), np.minimum(edge + 2, samples - 1)], -1)
+        at_bound = edge == samples - 1
+    window = widths[ends]
+    constrained = np.where(good, t if least_propellant else dv, np.inf)
+    k = np.nonzero(best.found)[0]
     if k.size:
-        w_ok, c_ok, its = _bisect(trade, k, widths[inner[k]], widths[outer[k]], limit[k],
-                                  least_propellant, xtol, max_iterations, progress)  # fmt: skip
-        evaluations[k] += its
-        better = c_ok < best_cost[k]
-        best_w[k[better]], best_cost[k[better]] = w_ok[better], c_ok[better]
-        w_polished, c_polished, its = _polish(
-            trade, k, w_ok, limit[k], least_propellant, (lo_w, hi_w), xtol, polish_steps, progress
-        )
-        evaluations[k] += its
-        better = c_polished < best_cost[k]
-        best_w[k[better]], best_cost[k[better]] = w_polished[better], c_polished[better]
-
+        fine = window[k, :1] + (window[k, 1:] - window[k, :1]) * np.linspace(0, 1, refine + 2)
+        (dv2, t2, _, st2), _, _ = trade.solve(fine[:, 1:-1], k[:, None], progress=progress)
+        evaluations[k] += refine
+        best.consider(k, fine[:, 1:-1], dv2, t2, st2)
+        # The teeth by the feasibility frontier: in a pair of neighbouring window points
+        # where the constrained output drops (a jump between them: inside a tooth it
+        # rises away from the trend's optimum), bisect for the jump, where the next tooth
+        # starts at its least value; in the frontier pair, for the limit itself. Ordered
+        # from the window's infeasible end to the first feasible point.
+        w2 = np.concatenate([window[k, :1], fine[:, 1:-1], window[k, 1:]], 1)
+        q_fine = np.where(st2 == Status.ok, t2 if least_propellant else dv2, np.inf)
+        q_ends = np.take_along_axis(constrained[k], ends[k], 1)
+        q2 = np.concatenate([q_ends[:, :1], q_fine.reshape(k.size, -1), q_ends[:, 1:]], 1)
+        if not least_propellant:
+            w2, q2 = w2[:, ::-1], q2[:, ::-1]
+        fits = q2 <= limit[k, None]
+        first = np.argmax(fits, axis=1)
+        m = w2.shape[1]
+        before = np.arange(m - 1)[None, :] < (first - 1)[:, None]  # left of the frontier
+        drop = before & (q2[:, 1:] < q2[:, :-1]) & (q2[:, :-1] > limit[k, None])
+        drop &= np.isfinite(q2[:, :-1])
+        # The `teeth - 1` drops nearest the frontier, and the frontier pair itself.
+        nearest = np.cumsum(drop[:, ::-1], axis=1)[:, ::-1] <= teeth - 1
+        frontier = np.arange(m - 1)[None, :] == (first - 1)[:, None]
+        rows, i = np.nonzero(((drop & nearest) | frontier) & ~at_bound[k, None])
+        theta = np.where(i == first[rows] - 1, limit[k[rows]], q2[rows, i])
+        if rows.size:
+            its = _bisect(trade, k[rows], w2[rows, i], w2[rows, i + 1], theta, best, xtol,
+                          max_iterations, progress)  # fmt: skip
+            np.add.at(evaluations, k[rows], its)
+        h0 = (window[k, 1] - window[k, 0]) / (refine + 1)
+        evaluations[k] += _polish(trade, k, best, (lo_w, hi_w), h0, xtol, polish_steps, progress)
+    best_w = best.w
     ok = status == Status.ok
     where = np.where(ok, best_w, 0.5 * (lo_w + hi_w))
     (_, _, _, final_status), _, r = trade.solve(where, idx)
@@ -340,7 +360,7 @@ def tradeoff(
         half_width=jnp.asarray(np.where(ok, best_w, np.nan).reshape(shape)),
         solution=solution,
         status=jnp.asarray(status.reshape(shape)),
-        at_bound=jnp.asarray((at_bound & ok).reshape(shape)),
+        at_bound=jnp.asarray((ok & ((best_w <= lo_w) | (best_w >= hi_w))).reshape(shape)),
         front=front,
         evaluations=jnp.asarray(evaluations.reshape(shape)),
     )
@@ -365,65 +385,95 @@ def _propellant(dv, c):
         return np.where(np.isinf(c), 0.0, -np.expm1(-dv / c))
 
 
-def _bisect(trade, k, infeasible, feasible, limit, least_propellant, xtol, iterations, progress):
-    """Bisection on feasibility between each element's infeasible and feasible sample:
-    the feasible end (within `xtol` of an infeasible point), its objective, and the
-    solves it took."""
-    best_w = np.array(feasible, dtype=np.float64)
-    best_cost = np.full(k.size, np.inf)
+class _Incumbent:
+    """The best feasible half-width seen per element, and its objective."""
+
+    def __init__(self, n, limit, least_propellant):
+        self.w = np.full(n, np.nan)
+        self.cost = np.full(n, np.inf)
+        self.limit, self.least_propellant = limit, least_propellant
+
+    @property
+    def found(self):
+        return np.isfinite(self.cost)
+
+    def feasible(self, dv, t, st, limit):
+        return (st == Status.ok) & ((t if self.least_propellant else dv) <= limit)
+
+    def objective(self, dv, t):
+        return dv if self.least_propellant else t
+
+    def consider(self, j, w, dv, t, st):
+        """Take the best feasible of the points `w` (`[len(j), m]` or `[len(j)]`) of the
+        elements `j` where it beats the incumbent; returns which points were feasible."""
+        w, dv, t, st = (np.asarray(x).reshape(len(j), -1) for x in (w, dv, t, st))
+        fits = self.feasible(dv, t, st, self.limit[j, None])
+        cost = np.where(fits, self.objective(dv, t), np.inf)
+        m = np.argmin(cost, axis=1)
+        c, at = cost[np.arange(len(j)), m], w[np.arange(len(j)), m]
+        least = self.cost.copy()
+        np.minimum.at(least, j, c)  # an element may come more than once
+        take = (c < self.cost[j]) & (c == least[j])
+        self.w[j[take]], self.cost = at[take], least
+        return fits[:, 0] if fits.shape[1] == 1 else fits
+
+
+def _bisect(trade, k, above, below, theta, best, xtol, iterations, progress):
+    """Bisection of each bracket `[above, below]` (either order) on whether the
+    constrained output (the time, or the delta-v) is at most `theta`: false at `above`,
+    true at `below`. Every feasible point met is offered to `best`. Returns the solves
+    each bracket took."""
 
     def residual(x, j):
         (dv, t, _, st), _, _ = trade.solve(x, k[j])
-        q, cost = (t, dv) if least_propellant else (dv, t)
-        ok = st == Status.ok
-        fits = ok & (q <= limit[j])
-        # The sign of `q - limit` (a failed solve counts as infeasible), as a residual
-        # without a slope: every step bisects.
-        g = np.where(fits, -1.0, 1.0)
-        take = fits & (cost < best_cost[j])
-        best_w[j[take]], best_cost[j[take]] = x[take], cost[take]
+        best.consider(k[j], x, dv, t, st)
+        q = t if best.least_propellant else dv
         bar.update(1)
-        return g, np.full(x.shape, np.nan)
+        # The side of theta, as a residual without a slope: every step bisects.
+        return np.where((st == Status.ok) & (q <= theta[j]), -1.0, 1.0), np.full(x.shape, np.nan)
 
-    lo, hi = np.minimum(infeasible, feasible), np.maximum(infeasible, feasible)
-    sign_lo = np.where(infeasible < feasible, 1.0, -1.0)
+    lo, hi = np.minimum(above, below), np.maximum(above, below)
+    sign_lo = np.where(above < below, 1.0, -1.0)
     with progress_bar(progress, desc="bisection", total=iterations, leave=False) as bar:
         roots = newton_bracketed(residual, lo, hi, sign_lo, xtol=xtol, max_iterations=iterations)
-    return best_w, best_cost, roots.iterations
+    return roots.iterations
 
 
-def _polish(trade, k, w, limit, least_propellant, bounds, xtol, steps, progress):
-    """Safeguarded Newton steps from the feasible points `w` to where the constraint is
-    met exactly, along the derivative, where that lowers the objective: the best
-    feasible half-widths, their objectives, and the solves taken."""
-    w = np.array(w, dtype=np.float64)
-    best_cost = np.full(k.size, np.inf)
-    step = np.full(k.size, np.nan)
+def _polish(trade, k, best, bounds, h0, xtol, steps, progress):
+    """A safeguarded descent from each element's incumbent along the derivative of the
+    objective in the half-width (`jax.jvp` through `solve`): where the step tightens the
+    limit, the Newton step to where it is met exactly; where it loosens it, a trial
+    step, doubled after a success and halved after a failure. A step is taken only if it
+    lowers the objective and stays feasible. Returns the solves taken."""
     evaluations = np.zeros(k.size, int)
+    step = np.full(k.size, np.nan)
+    trial = np.array(h0, dtype=np.float64)
 
-    def evaluate(x, j):
+    def propose(x, j):
         (dv, t, _, st), (ddv, dt), _ = trade.solve(x, k[j], tangent=True)
         evaluations[j] += 1
-        q, dq, cost, dcost = (t, dt, dv, ddv) if least_propellant else (dv, ddv, t, dt)
-        fits = (st == Status.ok) & (q <= limit[j])
+        fits = best.consider(k[j], x, dv, t, st)
+        q, dq = (t, dt) if best.least_propellant else (dv, ddv)
+        dcost = ddv if best.least_propellant else dt
+        direction = -np.sign(dcost)
         with np.errstate(divide="ignore", invalid="ignore"):
-            newton = (np.log(limit[j]) - np.log(q)) * q / dq  # to q = limit
-        useful = fits & np.isfinite(newton) & (newton * dcost < 0) & (newton != 0)
-        return fits, cost, np.where(useful, newton, np.nan)
+            newton = (np.log(best.limit[k[j]]) - np.log(q)) * q / dq  # to q = limit
+        tightens = dq * direction > 0
+        s = np.where(tightens, newton, direction * trial[j])
+        return fits, np.where(fits & np.isfinite(s) & (dcost != 0), s, np.nan)
 
     j = np.arange(k.size)
-    fits, cost, newton = evaluate(w, j)
-    best_cost = np.where(fits, cost, np.inf)
-    step = newton
+    _, step = propose(best.w[k], j)
     with progress_bar(progress, desc="polish", total=steps, leave=False) as bar:
         for _ in range(steps):
             j = np.nonzero(np.isfinite(step) & (np.abs(step) > 1e-3 * xtol))[0]
             if not j.size:
                 break
-            x = np.clip(w[j] + step[j], *bounds)
-            fits, cost, newton = evaluate(x, j)
-            take = fits & (cost < best_cost[j])
-            w[j[take]], best_cost[j[take]] = x[take], cost[take]
-            step[j] = np.where(take, newton, 0.5 * step[j])
+            before = best.cost[k[j]].copy()
+            x = np.clip(best.w[k[j]] + step[j], *bounds)
+            _, s = propose(x, j)
+            took = best.cost[k[j]] < before
+            trial[j] = np.where(took, 2.0 * trial[j], 0.5 * trial[j])
+            step[j] = np.where(took, s, 0.5 * step[j])
             bar.update(1)
-    return w, best_cost, evaluations
+    return evaluations
