@@ -16,21 +16,30 @@ t.half_width, t.solution.propellant_fraction, t.front.pareto
    both propellant and time are its Pareto front (`TradeFront.pareto`).
 2. **The constraint.** With `time_limit`, the least propellant that escapes within it;
    with `propellant_limit` (a fraction of the initial mass) or `delta_v_limit`, the
-   shortest time within it. The first sample pair that brackets the limit is bisected
-   on feasibility down to `xtol` in half-width.
-3. **The polish, by gradients.** The outputs are not smooth in the half-width: each
-   time the escape moves to the next arc, the time jumps by a coast and the delta-v by
-   the thrust it saves (a sawtooth whose teeth are one arc wide, about `1e-3` rad from
-   GTO at `1e-3` m/s^2). Inside a tooth the derivatives (`jax.jvp` through `solve`) can
-   point the other way from the trend: there a wider arc costs time and saves
-   propellant. From the bisection's feasible end, safeguarded Newton steps on the
-   constraint along the derivative move to where the limit is met exactly, taking a
-   step only where it lowers the objective and stays feasible.
+   shortest time within it. On the trend the time falls with the half-width and the
+   delta-v rises, so the optimum lies by the first feasible sample (least propellant)
+   or the last (least time).
+3. **The sawtooth.** The outputs are not smooth in the half-width: each time the
+   escape moves to the next arc, the time jumps by a coast and the delta-v by the
+   thrust it saves. Inside each tooth (one arc wide: about 1e-3 rad from GTO at
+   `1e-3` m/s^2, tenths of a radian at `eps = 2e-2`) the time rises with the
+   half-width and the delta-v falls, the other way from the trend. So the feasible set
+   is a union of intervals, one per tooth, and the best point of a tooth is where its
+   constrained output meets the limit. The two sample spacings on the infeasible side
+   of the frontier are sampled again (`refine` points); in the pairs of neighbours
+   where the constrained output drops (a jump between them), bisection on the output
+   finds the jump, where the next tooth starts at its least value (`teeth` such pairs
+   nearest the frontier, and the frontier pair itself, to `xtol`).
+4. **The polish, by gradients.** From the best feasible point, a safeguarded descent
+   along the derivative of the objective (`jax.jvp` through `solve`): where the step
+   tightens the limit, the Newton step to where it is met exactly; where it loosens
+   it, a trial step, doubled after a success and halved after a failure; a step is
+   taken only where it lowers the objective and stays feasible.
 
-The optimum is the best point seen (samples, bisection, polish). The sawtooth makes the
-feasible set a union of many short intervals; a tooth outside the bracketing sample
-pair is not searched, so the optimum is resolved to about one tooth's ripple (a per
-cent or two of delta-v from GTO), not proven global.
+The optimum is the best point seen. A tooth narrower than the window's spacing that is
+not next to a drop can be missed: the answer is then within that tooth's ripple of the
+best (a per cent or two of delta-v from GTO with `max_apoapsis`; tested against dense
+scans), not proven global.
 """
 
 import math
