@@ -386,3 +386,57 @@ def plot_start_comparison(a, results: dict, *, zoom: tuple | None = None, axes=N
         )
     fig.suptitle(title)
     return fig
+
+
+def plot_tradeoff(fronts: dict, *, optima: dict | None = None, limit: float | None = None, ax=None):
+    """Propellant against time to escape for thrust arcs around perigee: a front per
+    label (`label -> (half_width [rad], propellant_fraction, time [s], pareto)`, the
+    samples over the half-width), its Pareto points joined, each sample annotated with
+    its half-width in degrees at the ends; `optima` (`label -> (propellant, time)`) are
+    marked, and `limit` (a time, s) drawn as a vertical line."""
+    fig, ax = _figure(ax, figsize=(8, 5.2), layout="constrained")
+    for i, (label, (w, spent, t, pareto)) in enumerate(fronts.items()):
+        w, spent, t, pareto = (np.asarray(x) for x in (w, spent, t, pareto))
+        days, pct = t / 86400, 100 * spent
+        ax.plot(days, pct, "o", color=f"C{i}", ms=3, alpha=0.5)
+        order = np.argsort(days[pareto])
+        ax.plot(days[pareto][order], pct[pareto][order], "-", color=f"C{i}", label=label)
+        for k in (0, len(w) - 1):
+            if np.isfinite(days[k]):
+                ax.annotate(f"{np.degrees(w[k]):.0f}°", (days[k], pct[k]), fontsize=8,
+                            xytext=(4, 2), textcoords="offset points", color=f"C{i}")  # fmt: skip
+        if optima and label in optima:
+            p, tt = optima[label]
+            ax.plot(tt / 86400, 100 * p, "*", color=f"C{i}", ms=12, mec="k", mew=0.6)
+    if limit is not None:
+        ax.axvline(limit / 86400, color="k", ls="--", lw=0.8, label="time limit")
+    ax.set_xscale("log")
+    ax.set_xlabel(field("time").axis_label("days"))
+    ax.set_ylabel("propellant spent, % of the initial mass")
+    ax.grid(alpha=0.3, which="both")
+    ax.legend(fontsize=9)
+    ax.set_title(
+        "Thrust on arcs around perigee: propellant against time\n(dots: half-widths sampled; "
+        "lines: their Pareto front; stars: the least propellant within the limit)",
+        fontsize=10,
+    )
+    return fig
+
+
+def plot_steering_costs(eps, results: dict, reference: EscapeResult, *, ax=None):
+    """Delta-v of each steering law over tangential thrust's, against eps (circular
+    start): `results` maps a label to its `EscapeResult` over `eps`; elements that do not
+    escape (radial thrust below eps = 1/8) are left out."""
+    fig, ax = _figure(ax, figsize=(8, 5), layout="constrained")
+    base = np.asarray(reference.delta_v)
+    for i, (label, r) in enumerate(results.items()):
+        ratio = np.where(np.asarray(r.status) == 0, np.asarray(r.delta_v) / base, np.nan)
+        ax.plot(eps, ratio, ".-", color=f"C{i}", label=label)
+    ax.axhline(1.0, color="k", lw=0.8)
+    ax.set_xscale("log")
+    ax.set_xlabel(field("eps").axis_label())
+    ax.set_ylabel("delta-v over tangential thrust's")
+    ax.grid(alpha=0.3, which="both")
+    ax.legend(fontsize=9)
+    ax.set_title("What each steering law costs against tangential thrust (circular start)")
+    return fig

@@ -28,6 +28,7 @@ DEFAULT_EPS_MIN = 1e-8
 DEFAULT_STUDY_A_POINTS = 120
 DEFAULT_STUDY_GRID_POINTS = 40
 DEFAULT_STUDY_REAL_POINTS = 40  # thrust values of the real spacecraft stage
+DEFAULT_STUDY_STRATEGY_POINTS = 24  # eps values of the steering laws' comparison
 
 # escape_jax.fit_corrections (`escape-jax fit`).
 DEFAULT_FIT_RANGE = (1e-6, 0.1)

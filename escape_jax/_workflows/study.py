@@ -6,8 +6,11 @@ Battin's closed forms. This reproduces that, adds the applicability boundaries f
 and 10%, and writes every figure and table to one folder.
 
 `run_study` runs named stages, each a function that returns its data (`seed_case`,
-`sweep_over_a`, `boundaries`, `grid_sweep`, `real_spacecraft`), then writes their tables
-and `figures`.
+`sweep_over_a`, `boundaries`, `grid_sweep`, `real_spacecraft`, `thrust_strategies`),
+then writes their tables and `figures`.
+
+`thrust_strategies` compares the steering laws with tangential thrust over eps, and maps
+the propellant-time trade of thrusting on arcs around perigee from the GTO (`tradeoff`).
 
 `real_spacecraft` answers what users ask first, beyond the seed's constant acceleration:
 what a real engine (finite specific impulse: the acceleration grows as propellant is
@@ -31,8 +34,10 @@ from .._core.defaults import (
     DEFAULT_STUDY_A_POINTS,
     DEFAULT_STUDY_GRID_POINTS,
     DEFAULT_STUDY_REAL_POINTS,
+    DEFAULT_STUDY_STRATEGY_POINTS,
 )
 from .._core.fields import document, FIELDS, OUTPUTS, QUANTITIES
+from .._core.steering import Circumferential, FixedAngle, Radial
 from .._io.files import write_csv
 from .._io.progress import logger, progress_bar
 from .._physics.battin import battin, EPS_BATTIN_MAX
@@ -40,6 +45,7 @@ from .._solve import estimated_cost, solve
 from .boundary import Applicability, applicability_table, CHOICES
 from .compare import compare, Comparison
 from .fit import corrected
+from .tradeoff import Tradeoff, tradeoff
 from .trajectory import trajectory
 
 
@@ -54,6 +60,18 @@ REAL_V_INF = (0.0, 1000.0, 2000.0, 3000.0)
 GTO_PERIGEE, GTO_APOGEE = 6678e3, 42164e3
 GTO_ECCENTRICITY = (GTO_APOGEE - GTO_PERIGEE) / (GTO_APOGEE + GTO_PERIGEE)
 GTO_ZOOM_A = (1.0e-3, 1.3e-3)  # m/s^2: figure 13's zoom on the GTO's wiggles
+# The thrust strategies stage: the steering laws over eps (circular start), and the
+# trade of perigee arcs from the GTO (1 N on 1,000 kg, three Isp, to C3 = 0, coasting
+# only while the apoapsis is below the Moon's distance), with a time limit of a year.
+STRATEGY_EPS = (1e-4, 0.5)
+STRATEGY_LAWS = {
+    "circumferential": Circumferential(),
+    "fixed angle 0.3 rad (17 deg)": FixedAngle(0.3),
+    "fixed angle 1.0 rad (57 deg)": FixedAngle(1.0),
+    "radial (escapes above eps = 1/8)": Radial(),
+}
+TRADE_A, TRADE_ISP = 1e-3, (1000.0, 1600.0, 3000.0)
+TRADE_MAX_APOAPSIS, TRADE_TIME_LIMIT = 384.4e6, 365.25 * 86400.0
 
 
 def seed_case() -> Comparison:
@@ -126,6 +144,110 @@ def real_spacecraft(points: int) -> dict:
     }
 
 
+def thrust_strategies(points: int) -> dict:
+    """The steering laws against tangential thrust over `points` values of eps from a
+    circular orbit (1e-4 to 0.5; radial thrust only above its critical 1/8, below which
+    it never escapes), and the propellant-time trade of perigee arcs from the GTO.
+
+    **Returns:** a dict with `eps`, `tangential` (its `EscapeResult`), `laws` (label ->
+    result; radial's NaN below 1/8) and `trade` (Isp -> `Tradeoff`, the least propellant
+    within `TRADE_TIME_LIMIT`, with its front over 12 half-widths).
+    """
+    eps = np.geomspace(*STRATEGY_EPS, points)
+    laws = {}
+    for label, law in STRATEGY_LAWS.items():
+        use = eps > 0.125 if isinstance(law, Radial) else np.ones(eps.shape, bool)
+        laws[label] = solve(np.where(use, eps, 0.5), 1.0, 1.0, steering=law, throw=False)
+        if not use.all():  # (solved at a stand-in, then set aside)
+            laws[label] = _masked(laws[label], ~use)
+    gto = {"eccentricity": GTO_ECCENTRICITY, "true_anomaly": 0.0}
+    isp = np.asarray(TRADE_ISP)
+    found = tradeoff(
+        TRADE_A, r0=GTO_PERIGEE, mu=MU_EARTH, isp=isp, **gto, time_limit=TRADE_TIME_LIMIT,
+        max_apoapsis=TRADE_MAX_APOAPSIS, samples=12, refine=6,
+    )  # fmt: skip
+    trade = {float(i): _element(found, k) for k, i in enumerate(isp)}
+    return {"eps": eps, "tangential": solve(eps, 1.0, 1.0), "laws": laws, "trade": trade}
+
+
+def _element(t: Tradeoff, k: int) -> Tradeoff:
+    """Element `k` of a one-dimensional `Tradeoff`."""
+    import dataclasses
+
+    import jax
+
+    front = dataclasses.replace(t.front, **{
+        f.name: getattr(t.front, f.name)[k]
+        for f in dataclasses.fields(t.front) if f.name != "half_width"
+    })  # fmt: skip
+    parts = {n: getattr(t, n)[k] for n in ("half_width", "status", "at_bound", "evaluations")}
+    solution = jax.tree_util.tree_map(lambda x: x[k], t.solution)
+    return dataclasses.replace(t, front=front, solution=solution, limit=t.limit[k], **parts)
+
+
+def _masked(result, where):
+    """`result` with NaN outputs and `Status.no_escape` at `where` (a law that never
+    escapes there)."""
+    import equinox as eqx
+    import jax
+    import jax.numpy as jnp
+
+    from .._core.result import Status
+
+    def nan(x):
+        return jnp.where(where, jnp.nan, x) if jnp.issubdtype(x.dtype, jnp.floating) else x
+
+    out = jax.tree_util.tree_map(nan, result)
+    return eqx.tree_at(lambda r: r.status, out, jnp.where(where, Status.no_escape, out.status))
+
+
+def strategy_tables(strategies: dict) -> dict[str, dict[str, np.ndarray]]:
+    """The thrust strategies stage as two tables: the laws over eps, the trade's fronts."""
+    eps = strategies["eps"]
+    parts = [("tangential", strategies["tangential"]), *strategies["laws"].items()]
+    laws = {
+        "steering": np.repeat([label for label, _ in parts], eps.size),
+        "eps": np.tile(eps, len(parts)),
+        "status": np.concatenate([np.asarray(r.status) for _, r in parts]),
+        **{k: np.concatenate([np.asarray(getattr(r, k)) for _, r in parts]) for k in OUTPUTS},
+    }
+    fronts = {"isp": [], "half_width": [], "delta_v": [], "propellant_fraction": [],
+              "time": [], "revolutions": [], "pareto": [], "status": []}  # fmt: skip
+    for isp, t in strategies["trade"].items():
+        f = t.front
+        fronts["isp"].append(np.full(f.half_width.size, isp))
+        fronts["half_width"].append(f.half_width)
+        for k in ("delta_v", "propellant_fraction", "time", "revolutions", "pareto", "status"):
+            fronts[k].append(np.asarray(getattr(f, k)))
+    return {
+        "strategies_steering.csv": laws,
+        "strategies_front.csv": {k: np.concatenate(v) for k, v in fronts.items()},
+    }
+
+
+def _trade_summary(trade: dict[float, Tradeoff]) -> dict:
+    out = {
+        "a": TRADE_A,
+        "perigee": GTO_PERIGEE,
+        "apogee": GTO_APOGEE,
+        "max_apoapsis": TRADE_MAX_APOAPSIS,
+        "time_limit": TRADE_TIME_LIMIT,
+    }
+    picked = ("time", "delta_v", "propellant_fraction")
+    for isp, t in trade.items():
+        r = t.solution
+        out[f"{isp:g}"] = {
+            "status": int(t.status),
+            "half_width": float(t.half_width),
+            **{k: float(getattr(r, k)) for k in picked},
+            "continuous": {
+                k: float(getattr(t.front, k)[-1])
+                for k in ("time", "delta_v", "propellant_fraction")
+            },
+        }
+    return out
+
+
 def real_spacecraft_tables(real: dict) -> dict[str, dict[str, np.ndarray]]:
     """The real spacecraft stage as three long tables (a row per case and thrust)."""
 
@@ -167,7 +289,15 @@ def boundary_rows(found: dict[tuple[str, float], Applicability]) -> dict[str, li
 
 
 def figures(
-    out: Path, fmt: str, seed, sweep_a, found, grid, eps_min: float, real: dict | None = None
+    out: Path,
+    fmt: str,
+    seed,
+    sweep_a,
+    found,
+    grid,
+    eps_min: float,
+    real: dict | None = None,
+    strategies: dict | None = None,
 ) -> list[str]:
     """Every figure of the study, written to `out`; returns the file names."""
     import matplotlib.pyplot as plt  # matplotlib loads only when figures are drawn
@@ -235,6 +365,27 @@ def figures(
         starts = {labels[k]: r for k, r in real["starts"].items()}
         zoom = (real["a_zoom"], {labels[k]: r for k, r in real["zoom"].items()})
         save(plots.plot_start_comparison(real["a_starts"], starts, zoom=zoom), "13_real_gto")
+    if strategies is not None:
+        fig = plots.plot_steering_costs(
+            strategies["eps"], strategies["laws"], strategies["tangential"]
+        )
+        save(fig, "14_steering_delta_v")
+        fronts, optima = {}, {}
+        for isp, t in strategies["trade"].items():
+            label = _isp_label(isp)
+            f = t.front
+            fronts[label] = (f.half_width, f.propellant_fraction, f.time, f.pareto)
+            if int(t.status) == 0:
+                optima[label] = (float(t.solution.propellant_fraction), float(t.solution.time))
+        fig = plots.plot_tradeoff(fronts, optima=optima, limit=TRADE_TIME_LIMIT)
+        fig.axes[0].set_title(
+            f"Perigee arcs from a GTO {GTO_PERIGEE / 1e3:.0f} x {GTO_APOGEE / 1e3:.0f} km, "
+            f"a = {TRADE_A:g} m/s$^2$, to C$_3$ = 0, coasting while the apoapsis is below "
+            f"{TRADE_MAX_APOAPSIS / 1e3:,.0f} km\n(dots: half-widths sampled, 11° to 180°; "
+            "lines: their Pareto front; stars: the least propellant within a year)",
+            fontsize=9,
+        )
+        save(fig, "15_tradeoff_front")
     return files
 
 
@@ -287,6 +438,7 @@ _CLI_OPTIONS = {
     "a_points": "--a-points",
     "grid_points": "--grid-points",
     "real_points": "--real-points",
+    "strategy_points": "--strategy-points",
     "boundary_eps_min": "--eps-min",
 }
 
@@ -304,6 +456,7 @@ def run_study(
     boundary_eps_min: float = DEFAULT_EPS_MIN,
     points_per_decade: int = 8,
     real_points: int = DEFAULT_STUDY_REAL_POINTS,
+    strategy_points: int = DEFAULT_STUDY_STRATEGY_POINTS,
     fmt: str = "png",
     tables: bool = True,
     progress: bool = True,
@@ -311,7 +464,8 @@ def run_study(
     """Run the study and write it to `out`. Returns a summary (also saved as JSON).
 
     The stages, in order: `seed_case`, `sweep_over_a`, `boundaries`, `grid_sweep`,
-    `real_spacecraft` (`real_points` thrust values) and `figures`; then the tables
+    `real_spacecraft` (`real_points` thrust values), `thrust_strategies`
+    (`strategy_points` values of eps) and `figures`; then the tables
     (CSV, headers with units) and `summary.json`.
     `tables=False` writes the figures only (`escape-jax figures`).
 
@@ -329,6 +483,7 @@ def run_study(
         boundary_eps_min=boundary_eps_min,
         points_per_decade=points_per_decade,
         real_points=real_points,
+        strategy_points=strategy_points,
         fmt=fmt,
     )
     out.mkdir(parents=True, exist_ok=True)
@@ -339,6 +494,7 @@ def run_study(
         "boundaries": lambda: boundaries(boundary_eps_min, points_per_decade),
         "grid sweep": lambda: grid_sweep(grid_points),
         "real spacecraft": lambda: real_spacecraft(real_points),
+        "thrust strategies": lambda: thrust_strategies(strategy_points),
     }
     data = {}
     with progress_bar(progress, total=len(stages) + 1, desc="study", unit=" stage") as bar:
@@ -348,8 +504,8 @@ def run_study(
             logger.info("study: %s in %.1f s", label, time.perf_counter() - started)
             bar.set_postfix_str(label)
             bar.update(1)
-        seed, sweep_a, found, grid, real = data.values()
-        files = figures(out, fmt, seed, sweep_a, found, grid, boundary_eps_min, real)
+        seed, sweep_a, found, grid, real, strategies = data.values()
+        files = figures(out, fmt, seed, sweep_a, found, grid, boundary_eps_min, real, strategies)
         bar.set_postfix_str("figures")
         bar.update(1)
     if tables:
@@ -359,6 +515,7 @@ def run_study(
             ("boundaries.csv", boundary_rows(found)),
             ("sweep_grid.csv", grid.columns()),
             *real_spacecraft_tables(real).items(),
+            *strategy_tables(strategies).items(),
         ):
             write_csv(out / name, columns)
             files.append(name)
@@ -369,6 +526,7 @@ def run_study(
             "seconds": time.perf_counter() - t_start,
             "seed_case": _seed_summary(seed),
             "real_spacecraft": _real_summary(real),
+            "tradeoff": _trade_summary(strategies["trade"]),
             "boundaries": {
                 f"{q} {tol:g}": found[(q, tol)].intervals for q in CHOICES for tol in TOLERANCES
             },
@@ -381,6 +539,7 @@ def run_study(
             "boundary_eps_min": boundary_eps_min,
             "points_per_decade": points_per_decade,
             "real_points": real_points,
+            "strategy_points": strategy_points,
             "rtol": DEFAULT_RTOL,
             "atol": DEFAULT_ATOL,
             "max_steps": DEFAULT_MAX_STEPS,

@@ -34,6 +34,13 @@ def add_parser(sub) -> None:
         dest="real_points",
         help="thrust values of the real spacecraft stage (Isp, v_inf, GTO; default 40)",
     )
+    p.add_argument(
+        "--strategy-points",
+        type=_points,
+        default=defaults.DEFAULT_STUDY_STRATEGY_POINTS,
+        dest="strategy_points",
+        help="eps values of the steering laws' comparison (default 24)",
+    )
     p.add_argument("--no-progress", action="store_true")
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=run)
@@ -73,6 +80,7 @@ def run(args) -> int:
         grid_points=args.grid_points,
         boundary_eps_min=args.eps_min,
         real_points=args.real_points,
+        strategy_points=args.strategy_points,
     )
     if args.json:
         print_json(summary)
@@ -115,6 +123,24 @@ def run(args) -> int:
         f"delta-v {gto['GTO']['delta_v']:,.1f} m/s (circular at {gto['perigee'] / 1e3:,.0f} km: "
         f"{gto['circular']['delta_v']:,.1f} m/s)"
     )
+    trade = summary["tradeoff"]
+    print()
+    print(
+        f"Perigee arcs from the GTO at a = {trade['a']:g} m/s^2, within "
+        f"{trade['time_limit'] / DAY:.0f} days (coasting while the apoapsis is below "
+        f"{trade['max_apoapsis'] / 1e3:,.0f} km):"
+    )
+    for isp in ("1000", "1600", "3000"):
+        x = trade[isp]
+        if x["status"] != 0:
+            print(f"  Isp {isp} s: no half-width escapes within the limit")
+            continue
+        print(
+            f"  Isp {isp} s: half-width {math.degrees(x['half_width']):.1f} deg, "
+            f"{x['time'] / DAY:.0f} d, propellant {x['propellant_fraction']:.1%} "
+            f"(continuous thrust: {x['continuous']['time'] / DAY:.0f} d, "
+            f"{x['continuous']['propellant_fraction']:.1%})"
+        )
     print()
     print(
         f"Wrote {len(summary['files'])} files to {summary['out']}/ in "
