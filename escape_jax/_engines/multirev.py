@@ -184,7 +184,17 @@ def _time_scale(state, eps, kappa=None):
 
 
 def macro_integrate(
-    eps, tol, max_macro_steps=MAX_MACRO_STEPS, kappa=None, where=None, start=None
+    eps,
+    tol,
+    max_macro_steps=MAX_MACRO_STEPS,
+    kappa=None,
+    where=None,
+    start=None,
+    *,
+    rate=revolution_rate,
+    time_scale=_time_scale,
+    handover=HANDOVER,
+    below=MACRO_BELOW,
 ) -> MacroResult:
     """The spiral from the circular orbit `r = 1` to the hand-over, in macro steps.
 
@@ -203,6 +213,12 @@ def macro_integrate(
     the start state, with `k = 0`. `start` (`[n, B]`) is the start state, by default
     the circle `r = 1` with the rest zero: given as functions of the inputs, it carries
     their tangents (a circular start's derivatives with respect to its eccentricity).
+
+    Another system of the same shape (`multirev_elliptic`'s) passes its own `rate(x,
+    eps, kappa)` (`dX/dk`), `time_scale(x, eps, kappa)` (`dk/du`, the revolutions over
+    which its slow variables change by their own size: the local ratio is `1/(4 pi
+    time_scale)`), `handover` (the local ratio of the hand-over) and `below` (the eps
+    below which a trajectory takes macro steps).
     """
     m = _DOPRI8
     batch = eps.shape[0]
@@ -210,10 +226,12 @@ def macro_integrate(
     x0 = jnp.zeros((n, batch)).at[0].set(1.0) if start is None else start
 
     def local_ratio(x):
+        if time_scale is not _time_scale:
+            return 1.0 / (4.0 * jnp.pi * time_scale(x, eps, kappa))
         a = eps if kappa is None else eps * jnp.exp(kappa * x[4])
         return a * x[0] * x[0]
 
-    active0 = eps < MACRO_BELOW
+    active0 = eps < below
     if where is not None:
         active0 = active0 & where
     zeros = jnp.zeros(batch)
@@ -234,13 +252,13 @@ def macro_integrate(
         h = jnp.where(landing, jnp.ceil(k) - k, du)
 
         def g(xi):
-            return jnp.where(landing, 1.0, _time_scale(xi, eps, kappa))
+            return jnp.where(landing, 1.0, time_scale(xi, eps, kappa))
 
         def stage(i, state):  # one copy of the micro revolutions in the compiled loop
             fs, gs = state
             w = a_matrix[i][:, None] * gs  # the stage's weights times g at each stage
             xi = x + h * jnp.einsum("sb,snb->nb", w, fs)
-            return fs.at[i].set(revolution_rate(xi, eps, kappa)), gs.at[i].set(g(xi))
+            return fs.at[i].set(rate(xi, eps, kappa)), gs.at[i].set(g(xi))
 
         # The first stage is the last of the step before (FSAL), except on the first step.
         fs = jnp.zeros((stages,) + x.shape).at[0].set(f_first)
@@ -264,7 +282,7 @@ def macro_integrate(
         f_first = jnp.where(accept, fs[-1], fs[0])
         evals = evals + jnp.where(active, stages - jnp.where(it == 0, 0, 1), 0)
         active = active & ~(accept & landing)
-        landing = landing | (accept & (local_ratio(x) >= HANDOVER))
+        landing = landing | (accept & (local_ratio(x) >= handover))
         du = jax.lax.stop_gradient(jnp.where(active & ~landing, du * factor, du))
         return it + 1, k, du, x, f_first, landing, active, evals
 
@@ -356,6 +374,23 @@ def multirev_general(
     eccentric orbit the fixed micro steps do not resolve the periapsis passes. The
     outputs are those of the fast engine, in the order of `COLUMNS`.
     """
+    handover = circular_handover(rows, macro_tol, max_macro_steps)
+    return energy_tail(rows, handover, rtol, atol, max_steps, method)
+
+
+class Handover(NamedTuple):
+    """Where a macro phase hands a trajectory over to the energy system's direct
+    integration: from `sigma0` with the state `y0 = (r, theta, gamma, x, s)`."""
+
+    sigma0: Float[Array, " batch"]
+    y0: tuple
+    evaluations: Float[Array, " batch"]  # micro steps, in fact (see `circular_handover`)
+    ok: Bool[Array, " batch"]
+
+
+def circular_handover(rows: tuple, macro_tol, max_macro_steps: int) -> Handover:
+    """`multirev_general`'s macro phase from circular starts (`e0 = 0`); the other
+    lanes start at the start, `sigma0 = 0`. `evaluations` counts micro steps."""
     eps, kappa, lam, e0, nu0 = rows
     energy0, gamma0 = initial_energy(e0, nu0)
     span = 0.5 * lam * lam - energy0
@@ -375,18 +410,28 @@ def multirev_general(
     # The direct state (r, theta, gamma, x, s): the macro phase's time is left behind,
     # the direct one's is that of `x` at the end (the rocket equation).
     y0 = (r, 2.0 * jnp.pi * macro.revolutions, gamma, growth_from_delta_v(w, kappa), s)
+    micro = macro.evaluations * (MICRO_REVOLUTIONS * MICRO_STEPS)
+    return Handover(sigma0, y0, micro, macro.ok)
+
+
+def energy_tail(rows: tuple, handover: Handover, rtol, atol, max_steps: int, method: str):
+    """The energy system's direct integration from the hand-over to the target, and the
+    outputs in the order of `COLUMNS` (steps: direct and micro)."""
+    eps, kappa, lam, e0, nu0 = rows
+    energy0, _ = initial_energy(e0, nu0)
+    span = 0.5 * lam * lam - energy0
     y1, done, direct_steps = integrate(
         energy_field_batched,
-        sigma0,
-        y0,
+        handover.sigma0,
+        handover.y0,
         (eps, kappa, energy0, span),
         rtol,
         atol,
         max_steps,
         method,
     )
-    steps = direct_steps + macro.evaluations * (MICRO_REVOLUTIONS * MICRO_STEPS)
-    return energy_outputs(eps, kappa, y1, done & macro.ok, steps)
+    steps = direct_steps + handover.evaluations
+    return energy_outputs(eps, kappa, y1, done & handover.ok, steps)
 
 
 class MultirevEngine(AbstractEngine):
@@ -404,6 +449,7 @@ class MultirevEngine(AbstractEngine):
 
     direct: FastEngine
     macro_tol: float = eqx.field(static=True, default=DEFAULT_MACRO_TOL)
+    elliptic: bool = eqx.field(static=True, default=True)
     fusable = True
 
     def __call__(self, problem):
@@ -428,6 +474,14 @@ class MultirevEngine(AbstractEngine):
         rtol, atol = d.tolerances(problem)
         macro_tol = self.macro_tol if d.accuracy is None else d.accuracy / 10.0
         rows = tuple(problem.full(n) for n in Energy.parameters)
+        if problem.e0 is not None and self.elliptic:
+            from .multirev_elliptic import multirev_eccentric  # it builds on this module
+
+            return multirev_eccentric(
+                rows, _takes_elliptic(problem), rtol, atol, d.max_steps,
+                jax.lax.stop_gradient(macro_tol), d.method, macro_budget(d.max_steps),
+                d.accuracy, d.ceiling,
+            )  # fmt: skip
         return multirev_general(
             rows, rtol, atol, d.max_steps, jax.lax.stop_gradient(macro_tol), d.method,
             macro_budget(d.max_steps),
@@ -439,17 +493,41 @@ class MultirevEngine(AbstractEngine):
         direct = self.direct.estimated_steps(problem)
         if problem.steering is not None:
             return direct
+        if problem.e0 is not None:
+            from .multirev_elliptic import estimated_steps_elliptic
+
+            direct = jnp.where(
+                _takes_elliptic(problem), estimated_steps_elliptic(_rows(problem)), direct
+            )
         return jnp.where(_takes_macro(problem), 2.0 * estimated_steps_multirev(problem.eps), direct)
 
     def for_group(self, problem):
         # No macro step in the group: the direct engine gives the same results, and is a
-        # smaller function to trace and compile.
-        takes = np.asarray(_takes_macro(problem)) if problem.e0 is not None else None
-        none = concrete_min(problem.eps) >= MACRO_BELOW or (takes is not None and not takes.any())
-        none = none or problem.steering is not None
-        return self.direct if none else self
+        # smaller function to trace and compile; no eccentric one: the circular engine.
+        d = self.direct
+        if problem.steering is not None:
+            return self.direct
+        if problem.e0 is None:
+            return self.direct if concrete_min(problem.eps) >= MACRO_BELOW else self
+        takes = np.asarray(_takes_macro(problem))
+        elliptic = bool(np.asarray(_takes_elliptic(problem)).any())
+        if not (takes.any() or elliptic):
+            return self.direct
+        return self if elliptic == self.elliptic else MultirevEngine(d, self.macro_tol, elliptic)
 
 
 def _takes_macro(problem):
     """Which trajectories take macro steps: circular starts below `MACRO_BELOW`."""
     return (problem.value("e0") == 0.0) & (problem.eps < MACRO_BELOW)
+
+
+def _rows(problem):
+    return tuple(problem.full(n) for n in Energy.parameters)
+
+
+def _takes_elliptic(problem):
+    """Which trajectories take `multirev_elliptic`'s macro steps: eccentric starts
+    where its estimate is below direct integration's (`takes_elliptic`)."""
+    from .multirev_elliptic import takes_elliptic
+
+    return takes_elliptic(_rows(problem))

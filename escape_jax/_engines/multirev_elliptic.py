@@ -1,0 +1,235 @@
+"""The multi-revolution engine for elliptic starts.
+
+`multirev`'s scheme (micro revolutions, macro steps in `u`, a hand-over on a whole
+revolution) on the osculating elements of `escape_jax._physics.elements`, for a start
+on an eccentric orbit (`e0 > 0`) with thrust along the velocity:
+
+1. **Micro revolutions.** `dX/dk` at `X = (h, ex, ey, x, s)` from six revolutions
+   integrated from `X` at `theta = 0` (mod `2 pi`), three forward and three backward,
+   with `MICRO_STEPS` fixed Dopri8 steps each, by the central difference of order six on
+   their increments, `F = (45 (D1 - D-1) - 9 (D2 - D-2) + (D3 - D-3))/60`. Fixed steps
+   in the polar angle resolve a periapsis pass evenly in angle, and every micro
+   revolution, whatever its state, evaluates the field at the same angles: their sines
+   and cosines are constants of the compiled program. The increments are integrated
+   from zero.
+2. **Macro steps**: `multirev.macro_integrate`, in `u` with `dk/du = 1/(4 pi A a^2)`
+   (`A` the thrust acceleration, `a` the osculating semi-major axis), landing on a
+   whole revolution `K` once `A a^2` reaches `HANDOVER`: the state there is the
+   physical one at `theta = 2 pi K`, so the phasing of the periapsis passes is kept.
+3. **Hand-over** to the energy system's direct integration (`rk.integrate` of
+   `energy_field_batched`) from the energy reached to the target, with
+   `theta = 2 pi K`.
+
+Where direct integration is cheaper (the estimate `estimated_steps_elliptic` against
+the direct engine's), a trajectory is integrated directly from the start.
+"""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jaxtyping import Array, Float
+
+from .._core import x64 as _x64  # noqa: F401 (switches JAX to 64-bit floats; see _x64)
+from .._core.config import fused
+from .._physics.elements import elements_field, initial_elements, polar_state, semi_major_axis
+from .._physics.energy import initial_energy
+from .._physics.estimates import tolerance_for_accuracy_general
+from .multirev import circular_handover, energy_tail, Handover, macro_integrate
+from .rk import combine, METHODS
+
+
+MICRO_STEPS = 40
+"""Fixed Dopri8 steps per micro revolution."""
+
+REACH = 3
+"""Micro revolutions each way per evaluation of `dX/dk` (central difference of order 6)."""
+
+HANDOVER = 4e-4
+"""The `A a^2` (thrust over local gravity at the osculating semi-major axis) above which
+the direct integration takes over."""
+
+MACRO_TOL_FACTOR = 0.01
+"""The macro steps' tolerance here, relative to the circular engine's."""
+
+_DOPRI8 = METHODS["dopri8"]
+# Central-difference weights of order 6 on D1 - D-1, D2 - D-2, D3 - D-3.
+_WEIGHTS = (45.0 / 60.0, -9.0 / 60.0, 1.0 / 60.0)
+
+
+def _angles(steps: int):
+    """`(cos, sin)` of the stage angles of `REACH * steps` forward steps of `2 pi/steps`
+    from `theta = 0`, `[REACH * steps, stages]` (the first 12 stages of Dopri8: the
+    13th serves only the error estimate)."""
+    nodes = np.concatenate([[0.0], _DOPRI8.c[: len(_DOPRI8.a) - 1]])
+    theta = (np.arange(REACH * steps)[:, None] + nodes[None, :]) * (2.0 * np.pi / steps)
+    return np.cos(theta), np.sin(theta)
+
+
+def _revolutions(start, eps, kappa, sign, steps: int):
+    """Increments after 1 .. `REACH` revolutions from `start` (`[5, B]`) at `theta = 0`,
+    forward where `sign` is 1 and backward where it is -1 (`[B]`): `[REACH, 5, B]`."""
+    m = _DOPRI8
+    h = sign * (2.0 * jnp.pi / steps)
+    if fused():
+        start = tuple(start[i] for i in range(start.shape[0]))
+
+        def field(x, c, s):
+            return elements_field(x, c, sign * s, eps, kappa)
+    else:
+
+        def field(x, c, s):
+            return jnp.stack(elements_field(x, c, sign * s, eps, kappa))
+
+    def plus(x, d, c=None):  # x + d (+ h c), per component
+        if c is None:
+            return jax.tree.map(jnp.add, x, d)
+        return jax.tree.map(lambda xi, di, ci: xi + di + h * ci, x, d, c)
+
+    def step(d, xs):
+        cos, sin = xs
+        ks = [field(plus(start, d), cos[0], sin[0])]
+        for i, row in enumerate(m.a[:-1]):
+            ks.append(field(plus(start, d, combine(row, ks)), cos[i + 1], sin[i + 1]))
+        d = jax.tree.map(lambda di, ci: di + h * ci, d, combine(m.b_sol, ks))
+        return d, d
+
+    cos, sin = _angles(steps)
+    zero = jax.tree.map(jnp.zeros_like, start)
+    _, ds = jax.lax.scan(step, zero, (jnp.asarray(cos), jnp.asarray(sin)))
+    ends = np.arange(1, REACH + 1) * steps - 1
+    return jnp.stack([jnp.stack(jax.tree.map(lambda d: d[j], ds)) for j in ends])
+
+
+def revolution_rate(state, eps, kappa, steps: int | None = None):
+    """`dX/dk` at `state` (`[5, B]`, at `theta = 0`) from `2 REACH` micro revolutions of
+    `steps` steps each (default `MICRO_STEPS`)."""
+    steps = MICRO_STEPS if steps is None else steps
+    batch = state.shape[1]
+    both = jnp.concatenate([state, state], axis=1)  # forward and backward in one scan
+    sign = jnp.concatenate([jnp.full(batch, 1.0), jnp.full(batch, -1.0)])
+    d = _revolutions(both, jnp.concatenate([eps, eps]), jnp.concatenate([kappa, kappa]), sign,
+                     steps)  # fmt: skip
+    fwd, bwd = d[:, :, :batch], d[:, :, batch:]
+    return sum(wj * (fwd[j] - bwd[j]) for j, wj in enumerate(_WEIGHTS))
+
+
+def _acceleration(state, eps, kappa):
+    return eps * (1.0 + kappa * state[3])
+
+
+def _time_scale(state, eps, kappa):
+    """Revolutions over which `a` changes by its own size, about: `1/(4 pi A a^2)`."""
+    a = semi_major_axis(state[0], state[1], state[2])
+    return 1.0 / (4.0 * jnp.pi * _acceleration(state, eps, kappa) * a * a)
+
+
+def elliptic_handover(rows: tuple, where, macro_tol, max_macro_steps: int) -> Handover:
+    """The macro phase from the starts `where` (`[B]` bool; eccentric or not), to a
+    whole revolution `K` where `A a^2` reaches `HANDOVER`; the other lanes, and those
+    at the hand-over ratio from the start, start at the start (`sigma0 = 0`)."""
+    eps, kappa, lam, e0, nu0 = rows
+    energy0, gamma0 = initial_energy(e0, nu0)
+    span = 0.5 * lam * lam - energy0
+    zero = jnp.zeros_like(eps)
+    start = jnp.stack([*initial_elements(e0, nu0, zero), zero, zero])
+    macro = macro_integrate(
+        eps,
+        macro_tol,
+        max_macro_steps,
+        kappa=kappa,
+        where=where,
+        start=start,
+        rate=revolution_rate,
+        time_scale=_time_scale,
+        handover=HANDOVER,
+        below=np.inf,
+    )
+    h, ex, ey, x, s = macro.state
+    took = macro.revolutions > 0.0
+    r, gamma, energy = polar_state(h, ex, ey)
+    sigma0 = jnp.where(took, (energy - energy0) / span, 0.0)
+    sigma0 = jnp.where(macro.ok, sigma0, 1.0)  # a failed macro phase: no direct steps
+    y0 = (
+        jnp.where(took, r, 1.0),
+        2.0 * jnp.pi * macro.revolutions,
+        jnp.where(took, gamma, gamma0),
+        jnp.where(took, x, 0.0),
+        jnp.where(took, s, 0.0),
+    )
+    micro = macro.evaluations * (2 * REACH * MICRO_STEPS)
+    return Handover(sigma0, y0, micro, macro.ok)
+
+
+def tail_tolerance(rows: tuple, handover: Handover, accuracy, ceiling):
+    """The tolerance law of the direct part (`tolerance_for_accuracy_general`) on the
+    revolutions it flies: the problem from the hand-over state, rescaled to its radius
+    (`eps' = A r^2`, the eccentricity and true anomaly there)."""
+    eps, kappa, lam, _, _ = rows
+    r, _, gamma, x, _ = handover.y0
+    energy0, _ = initial_energy(rows[3], rows[4])
+    energy = energy0 + (0.5 * lam * lam - energy0) * handover.sigma0
+    # At r: p = r^2 v^2 cos^2(gamma) and e cos(nu) = p/r - 1, e sin(nu) = (p/r) tan(gamma).
+    v2 = 2.0 * (energy + 1.0 / r)
+    p_r = r * v2 * jnp.cos(gamma) ** 2
+    e = jnp.hypot(p_r - 1.0, p_r * jnp.tan(gamma))
+    nu = jnp.arctan2(p_r * jnp.tan(gamma), p_r - 1.0)
+    a_r2 = eps * (1.0 + kappa * x) * r * r
+    return tolerance_for_accuracy_general(a_r2, kappa, lam, e, nu, accuracy, ceiling)
+
+
+def multirev_eccentric(
+    rows: tuple,
+    where,
+    rtol,
+    atol,
+    max_steps: int,
+    macro_tol,
+    method: str = "dopri8",
+    max_macro_steps: int = 4096,
+    accuracy=None,
+    ceiling=1e-6,
+) -> Float[Array, "batch 9"]:
+    """The generalised problem with macro steps from circular and eccentric starts;
+    `rows` the five parameters `(eps, kappa, lam, e0, nu0)`, `[B]` each.
+
+    Circular starts below `MACRO_BELOW` take `multirev.circular_handover`'s macro phase
+    (as in `multirev_general`, with the same numbers), the eccentric starts of `where`
+    this module's; one direct integration of the energy system then carries every lane
+    to the target. `rtol`, `atol` (`[B]` or scalars) are the direct integration's; with
+    `accuracy`, the eccentric lanes' direct part gets `tail_tolerance` instead.
+    """
+    e0 = rows[3]
+    circular = circular_handover(rows, macro_tol, max_macro_steps)
+    elliptic = elliptic_handover(
+        rows, where & (e0 > 0.0), macro_tol * MACRO_TOL_FACTOR, max_macro_steps
+    )
+    pick = where & (e0 > 0.0)
+    if accuracy is not None:
+        tail = jax.lax.stop_gradient(tail_tolerance(rows, elliptic, accuracy, ceiling))
+        rtol = jnp.where(pick, tail, rtol)
+        atol = jnp.where(pick, tail, atol)
+
+    def choose(a, b):
+        return jax.tree.map(lambda ai, bi: jnp.where(pick, ai, bi), a, b)
+
+    handover = Handover(
+        choose(elliptic.sigma0, circular.sigma0),
+        choose(elliptic.y0, circular.y0),
+        elliptic.evaluations + circular.evaluations,
+        elliptic.ok & circular.ok,
+    )
+    return energy_tail(rows, handover, rtol, atol, max_steps, method)
+
+
+def estimated_steps_elliptic(rows: tuple) -> Array:
+    """A conservative estimate of the steps (micro and direct) of an eccentric start
+    through this engine at the default tolerances."""
+    eps = rows[0]
+    return 2.0 * (200.0 * 2 * REACH * MICRO_STEPS + 400.0 * 30.0) + 0.0 * eps
+
+
+def takes_elliptic(rows: tuple) -> Array:
+    """Which trajectories take macro steps: eccentric starts where
+    `estimated_steps_elliptic` is below the direct engine's steps."""
+    eps, _, _, e0, _ = rows
+    return (e0 > 0.0) & (eps < 4e-6)
