@@ -450,6 +450,7 @@ class MultirevEngine(AbstractEngine):
     direct: FastEngine
     macro_tol: float = eqx.field(static=True, default=DEFAULT_MACRO_TOL)
     elliptic: bool = eqx.field(static=True, default=True)
+    circular: bool = eqx.field(static=True, default=True)
     fusable = True
 
     def __call__(self, problem):
@@ -480,7 +481,7 @@ class MultirevEngine(AbstractEngine):
             return multirev_eccentric(
                 rows, _takes_elliptic(problem), rtol, atol, d.max_steps,
                 jax.lax.stop_gradient(macro_tol), d.method, macro_budget(d.max_steps),
-                d.accuracy, d.ceiling,
+                d.accuracy, d.ceiling, self.circular,
             )  # fmt: skip
         return multirev_general(
             rows, rtol, atol, d.max_steps, jax.lax.stop_gradient(macro_tol), d.method,
@@ -513,7 +514,8 @@ class MultirevEngine(AbstractEngine):
         elliptic = bool(np.asarray(_takes_elliptic(problem)).any())
         if not (takes.any() or elliptic):
             return self.direct
-        return self if elliptic == self.elliptic else MultirevEngine(d, self.macro_tol, elliptic)
+        circular = bool(takes.any())
+        return MultirevEngine(d, self.macro_tol, elliptic, circular or not elliptic)
 
 
 def _takes_macro(problem):

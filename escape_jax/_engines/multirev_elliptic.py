@@ -31,9 +31,14 @@ from jaxtyping import Array, Float
 
 from .._core import x64 as _x64  # noqa: F401 (switches JAX to 64-bit floats; see _x64)
 from .._core.config import fused
-from .._physics.elements import elements_field, initial_elements, polar_state, semi_major_axis
+from .._physics.elements import (  # noqa: F401 (initial_elements: for the tests too)
+    elements_field,
+    initial_elements,
+    polar_state,
+    semi_major_axis,
+)
 from .._physics.energy import initial_energy
-from .._physics.estimates import tolerance_for_accuracy_general
+from .._physics.estimates import estimated_revolutions_general, tolerance_for_accuracy_general
 from .multirev import circular_handover, energy_tail, Handover, macro_integrate
 from .rk import combine, METHODS
 
@@ -47,6 +52,9 @@ REACH = 3
 HANDOVER = 4e-4
 """The `A a^2` (thrust over local gravity at the osculating semi-major axis) above which
 the direct integration takes over."""
+
+LOOP_STAGES = True
+"""Whether a micro step's stages run in a loop (a smaller program) or unrolled."""
 
 MACRO_TOL_FACTOR = 0.01
 """The macro steps' tolerance here, relative to the circular engine's."""
@@ -93,9 +101,30 @@ def _revolutions(start, eps, kappa, sign, steps: int):
         d = jax.tree.map(lambda di, ci: di + h * ci, d, combine(m.b_sol, ks))
         return d, d
 
+    stages = len(m.a)  # the 13th stage serves only the error estimate
+    a_matrix = np.zeros((stages, stages))
+    for i, row in enumerate(m.a[:-1]):
+        a_matrix[i + 1, : len(row)] = row
+    b_sol = jnp.asarray(m.b_sol[:stages])
+
+    def looped(d, xs):  # the stages in a loop: one copy of the field in the program
+        cos, sin = xs
+        base = jnp.stack(plus(start, d)) if fused() else start + d
+
+        def stage(i, ks):
+            x = base + h * jnp.einsum("s,snb->nb", jnp.asarray(a_matrix)[i], ks)
+            x = tuple(x[j] for j in range(x.shape[0])) if fused() else x
+            return ks.at[i].set(jnp.stack(field(x, cos[i], sin[i])))
+
+        ks = jax.lax.fori_loop(0, stages, stage, jnp.zeros((stages,) + base.shape))
+        inc = h * jnp.einsum("s,snb->nb", b_sol, ks)
+        d = jax.tree.map(jnp.add, d, tuple(inc[j] for j in range(inc.shape[0])) if fused() else inc)
+        return d, d
+
     cos, sin = _angles(steps)
     zero = jax.tree.map(jnp.zeros_like, start)
-    _, ds = jax.lax.scan(step, zero, (jnp.asarray(cos), jnp.asarray(sin)))
+    body = looped if LOOP_STAGES else step
+    _, ds = jax.lax.scan(body, zero, (jnp.asarray(cos), jnp.asarray(sin)))
     ends = np.arange(1, REACH + 1) * steps - 1
     return jnp.stack([jnp.stack(jax.tree.map(lambda d: d[j], ds)) for j in ends])
 
@@ -188,6 +217,7 @@ def multirev_eccentric(
     max_macro_steps: int = 4096,
     accuracy=None,
     ceiling=1e-6,
+    circular: bool = True,
 ) -> Float[Array, "batch 9"]:
     """The generalised problem with macro steps from circular and eccentric starts;
     `rows` the five parameters `(eps, kappa, lam, e0, nu0)`, `[B]` each.
@@ -197,13 +227,16 @@ def multirev_eccentric(
     this module's; one direct integration of the energy system then carries every lane
     to the target. `rtol`, `atol` (`[B]` or scalars) are the direct integration's; with
     `accuracy`, the eccentric lanes' direct part gets `tail_tolerance` instead.
+    `circular=False` (static) leaves the circular macro phase out of the compiled
+    program, for buckets where no lane takes it.
     """
     e0 = rows[3]
-    circular = circular_handover(rows, macro_tol, max_macro_steps)
-    elliptic = elliptic_handover(
-        rows, where & (e0 > 0.0), macro_tol * MACRO_TOL_FACTOR, max_macro_steps
-    )
     pick = where & (e0 > 0.0)
+    elliptic = elliptic_handover(rows, pick, macro_tol * MACRO_TOL_FACTOR, max_macro_steps)
+    if circular:
+        others = circular_handover(rows, macro_tol, max_macro_steps)
+    else:  # the lanes not picked start at the start in `elliptic` too
+        others = elliptic._replace(evaluations=jnp.zeros_like(e0), ok=e0 == e0)
     if accuracy is not None:
         tail = jax.lax.stop_gradient(tail_tolerance(rows, elliptic, accuracy, ceiling))
         rtol = jnp.where(pick, tail, rtol)
@@ -213,23 +246,45 @@ def multirev_eccentric(
         return jax.tree.map(lambda ai, bi: jnp.where(pick, ai, bi), a, b)
 
     handover = Handover(
-        choose(elliptic.sigma0, circular.sigma0),
-        choose(elliptic.y0, circular.y0),
-        elliptic.evaluations + circular.evaluations,
-        elliptic.ok & circular.ok,
+        choose(elliptic.sigma0, others.sigma0),
+        choose(elliptic.y0, others.y0),
+        elliptic.evaluations + others.evaluations,
+        elliptic.ok & others.ok,
     )
     return energy_tail(rows, handover, rtol, atol, max_steps, method)
 
 
+def _revolutions_and_steps(rows: tuple):
+    """`(N, micro and direct steps here, direct steps)`: the revolutions to the target
+    (`estimated_revolutions_general`) and what each way is measured to take at the
+    default accuracy (1e-9).
+
+    Measured from perigee starts at e0 = 0.2, 0.5 and 0.7265 (eps 1e-5 .. 3e-7, Isp
+    2000 s, C3 = 1 km^2/s^2; benchmarks/bench_gto.py): the macro path takes about
+    `6300 ln N - 8000` steps (25,900 at N = 318, 64,200 at N = 79,745), the direct
+    engine `35 + 100 e0^2` a revolution (84-102 at e0 = 0.7265, 35-47 at 0.2; more at
+    larger N, where the tolerance law tightens).
+    """
+    eps, kappa, lam, e0, nu0 = rows
+    revs = estimated_revolutions_general(eps, kappa, lam, e0, nu0)
+    macro = 6300.0 * jnp.log(revs) - 8000.0
+    return revs, macro, (35.0 + 100.0 * e0 * e0) * revs
+
+
 def estimated_steps_elliptic(rows: tuple) -> Array:
-    """A conservative estimate of the steps (micro and direct) of an eccentric start
-    through this engine at the default tolerances."""
-    eps = rows[0]
-    return 2.0 * (200.0 * 2 * REACH * MICRO_STEPS + 400.0 * 30.0) + 0.0 * eps
+    """A conservative estimate of the steps (micro and direct) of a start through this
+    engine at the default tolerances: 1.5 times the measured law of
+    `_revolutions_and_steps`, and at least 20,000."""
+    _, macro, _ = _revolutions_and_steps(rows)
+    return jnp.maximum(1.5 * macro, 20_000.0)
 
 
 def takes_elliptic(rows: tuple) -> Array:
-    """Which trajectories take macro steps: eccentric starts where
-    `estimated_steps_elliptic` is below the direct engine's steps."""
-    eps, _, _, e0, _ = rows
-    return (e0 > 0.0) & (eps < 4e-6)
+    """Which trajectories take macro steps: eccentric starts where the macro path is
+    measured cheaper than direct integration (`_revolutions_and_steps`) and whose
+    start is well below the hand-over ratio (`A a^2 < HANDOVER / 4`)."""
+    eps, kappa, lam, e0, nu0 = rows
+    _, macro, direct = _revolutions_and_steps(rows)
+    h, ex, ey = initial_elements(e0, nu0, jnp.zeros_like(eps))
+    a = semi_major_axis(h, ex, ey)
+    return (e0 > 0.0) & (e0 < 1.0) & (macro < direct) & (eps * a * a < HANDOVER / 4.0)
