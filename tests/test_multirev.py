@@ -228,11 +228,13 @@ def test_generalised_problem_agrees_with_direct_integration():
 
 
 def test_generalised_elliptic_start_is_integrated_directly():
-    # On an eccentric orbit the fixed micro steps would not resolve the periapsis: the
-    # engine integrates such a start directly, exactly as the fast general engine.
+    # An eccentric start of few revolutions (140 here), where direct integration is
+    # cheaper than macro steps (`multirev_elliptic.takes_elliptic`; below about eps =
+    # 2e-5 from this orbit they take over, tests/test_multirev_elliptic.py): the engine
+    # integrates it directly, exactly as the fast general engine.
     kw = {"exhaust_velocity": 2.0, "eccentricity": 0.5, "true_anomaly": 1.0}
-    m = ej.solve(np.array([2e-5, 2e-5]), 1.0, 1.0, engine="multirev", **kw)
-    d = ej.solve(np.array([2e-5, 2e-5]), 1.0, 1.0, engine="fast", **kw)
+    m = ej.solve(np.array([1e-4, 1e-4]), 1.0, 1.0, engine="multirev", **kw)
+    d = ej.solve(np.array([1e-4, 1e-4]), 1.0, 1.0, engine="fast", **kw)
     for q in ("radius", "time", "delta_v", "revolutions"):
         np.testing.assert_allclose(getattr(m, q), getattr(d, q), rtol=1e-13, err_msg=q)
 
