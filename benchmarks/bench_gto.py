@@ -65,7 +65,7 @@ def solve(a, isp, repeats, **kw):
     values = {q: np.asarray(getattr(r, q)) for q in (*OUTPUTS, "flight_path_angle")}
     return values, {
         "first_s": first,
-        "median_s": statistics.median(times),
+        "median_s": statistics.median(times) if times else first,
         "steps": int(np.asarray(r.num_steps).sum()),
         "ok": int((np.asarray(r.status) == 0).sum()),
     }
@@ -156,9 +156,8 @@ def compare(label, a, isp, repeats, heyoka_tols, skip):
     for k, v in row.items():
         if isinstance(v, dict):
             ratio = row["direct"]["median_s"] / v["median_s"]
-            print(
-                f"  {k:14s} {v['median_s']:8.3f} s  error {v['error']:.1e}  direct/this {ratio:6.2f}"
-            )
+            seconds, error = v["median_s"], v["error"]
+            print(f"  {k:14s} {seconds:8.3f} s  error {error:.1e}  direct/this {ratio:6.2f}")
     for k, v in row.items():
         if k.startswith("heyoka"):
             print(f"  auto vs {k}: {v['median_s'] / row['auto']['median_s']:.2f}x faster")
@@ -192,11 +191,10 @@ def main():
             rows[f"{eps:g}"] = compare(
                 f"one trajectory at eps {eps:g}", a, isp, args.repeats, [tols[0]], skip | {"heyoka"}
             )
-        base = rows["1e-05"]["auto"]["median_s"]
+        base, direct = (rows["1e-05"][k]["median_s"] for k in ("auto", "direct"))
         for k, v in rows.items():
-            print(
-                f"  eps {k}: auto {v['auto']['median_s'] / base:.1f}x the time at 1e-5 (direct: {v['direct']['median_s'] / rows['1e-05']['direct']['median_s']:.1f}x)"
-            )
+            auto, slow = v["auto"]["median_s"] / base, v["direct"]["median_s"] / direct
+            print(f"  eps {k}: auto {auto:.1f}x the time at 1e-5 (direct: {slow:.1f}x)")
         report["single"] = rows
     print(write_json("bench_gto.json", report))
 
