@@ -351,7 +351,8 @@ def solve(
     as without them); otherwise the energy formulation does (`ArcLength()` stands for
     `Energy()` there), over the active parameters alone. The engines are the same:
     `"fast"` (the lean batched stepper, Dopri8 or Vern9, no controller of one's own),
-    `"multirev"` (the same with macro steps for circular starts below eps = 5e-5) and
+    `"multirev"` (the same with macro steps for circular starts below eps = 5e-5, and
+    for eccentric starts where they are cheaper: from GTO below eps of about 1e-5) and
     `"diffrax"`. Away from the seed's case, at the default `rtol`/`atol` the fast
     engines give each trajectory the tolerance of `tolerance_for_accuracy_general` for
     a relative accuracy of 1e-9, never looser than 1e-13 (tighter from eccentric orbits

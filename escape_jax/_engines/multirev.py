@@ -38,8 +38,8 @@ the characteristic velocity `w` and the path `s` added and `a = eps exp(kappa w)
 same field covers a finite exhaust velocity (the rocket equation, as in the energy system):
 `multirev_general` runs the generalised problem from circular starts, handing over to
 the energy formulation, which also carries it to a target energy `lam^2/2 > 0`.
-Elliptic starts are integrated directly (the fixed micro steps would not resolve an
-eccentric orbit's periapsis).
+Elliptic starts take the same macro loop on osculating elements
+(`multirev_elliptic`) where that is cheaper than direct integration.
 
 Everything is a pure JAX function of eps: `jax.jvp` goes through the while loops and
 scans (the step sizes are not differentiated, as in diffrax), and `_solve`'s custom JVP
@@ -370,9 +370,9 @@ def multirev_general(
     mass flow of `kappa` until the local ratio `a r^2` reaches `HANDOVER`; the energy
     formulation (its batched field) then goes from
     the energy reached, `E = (q - 1)/(2 r)`, to the target `lam^2/2`, from
-    `theta = 2 pi K`. Elliptic starts are integrated directly from the start: on an
-    eccentric orbit the fixed micro steps do not resolve the periapsis passes. The
-    outputs are those of the fast engine, in the order of `COLUMNS`.
+    `theta = 2 pi K`. Elliptic starts are integrated directly from the start here
+    (`multirev_elliptic.multirev_eccentric` gives them macro steps). The outputs are
+    those of the fast engine, in the order of `COLUMNS`.
     """
     handover = circular_handover(rows, macro_tol, max_macro_steps)
     return energy_tail(rows, handover, rtol, atol, max_steps, method)
@@ -439,9 +439,11 @@ class MultirevEngine(AbstractEngine):
     thrust ratio `a r^2` is below `HANDOVER`, then the `direct` engine's stepper to the
     target.
 
-    Macro steps are taken from circular starts with eps below `MACRO_BELOW`; every
-    other trajectory is integrated directly from the start, exactly as by `direct` (a
-    group with no macro step is handed to it, `for_group`). `direct`'s tolerances
+    Macro steps are taken from circular starts with eps below `MACRO_BELOW`, and from
+    eccentric starts where `multirev_elliptic.takes_elliptic` finds them cheaper
+    (`elliptic`, `circular`: whether a bucket's program has either macro phase,
+    `for_group`); every other trajectory is integrated directly from the start, exactly
+    as by `direct` (a group with no macro step is handed to it, `for_group`). `direct`'s tolerances
     govern the direct part and `macro_tol` the macro steps. With `direct.accuracy`: in
     the seed's case the tolerance law on the revolutions left at the hand-over,
     otherwise the problem's law from the start; the macro tolerance is `accuracy / 10`.
