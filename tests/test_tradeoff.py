@@ -128,3 +128,33 @@ def test_max_apoapsis_bounds_the_last_coasts():
     np.testing.assert_allclose(np.asarray(low.delta_v), float(cont.delta_v), rtol=1e-10)
     with pytest.raises(ValueError, match="max_apoapsis must be a finite positive length"):
         ej.solve(EPS, **KW, throttle=ej.PerigeeArcs(1.0, max_apoapsis=0.0))
+
+
+def test_the_command_line(front, capsys):
+    import json
+
+    from escape_jax.cli import main
+
+    limit = float(0.5 * (front.time[2] + front.time[3]))
+    argv = ["tradeoff", "--a", str(EPS), "--r0", "1", "--mu", "1", "--ecc", str(E0),
+            "--exhaust-velocity", str(C), "--samples", "6"]  # fmt: skip
+    assert main([*argv, "--time-limit", f"{limit!r}s", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    t = ej.tradeoff(EPS, **KW, samples=6, time_limit=limit)
+    assert out["objective"] == "propellant" and out["status_name"] == "ok"
+    assert out["half_width"] == float(t.half_width)
+    assert out["numeric"]["delta_v"] == float(t.solution.delta_v)
+    assert out["front"]["time"] == [float(x) for x in front.time]
+    assert out["units"]["half_width"] == "rad" and out["settings"]["samples"] == 6
+    assert main(argv) == 0  # the front alone, as a table
+    text = capsys.readouterr().out
+    assert "Pareto front" in text and "180.00 deg" in text
+    # Refused: a fixed half-width, a limit that is not a time, a range backwards.
+    assert main([*argv, "--perigee-arcs", "1"]) == 2
+    assert "searches the arcs' half-width" in capsys.readouterr().err
+    assert main([*argv, "--time-limit", "3km"]) == 2
+    assert main([*argv, "--half-width-range", "2,1"]) == 2
+    assert "half_width must be a range" in capsys.readouterr().err
+    # solve: --max-apoapsis goes with --perigee-arcs, and says so in the header.
+    assert main(["solve", "--a", "1e-3", "--r0", "7000km", "--max-apoapsis", "1e6km"]) == 2
+    assert "goes with --perigee-arcs" in capsys.readouterr().err

@@ -214,7 +214,8 @@ def tradeoff(
     - `refine`: half-widths sampled again in the window by the optimum (at least 1).
     - `teeth`: brackets by the feasibility frontier searched for the edge of a tooth.
     - `xtol`: the bisection's final bracket, rad.
-    - `max_iterations`, `polish_steps`: limits of the bisection and of the polish.
+    - `max_iterations`, `polish_steps`: limits of the bisection and of the polish (0:
+      no polish, and no derivatives taken).
     - `progress`: progress bars over the solves.
     - `solve_kwargs`: passed to `escape_jax.solve` (tolerances, budget, engine, ...).
 
@@ -352,7 +353,9 @@ def tradeoff(
                           max_iterations, progress)  # fmt: skip
             np.add.at(evaluations, k[rows], its)
         h0 = (window[k, 1] - window[k, 0]) / (refine + 1)
-        evaluations[k] += _polish(trade, k, best, (lo_w, hi_w), h0, xtol, polish_steps, progress)
+        if polish_steps:
+            evaluations[k] += _polish(trade, k, best, (lo_w, hi_w), h0, xtol, polish_steps,
+                                      progress)  # fmt: skip
     best_w = best.w
     ok = status == Status.ok
     where = np.where(ok, best_w, 0.5 * (lo_w + hi_w))
