@@ -188,6 +188,8 @@ def test_the_public_names_are_those_of_before():
         *("AbstractThrottle", "Continuous", "PerigeeArcs"),
         # The engineer's inputs: an orbit by its apsides, and the sphere of influence.
         *("Orbit", "sphere_of_influence"),
+        # The propellant-time trade of perigee arcs.
+        *("tradeoff", "Tradeoff", "TradeFront"),
     }
 
 
