@@ -31,6 +31,7 @@ from ._engines.diffrax import DiffraxEngine
 from ._engines.fast import FastEngine
 from ._engines.multirev import MultirevEngine
 from ._physics.arclength import ArcLength
+from ._physics.cartesian import Cartesian
 from ._physics.estimates import problem_revolutions, problem_steps
 from ._physics.formulation import AbstractBatchedFormulation, AbstractFormulation, COL
 from ._physics.tableaus import Vern9
@@ -87,6 +88,10 @@ def _engine(engine, problem, formulation, solver, controller, rtol, atol, max_st
             raise ValueError(_NOT_CALIBRATED)
         if controller is None:
             controller = dfx.PIDController(rtol=rtol, atol=atol)
+        if problem.throttle is not None and not isinstance(form, Cartesian):
+            # Coasts through diffrax: arc by arc in time, the run of record (a trajectory
+            # past its propellant bound is found so on its results).
+            form = Cartesian().for_problem(problem)
         return DiffraxEngine(form, solver, controller, max_steps)
     method = _FAST_METHODS[type(solver)]
     if accuracy is not None and method != "dopri8":

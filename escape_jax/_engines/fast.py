@@ -23,6 +23,7 @@ from .._physics.energy import (
 )
 from .._physics.estimates import problem_steps, problem_tolerance
 from .._physics.formulation import CODE_FAILED, CODE_MAX_STEPS, CODE_OK
+from .arcs import fast_arcs
 from .base import AbstractEngine
 from .rk import integrate
 
@@ -61,6 +62,8 @@ def fast_general(
     field = energy_field_batched
     if problem.steering is not None:
         args, field = (*args, problem.steering), steered_field_batched
+    if problem.throttle is not None:  # thrust arcs and coasts
+        return fast_arcs(problem, field, y0, args, rtol, atol, max_steps, method)
     y, done, steps = integrate(field, zero, y0, args, rtol, atol, max_steps, method)
     return energy_outputs(eps, kappa, y, done, steps)
 

@@ -409,7 +409,7 @@ class MultirevEngine(AbstractEngine):
     def __call__(self, problem):
         check_known(problem)
         d = self.direct
-        if problem.steering is not None:  # macro steps average tangential thrust only
+        if problem.laws:  # macro steps average continuous tangential thrust only
             return d(problem)
         if problem.is_seed:
             eps = problem.eps
@@ -437,7 +437,7 @@ class MultirevEngine(AbstractEngine):
         if problem.is_seed:
             return estimated_steps_multirev(problem.eps)
         direct = self.direct.estimated_steps(problem)
-        if problem.steering is not None:
+        if problem.laws:
             return direct
         return jnp.where(_takes_macro(problem), 2.0 * estimated_steps_multirev(problem.eps), direct)
 
@@ -446,7 +446,7 @@ class MultirevEngine(AbstractEngine):
         # smaller function to trace and compile.
         takes = np.asarray(_takes_macro(problem)) if problem.e0 is not None else None
         none = concrete_min(problem.eps) >= MACRO_BELOW or (takes is not None and not takes.any())
-        none = none or problem.steering is not None
+        none = none or bool(problem.laws)
         return self.direct if none else self
 
 

@@ -151,6 +151,7 @@ def integrate(
     atol,
     max_steps: int,
     method: str = "dopri8",
+    switch=None,
 ):
     """Integrate `dy/dsigma = field(sigma, y, args)` from `sigma0` to 1, per trajectory.
 
@@ -160,6 +161,11 @@ def integrate(
     are scalars or `[B]`. Returns `(y1, done, steps)`: the state at `sigma = 1` in the
     layout of `y0`, whether each trajectory got there within `max_steps`, and the steps
     each one took.
+
+    `switch` (a hook, `escape_jax._engines.arcs.Switch`): a state that jumps where a
+    function of it falls through zero. It sets each step's size (`switch.size`) and
+    decides what follows each step (`switch.advance`, in place of the step control
+    below); its per-trajectory carry (`switch.init`) is returned fourth.
     """
     m = METHODS[method]
     field, y0, back = _layout(field, y0)
@@ -169,14 +175,16 @@ def integrate(
     h0 = jax.lax.stop_gradient(jnp.minimum(h0, 1.0 - sigma0))
 
     def cond(carry):
-        it, _, _, _, _, done, _ = carry
+        it, _, _, _, _, done, _, _ = carry
         return (it < max_steps) & ~jnp.all(done)
 
     def step(y, h, coeffs, ks):
         return jax.tree.map(lambda yj, cj: yj + h * cj, y, combine(coeffs, ks))
 
     def body(carry):
-        it, sigma, h, y, k0, done, steps = carry
+        it, sigma, h, y, k0, done, steps, aux = carry
+        if switch is not None:
+            h = switch.size(h, aux)
         # FSAL: the first stage is the last one of the step before; else evaluated here.
         ks = [k0 if m.fsal else field(sigma, y, args)]
         for i in range(len(m.a)):
@@ -189,6 +197,8 @@ def integrate(
             y1,
         )
         scaled = jax.lax.stop_gradient(jnp.sqrt(_sum_squares(err) / n))
+        if switch is not None:
+            return it + 1, *switch.advance(sigma, h, y, y1, ks[-1], k0, scaled, done, steps, aux)
         keep = scaled < 1.0
         factor = step_factor(scaled, keep, m.error_order)
         active = ~done
@@ -204,9 +214,10 @@ def integrate(
             k0 = keep_accepted(ks[-1], k0)
         h_new = jnp.where(active, jnp.minimum(h * factor, 1.0 - sigma_new), h)
         done = done | (accept & last)
-        return it + 1, sigma_new, h_new, y, k0, done, steps + active
+        return it + 1, sigma_new, h_new, y, k0, done, steps + active, aux
 
     done0 = sigma0 >= 1.0
-    init = (0, sigma0, h0, y0, f0, done0, jnp.zeros(batch, jnp.int32))
-    _, _, _, y, _, done, steps = jax.lax.while_loop(cond, body, init)
-    return back(y), done, steps
+    aux0 = () if switch is None else switch.init(y0)
+    init = (0, sigma0, h0, y0, f0, done0, jnp.zeros(batch, jnp.int32), aux0)
+    _, _, _, y, _, done, steps, aux = jax.lax.while_loop(cond, body, init)
+    return (back(y), done, steps) + (() if switch is None else (aux,))

@@ -9,7 +9,6 @@ delta-v and the propellant follow from the time by the rocket equation.
 import diffrax as dfx
 import jax
 import jax.numpy as jnp
-import numpy as np
 import optimistix as optx
 
 from .._core import x64 as _x64  # noqa: F401 (switches JAX to 64-bit floats; see _x64)
@@ -26,6 +25,7 @@ from .formulation import (
     integrate_from_zero,
     pack,
 )
+from .kepler import coast
 
 
 # Bound on the characteristic velocity (units of v0) of a run that no propellant bound
@@ -95,43 +95,20 @@ def _switch(t, y, args, **kwargs):
     return jnp.where(args[3] > 0, s, -s)
 
 
-# Gauss-Legendre nodes for a coast's path length: the integrand sqrt(1 - e^2 cos^2 E)
-# is analytic, and a coast keeps clear of periapsis, where it is sharpest.
-_NODES, _WEIGHTS = (jnp.asarray(x) for x in np.polynomial.legendre.leggauss(96))
-
-
 def kepler_coast(y, nu_on):
     """A coast on the fixed osculating ellipse of the state `y = (x, y, vx, vy, s,
     theta, tau)` (energy below zero, prograde) to the true anomaly `nu_on`, the next
-    time it is reached: the state there and the time of flight (Kepler's equation).
-
-    The polar angle sweeps the change of true anomaly; the path is `a int sqrt(1 - e^2
-    cos^2 E) dE` over the eccentric anomaly, by Gauss-Legendre quadrature; the burn time
-    stays. `E(nu) = nu - 2 atan(b sin nu/(1 + b cos nu))`, `b = e/(1 + sqrt(1 - e^2))`,
-    is continuous in `nu`, so the anomalies need no unwrapping.
+    time it is reached: the state there and the time of flight (`kepler.coast`: Kepler's
+    equation, the path by Gauss-Legendre quadrature). The polar angle sweeps the change
+    of true anomaly; the burn time stays.
     """
     x, yy, vx, vy, s, theta, tau = y
     ex, ey, r = eccentricity_vector(x, yy, vx, vy)
     e = jnp.sqrt(ex * ex + ey * ey)
     rv, h = x * vx + yy * vy, x * vy - yy * vx
-    v2 = vx * vx + vy * vy
-    semi = 1.0 / (2.0 / r - v2)  # the semi-major axis (mu = 1)
-    p = h * h
-    nu0 = jnp.arctan2(h * rv / r, p / r - 1.0)  # e sin(nu) = h v_r, e cos(nu) = p/r - 1
-    turn = jnp.mod(nu_on - nu0, 2.0 * jnp.pi)
-    nu1 = nu0 + turn
-    b = e / (1.0 + jnp.sqrt(1.0 - e * e))
-
-    def anomaly(nu):
-        return nu - 2.0 * jnp.arctan(b * jnp.sin(nu) / (1.0 + b * jnp.cos(nu)))
-
-    big0, big1 = anomaly(nu0), anomaly(nu1)
-    mean = (big1 - e * jnp.sin(big1)) - (big0 - e * jnp.sin(big0))
-    dt = mean * semi**1.5
-    half, mid = 0.5 * (big1 - big0), 0.5 * (big1 + big0)
-    cos_e = jnp.cos(mid + half * _NODES)
-    path = semi * half * jnp.sum(_WEIGHTS * jnp.sqrt(1.0 - e * e * cos_e * cos_e))
-    r1 = p / (1.0 + e * jnp.cos(nu1))
+    semi = 1.0 / (2.0 / r - (vx * vx + vy * vy))  # the semi-major axis (mu = 1)
+    nu0 = jnp.arctan2(h * rv / r, h * h / r - 1.0)  # e sin(nu) = h v_r, e cos(nu) = p/r - 1
+    turn, nu1, r1, dt, path = coast(h, e, semi, nu0, nu_on)
     phi = jnp.arctan2(yy, x) + turn
     vr, vt = e * jnp.sin(nu1) / h, h / r1
     cos_p, sin_p = jnp.cos(phi), jnp.sin(phi)

@@ -112,6 +112,12 @@ class Energy(AbstractBatchedFormulation):
     def steers(self, steering):
         return steering is None or steering.energy_rises
 
+    def throttles(self, throttle):
+        # The thrust arcs in energy, each coast a jump on Kepler's solution where the law
+        # says where it ends: on the fast engines (`escape_jax._engines.arcs`); through
+        # diffrax, such a problem is integrated in time (`Cartesian`).
+        return throttle is None or throttle.on_at() is not None
+
     def integrate(self, problem, solver, controller, max_steps, saveat=dfx.SaveAt(t1=True)):
         eps, kappa, lam = (problem.value(n) for n in ("eps", "kappa", "lam"))
         energy0, gamma0 = initial_energy(problem.value("e0"), problem.value("nu0"))
