@@ -40,6 +40,14 @@ class AbstractThrottle(eqx.Module):
     def switching(self, x, y, vx, vy):
         """Positive where the engine is on, negative where it coasts."""
 
+    def switching_parts(self, x, y, vx, vy):
+        """`(smooth, held)`: a smooth function whose falls through zero are the
+        switches, and where the engine is held on whatever it says (`switching` is
+        `smooth` elsewhere). The fast engine looks for switches in `smooth`, away from
+        `held`: a step that passes a switch and then enters `held` does not lose it. By
+        default `(switching, False)`."""
+        return self.switching(x, y, vx, vy), False
+
     def duty(self, e0):
         """About which fraction of the time the engine is on, from an orbit of
         eccentricity `e0` (scales the revolutions that the budget expects)."""
@@ -89,6 +97,10 @@ class PerigeeArcs(AbstractThrottle):
     max_apoapsis: object = eqx.field(default=None, metadata={"unit": "m", "length": True})
 
     def switching(self, x, y, vx, vy):
+        s, on = self.switching_parts(x, y, vx, vy)
+        return jnp.where(on, jnp.ones_like(s), s)
+
+    def switching_parts(self, x, y, vx, vy):
         ex, ey, r = eccentricity_vector(x, y, vx, vy)
         e = jnp.sqrt(ex * ex + ey * ey)
         s = (ex * x + ey * y) / r - e * jnp.cos(self.half_width)
@@ -98,7 +110,7 @@ class PerigeeArcs(AbstractThrottle):
             # The apoapsis (1 + e)/(-2 E) at or beyond the limit, or an unbound orbit.
             minus_2e = 2.0 / r - (vx * vx + vy * vy)
             on = on | (1.0 + e >= minus_2e * self.max_apoapsis)
-        return jnp.where(on, jnp.ones_like(s), s)
+        return s, on
 
     def duty(self, e0):
         # The fraction of a period spent within `half_width` of periapsis on an ellipse

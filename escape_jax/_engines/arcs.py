@@ -66,6 +66,7 @@ class Carry(NamedTuple):
     coast_time: Array  # the time spent coasting
     code: Array  # a status code where a coast fails, else CODE_OK
     iterates: Array
+    held: Array  # whether the law holds the engine on at the state (`switching_parts`)
 
 
 class Switch:
@@ -80,13 +81,17 @@ class Switch:
         self.method = METHODS[method]
         self.coast_time, self.code = coast_time, code
 
-    def switching(self, sigma, y):
-        """The throttle's switching function at the energy system's state `y` (either
-        layout): the law's, of the state turned onto the `+x` axis (it depends on the
+    def parts(self, sigma, y):
+        """The throttle's `switching_parts` at the energy system's state `y` (either
+        layout): the law's, of the state turned onto the `+x` axis (they depend on the
         orbit and on the position on it, not on the polar angle)."""
         r, gamma = y[0], y[2]
         v = jnp.sqrt(2.0 * (self.energy0 + self.span * sigma + 1.0 / r))
-        return self.throttle.switching(r, 0.0, v * jnp.sin(gamma), v * jnp.cos(gamma))
+        smooth, held = self.throttle.switching_parts(r, 0.0, v * jnp.sin(gamma), v * jnp.cos(gamma))
+        return smooth, jnp.broadcast_to(held, r.shape)
+
+    def smooth(self, sigma, y):
+        return self.parts(sigma, y)[0]
 
     def coast(self, sigma, y):
         """`(y, time, bound, prograde)`: the state after the coast from `y`, its time of
@@ -101,7 +106,8 @@ class Switch:
     def init(self, y0):
         zero = jnp.zeros_like(y0[0])
         mode = jnp.zeros(zero.shape, jnp.int32)
-        return Carry(mode, zero, zero, zero, self.coast_time, self.code, mode)
+        held = self.parts(zero, y0)[1]
+        return Carry(mode, zero, zero, zero, self.coast_time, self.code, mode, held)
 
     def size(self, h, aux: Carry):
         return jnp.where(aux.mode == FRESH, 0.0, h) if self.method.fsal else h
@@ -117,16 +123,16 @@ class Switch:
         keep = scaled < 1.0
         factor = step_factor(scaled, keep, m.error_order)
         sigma1 = sigma + h
-        s1 = self.switching(sigma1, y1)
+        s1, held1 = self.parts(sigma1, y1)
         # The switching function's rate along the field at the step's end (the last stage
         # is the field there for an FSAL pair; for Verner's, that of its last stage, at
         # sigma + h too).
-        _, rate = jax.jvp(self.switching, (sg(sigma1), sg(y1)), (jnp.ones_like(h), sg(k1)))
+        _, rate = jax.jvp(self.smooth, (sg(sigma1), sg(y1)), (jnp.ones_like(h), sg(k1)))
         rate = sg(rate)
         stepping = active & (aux.mode == STEP)
         locating = active & (aux.mode == LOCATE)
         fresh = active & (aux.mode == FRESH)
-        crossed = stepping & keep & (s1 < 0.0)
+        crossed = stepping & keep & ~aux.held & (s1 < 0.0)
         finding = crossed | locating
         hs = sg(h)
         lo = jnp.where(crossed, 0.0, jnp.where(locating & (s1 > 0.0), hs, aux.lo))
@@ -145,33 +151,35 @@ class Switch:
             (falling & (jnp.abs(sg(delta)) <= LOCATE_TOL * hi)) | (iterates >= MAX_ITERATES)
         )
         # The coast from the located switch, moved along the field by the tangent of the
-        # last correction.
+        # last correction; or, where the law holds the engine on there, thrust on.
         sigma_j = sigma1 + tangent
-        coasted, time, bound, prograde = self.coast(sigma_j, jax.tree.map(
-            lambda a, b: a + b * tangent, y1, k1
-        ))  # fmt: skip
-        go = located & bound & prograde
-        code = jnp.where(located & ~bound, CODE_NO_ESCAPE, aux.code)
-        code = jnp.where(located & bound & ~prograde, CODE_FAILED, code)
+        y_j = jax.tree.map(lambda a, b: a + b * tangent, y1, k1)
+        coasted, time, bound, prograde = self.coast(sigma_j, y_j)
+        coasts, hold = located & ~held1, located & held1
+        go = coasts & bound & prograde
+        code = jnp.where(coasts & ~bound, CODE_NO_ESCAPE, aux.code)
+        code = jnp.where(coasts & bound & ~prograde, CODE_FAILED, code)
         # An ordinary step, accepted or not.
         accept = stepping & keep & ~crossed
         last = h >= 1.0 - sigma
         sigma_acc = jnp.where(last, 1.0, sigma1)
-        resume = jnp.where(go, jnp.minimum(resume, 1.0 - sigma_j), resume)
+        moved = go | hold
+        resume = jnp.where(moved, jnp.minimum(resume, 1.0 - sigma_j), resume)
         h_new = jnp.where(
             accept, jnp.minimum(hs * factor, 1.0 - sigma_acc), jnp.where(stepping, hs * factor, h)
         )
-        h_new = jnp.where(finding & ~located, h_next, jnp.where(go | fresh, resume, h_new))
-        sigma_new = jnp.where(accept, sigma_acc, jnp.where(go, sigma_j, sigma))
-        y_new = where(accept, y1, where(go, coasted, y))
+        h_new = jnp.where(finding & ~located, h_next, jnp.where(moved | fresh, resume, h_new))
+        sigma_new = jnp.where(accept, sigma_acc, jnp.where(moved, sigma_j, sigma))
+        y_new = where(accept, y1, where(go, coasted, where(hold, y_j, y)))
         if m.fsal:
-            k0 = where(accept | fresh, k1, k0)
+            k0 = where(accept | fresh | hold, k1, k0)
         after = FRESH if m.fsal else STEP
         mode = jnp.where(go, after, jnp.where(finding & ~located, LOCATE, aux.mode))
-        mode = jnp.where(fresh, STEP, mode)
-        done = done | (accept & last) | (located & ~go)
+        mode = jnp.where(fresh | hold, STEP, mode)
+        done = done | (accept & last) | (coasts & ~go)
         coast_time = jnp.where(go, aux.coast_time + time, aux.coast_time)
-        aux = Carry(mode, resume, lo, hi, coast_time, code, iterates)
+        held = jnp.where(accept | hold, held1, aux.held)
+        aux = Carry(mode, resume, lo, hi, coast_time, code, iterates, held)
         return sigma_new, h_new, y_new, k0, done, steps + active, aux
 
 
@@ -183,7 +191,8 @@ def fast_arcs(problem, field, y0, args, rtol, atol, max_steps: int, method: str)
     eps, kappa, energy0, span = args[:4]
     zero = jnp.zeros_like(eps)
     start = Switch(problem.throttle, energy0, span, method, zero, zero)
-    off = start.switching(zero, y0) < 0.0
+    smooth, held = start.parts(zero, y0)
+    off = (smooth < 0.0) & ~held
     coasted, time, bound, prograde = start.coast(zero, y0)
     go = off & bound & prograde
     y0 = tuple(jnp.where(go, a, b) for a, b in zip(coasted, y0))
