@@ -16,6 +16,14 @@ against its exact solution by quadrature over eps in (1/8, 10].
 
     python benchmarks/bench_steering.py [--n 20] [--repeats 5]
 
+Perigee arcs (`--arcs N` trajectories, 128 by default; 0 skips them): from GTO (perigee
+6,678 km, apogee 42,164 km) at a = 1e-3 m/s^2, Isp 1,600 s, to c3 = 0, half-widths
+0.3 to pi with `max_apoapsis` the Moon's distance, the fast engine (the energy system's
+thrust arcs, each coast a jump on Kepler's solution) against the diffrax Cartesian run
+(arc by arc in time), interleaved, medians of `--repeats`: first call (compile
+included), warm wall time, steps, and their agreement; and the fast engine's cost per
+revolution flown with arcs against continuous thrust on the same batch.
+
 Writes results/bench_steering.json.
 """
 
@@ -92,6 +100,63 @@ def accuracy(ej, points: int, seed: int = 0) -> dict:
     return out
 
 
+def gto_arcs(ej, n: int, repeats: int) -> dict:
+    import time
+
+    orbit = ej.Orbit(perigee=6678e3, apogee=42164e3)
+    case = dict(exhaust_velocity=1600 * 9.80665, c3=0.0, throw=False, **orbit)
+    law = ej.PerigeeArcs(np.linspace(0.3, np.pi, n), max_apoapsis=384.4e6)
+    a = np.full(n, 1e-3)
+
+    def run(**kw):
+        return lambda: ej.solve(a, **case, **kw).time.block_until_ready()
+
+    fns = {
+        "arcs_fast": run(throttle=law),
+        "arcs_diffrax": run(throttle=law, engine="diffrax"),
+        "continuous_fast": run(engine="fast"),
+    }
+    first = {}
+    for name, fn in fns.items():
+        t0 = time.perf_counter()
+        fn()  # compile
+        first[name] = time.perf_counter() - t0
+    wall, _ = interleaved(fns, repeats)
+    median = {k: float(np.median(v)) for k, v in wall.items()}
+    new = ej.solve(a, throttle=law, **case)
+    old = ej.solve(a, throttle=law, engine="diffrax", **case)
+    cont = ej.solve(a, engine="fast", **case)
+    ok = (np.asarray(new.status) == 0) & (np.asarray(old.status) == 0)
+    worst = {}
+    for q in GENERAL_OUTPUTS:
+        x, y = np.asarray(getattr(new, q))[ok], np.asarray(getattr(old, q))[ok]
+        d = np.abs(x - y) if q == "flight_path_angle" else np.abs(x - y) / np.abs(y)
+        worst[q] = float(np.max(d, initial=0.0))
+    steps = {k: int(np.sum(r.num_steps)) for k, r in (("arcs_fast", new), ("arcs_diffrax", old),
+                                                      ("continuous_fast", cont))}  # fmt: skip
+    revs = {"arcs": float(np.sum(new.revolutions)), "continuous": float(np.sum(cont.revolutions))}
+    per_rev = {
+        "arcs_fast": median["arcs_fast"] / revs["arcs"],
+        "continuous_fast": median["continuous_fast"] / revs["continuous"],
+    }
+    return {
+        "points": n,
+        "first_call_s": first,
+        "median_s": median,
+        "steps": steps,
+        "steps_per_s": {k: steps[k] / median[k] for k in steps},
+        "speedup_fast_over_diffrax": median["arcs_diffrax"] / median["arcs_fast"],
+        "revolutions": revs,
+        "cost_per_revolution_s": per_rev,
+        "arcs_per_revolution_over_continuous": per_rev["arcs_fast"] / per_rev["continuous_fast"],
+        "solved": {
+            "fast": int(np.sum(np.asarray(new.status) == 0)),
+            "diffrax": int(np.sum(np.asarray(old.status) == 0)),
+        },  # fmt: skip
+        "worst_fast_against_diffrax": worst,
+    }
+
+
 def radial(ej) -> dict:
     from scipy.integrate import quad
 
@@ -116,11 +181,29 @@ def main():
     p.add_argument("--repeats", type=int, default=5)
     p.add_argument("--decades", type=float, nargs=2, default=(-4, -1))
     p.add_argument("--points", type=int, default=24)
+    p.add_argument("--arcs", type=int, default=128)
+    p.add_argument("--only-arcs", action="store_true", help="the perigee arcs alone")
     args = p.parse_args()
     import escape_jax as ej
 
-    report = {
-        "machine": machine("platform", "processor", "cpu_count", "jax"),
+    report = {"machine": machine("platform", "processor", "cpu_count", "jax")}
+    if args.arcs:
+        report["perigee_arcs_gto"] = g = gto_arcs(ej, args.arcs, args.repeats)
+        print(f"perigee arcs from GTO, {g['points']} trajectories:")
+        for k in g["median_s"]:
+            print(
+                f"  {k:16s} first {g['first_call_s'][k]:6.1f} s, warm {g['median_s'][k]:7.3f} s, "
+                f"{g['steps'][k]:>10,} steps ({g['steps_per_s'][k]:,.0f}/s)"
+            )
+        print(
+            f"  fast x{g['speedup_fast_over_diffrax']:.1f} faster than diffrax; arcs cost "
+            f"x{g['arcs_per_revolution_over_continuous']:.2f} continuous thrust per revolution; "
+            f"worst difference {max(g['worst_fast_against_diffrax'].values()):.2e}"
+        )
+    if args.only_arcs:
+        print(write_json("bench_steering_arcs.json", report))
+        return
+    report |= {
         "cost": cost(ej, args.n, args.repeats, tuple(args.decades)),
         "accuracy_against_cartesian": accuracy(ej, args.points),
         "radial_against_exact": radial(ej),

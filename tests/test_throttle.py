@@ -68,6 +68,13 @@ def perigee_arcs_reference(eps, e0, half_width, kappa=0.0, lam=0.0):
     raise AssertionError("no escape")
 
 
+class _ApoapsisArcs(ej.AbstractThrottle):
+    """Thrust away from periapsis: a law of one's own, with no `on_at`."""
+
+    def switching(self, x, y, vx, vy):
+        return -ej.PerigeeArcs(2.0).switching(x, y, vx, vy)
+
+
 def _columns(r):
     return {q: np.asarray(getattr(r, q)) for q in (*ej.QUANTITIES, "flight_path_angle")}
 
@@ -134,8 +141,9 @@ def test_statuses_and_refusals():
         ej.solve(2e-2, 1.0, 1.0, throttle=ej.PerigeeArcs(-1.0))
     with pytest.raises(ValueError, match=r"throttle must be a throttle law.*throttle=0.5"):
         ej.solve(2e-2, 1.0, 1.0, throttle=0.5)
+    # A law that says nothing of where its coasts end has them integrated in time.
     with pytest.raises(ValueError, match="engine='fast'"):
-        ej.solve(2e-2, 1.0, 1.0, throttle=ej.PerigeeArcs(1.0), engine="fast")
+        ej.solve(2e-2, 1.0, 1.0, throttle=_ApoapsisArcs(), engine="fast")
     # Continuous() is no law at all: the seed's case, bit for bit.
     seed, cont = ej.solve(5e-3, 7e6), ej.solve(5e-3, 7e6, throttle=ej.Continuous())
     assert np.array_equal(np.asarray(seed.delta_v), np.asarray(cont.delta_v))

@@ -94,14 +94,18 @@ class Switch:
         return self.parts(sigma, y)[0]
 
     def coast(self, sigma, y):
-        """`(y, time, bound, prograde)`: the state after the coast from `y`, its time of
-        flight, and whether the coast is bound and prograde (else not flown)."""
+        """`(y, time, bound, prograde)`: the state after the coast from `y` at `sigma`,
+        its time of flight, and whether the coast is bound and prograde (else it is not
+        flown)."""
         r, theta, gamma, x, s = (y[i] for i in range(5))
         energy = self.energy0 + self.span * sigma
         r1, gamma1, turn, time, path = polar_coast(r, gamma, energy, self.throttle.on_at())
         out = (r1, theta + turn, gamma1, x, s + path)
-        out = out if isinstance(y, tuple) else jnp.stack(out)
-        return out, time, energy < 0.0, jnp.cos(gamma) > 0.0
+        return self._like(y, out), time, energy < 0.0, jnp.cos(gamma) > 0.0
+
+    @staticmethod
+    def _like(y, out):
+        return out if isinstance(y, tuple) else jnp.stack(out)
 
     def init(self, y0):
         zero = jnp.zeros_like(y0[0])
@@ -154,11 +158,13 @@ class Switch:
         # last correction; or, where the law holds the engine on there, thrust on.
         sigma_j = sigma1 + tangent
         y_j = jax.tree.map(lambda a, b: a + b * tangent, y1, k1)
+        coasts = located & ~held1
         coasted, time, bound, prograde = self.coast(sigma_j, y_j)
-        coasts, hold = located & ~held1, located & held1
-        go = coasts & bound & prograde
-        code = jnp.where(coasts & ~bound, CODE_NO_ESCAPE, aux.code)
-        code = jnp.where(coasts & bound & ~prograde, CODE_FAILED, code)
+        fails = coasts & ~(bound & prograde)
+        go = coasts & ~fails
+        hold = located & held1
+        code = jnp.where(fails & ~bound, CODE_NO_ESCAPE, aux.code)
+        code = jnp.where(fails & bound, CODE_FAILED, code)
         # An ordinary step, accepted or not.
         accept = stepping & keep & ~crossed
         last = h >= 1.0 - sigma
@@ -176,7 +182,7 @@ class Switch:
         after = FRESH if m.fsal else STEP
         mode = jnp.where(go, after, jnp.where(finding & ~located, LOCATE, aux.mode))
         mode = jnp.where(fresh | hold, STEP, mode)
-        done = done | (accept & last) | (coasts & ~go)
+        done = done | (accept & last) | fails
         coast_time = jnp.where(go, aux.coast_time + time, aux.coast_time)
         held = jnp.where(accept | hold, held1, aux.held)
         aux = Carry(mode, resume, lo, hi, coast_time, code, iterates, held)

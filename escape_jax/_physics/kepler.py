@@ -4,7 +4,8 @@ energy system's perigee arcs (`escape_jax._engines.arcs`) share.
 A coast keeps its osculating ellipse (`mu = 1`): from the true anomaly `nu0` it turns
 to the anomaly `nu_on` where the next thrust arc begins, the next time it is reached.
 The time of flight is Kepler's equation, the path `a int sqrt(1 - e^2 cos^2 E) dE` over
-the eccentric anomaly by Gauss-Legendre quadrature; nothing is integrated or located.
+the eccentric anomaly by Gauss-Legendre quadrature on each side of the apoapsis;
+nothing is integrated or located.
 """
 
 import jax.numpy as jnp
@@ -13,9 +14,14 @@ import numpy as np
 from .._core import x64 as _x64  # noqa: F401 (switches JAX to 64-bit floats; see _x64)
 
 
-# Gauss-Legendre nodes for a coast's path length: the integrand sqrt(1 - e^2 cos^2 E)
-# is analytic, and a coast keeps clear of periapsis, where it is sharpest.
-_NODES, _WEIGHTS = (jnp.asarray(x) for x in np.polynomial.legendre.leggauss(96))
+# Gauss-Legendre nodes for a coast's path length, on each side of the apoapsis. The
+# integrand sqrt(1 - e^2 cos^2 E) is analytic, with branch points at a distance
+# acosh(1/e) from the real axis at the apsides; a coast keeps clear of periapsis, and
+# split at the apoapsis the nearest branch point is at an end of each part, where the
+# rule converges faster: 48 nodes a side give the path to 4e-15 (relative) up to e =
+# 0.99 and 1e-11 at 0.999, against 2e-10 and 4e-5 for 96 nodes over the whole coast
+# (against SciPy's quad, coasts from nu = 0.3, 1.5 and 3 to minus those).
+_NODES, _WEIGHTS = (jnp.asarray(x) for x in np.polynomial.legendre.leggauss(48))
 
 
 def coast(h, e, semi, nu0, nu_on):
@@ -36,12 +42,20 @@ def coast(h, e, semi, nu0, nu_on):
 
     big0, big1 = anomaly(nu0), anomaly(nu1)
     mean = (big1 - e * jnp.sin(big1)) - (big0 - e * jnp.sin(big0))
-    half, mid = 0.5 * (big1 - big0), 0.5 * (big1 + big0)
-    cos_e = jnp.cos(mid[..., None] + half[..., None] * _NODES)
-    root = jnp.sqrt(1.0 - (e * e)[..., None] * cos_e * cos_e)
-    path = semi * half * jnp.sum(_WEIGHTS * root, axis=-1)
+    # The apoapsis (an odd multiple of pi) within the coast, else its middle.
+    apo = jnp.pi * (2.0 * jnp.ceil(0.5 * (big0 / jnp.pi - 1.0)) + 1.0)
+    split = jnp.where(apo < big1, apo, 0.5 * (big0 + big1))
+    path = semi * (_legendre(e, big0, split) + _legendre(e, split, big1))
     r1 = h * h / (1.0 + e * jnp.cos(nu1))
     return turn, nu1, r1, mean * semi**1.5, path
+
+
+def _legendre(e, lo, hi):
+    # int_lo^hi sqrt(1 - e^2 cos^2 E) dE by the Gauss-Legendre rule.
+    half, mid = 0.5 * (hi - lo), 0.5 * (hi + lo)
+    cos_e = jnp.cos(mid[..., None] + half[..., None] * _NODES)
+    root = jnp.sqrt(1.0 - (e * e)[..., None] * cos_e * cos_e)
+    return half * jnp.sum(_WEIGHTS * root, axis=-1)
 
 
 def polar_coast(r, gamma, energy, nu_on):
