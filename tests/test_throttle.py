@@ -162,3 +162,18 @@ def test_a_skipped_element_does_not_hold_up_its_bucket():
     # From an unbound start, perigee arcs are refused (their coasts are an ellipse's).
     with pytest.raises(ValueError, match="from an unbound start"):
         ej.solve(2e-2, 1.0, 1.0, eccentricity=1.2, v_inf=0.9, throttle=ej.PerigeeArcs(1.0))
+
+
+def test_fast_engine_against_the_run_in_time():
+    # The fast engine's arcs (the energy system, each coast a jump) against the diffrax
+    # run in time at rtol = atol = 1e-13 (which shares only the coasts' Kepler formulas):
+    # a start off the arcs (it coasts first), an apoapsis limit reached during the run
+    # (then thrust on all round), and a hyperbolic target, whose last arcs the limit
+    # keeps thrusting.
+    kw = dict(eccentricity=[0.6, 0.3, 0.7], true_anomaly=[2.5, 0.0, -0.5], v_inf=[0.0, 0.3, 0.0],
+              throttle=ej.PerigeeArcs([1.0, 2.0, 0.5], max_apoapsis=[4.0, 1e6, 6.0]))  # fmt: skip
+    fast = ej.solve([2e-2, 3e-2, 2e-2], 1.0, 1.0, **kw)
+    ref = ej.solve([2e-2, 3e-2, 2e-2], 1.0, 1.0, engine="diffrax", **kw)
+    for q, x in _columns(fast).items():
+        tol = dict(rtol=0, atol=1e-9) if q == "flight_path_angle" else dict(rtol=1e-9)
+        np.testing.assert_allclose(x, _columns(ref)[q], **tol, err_msg=q)
