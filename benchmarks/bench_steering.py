@@ -107,6 +107,7 @@ def gto_arcs(ej, n: int, repeats: int) -> dict:
     case = dict(exhaust_velocity=1600 * 9.80665, c3=0.0, throw=False, **orbit)
     law = ej.PerigeeArcs(np.linspace(0.3, np.pi, n), max_apoapsis=384.4e6)
     a = np.full(n, 1e-3)
+    spread = np.linspace(1.0, 1.001, n)
 
     def run(**kw):
         return lambda: ej.solve(a, **case, **kw).time.block_until_ready()
@@ -114,7 +115,10 @@ def gto_arcs(ej, n: int, repeats: int) -> dict:
     fns = {
         "arcs_fast": run(throttle=law),
         "arcs_diffrax": run(throttle=law, engine="diffrax"),
-        "continuous_fast": run(engine="fast"),
+        # Distinct trajectories (the same a would be solved once): a within 1e-3 of it.
+        "continuous_fast": lambda: ej.solve(
+            a * spread, engine="fast", **case
+        ).time.block_until_ready(),
     }
     first = {}
     for name, fn in fns.items():
@@ -125,8 +129,14 @@ def gto_arcs(ej, n: int, repeats: int) -> dict:
     median = {k: float(np.median(v)) for k, v in wall.items()}
     new = ej.solve(a, throttle=law, **case)
     old = ej.solve(a, throttle=law, engine="diffrax", **case)
-    cont = ej.solve(a, engine="fast", **case)
+    cont = ej.solve(a * spread, engine="fast", **case)
     ok = (np.asarray(new.status) == 0) & (np.asarray(old.status) == 0)
+    # Where the runs' revolutions differ by more than 1e-6, one of them flew one more arc
+    # or one fewer (a switch lost in a step that also reaches max_apoapsis): counted,
+    # and left out of the worst difference.
+    revs_new, revs_old = np.asarray(new.revolutions), np.asarray(old.revolutions)
+    discrete = ok & (np.abs(revs_new - revs_old) > 1e-6 * np.abs(revs_old))
+    ok = ok & ~discrete
     worst = {}
     for q in GENERAL_OUTPUTS:
         x, y = np.asarray(getattr(new, q))[ok], np.asarray(getattr(old, q))[ok]
@@ -154,6 +164,7 @@ def gto_arcs(ej, n: int, repeats: int) -> dict:
             "diffrax": int(np.sum(np.asarray(old.status) == 0)),
         },  # fmt: skip
         "worst_fast_against_diffrax": worst,
+        "another_number_of_arcs": int(discrete.sum()),
     }
 
 
@@ -198,7 +209,8 @@ def main():
         print(
             f"  fast x{g['speedup_fast_over_diffrax']:.1f} faster than diffrax; arcs cost "
             f"x{g['arcs_per_revolution_over_continuous']:.2f} continuous thrust per revolution; "
-            f"worst difference {max(g['worst_fast_against_diffrax'].values()):.2e}"
+            f"worst difference {max(g['worst_fast_against_diffrax'].values()):.2e} "
+            f"({g['another_number_of_arcs']} with another number of arcs left out)"
         )
     if args.only_arcs:
         print(write_json("bench_steering_arcs.json", report))
