@@ -68,6 +68,13 @@ def perigee_arcs_reference(eps, e0, half_width, kappa=0.0, lam=0.0):
     raise AssertionError("no escape")
 
 
+class _ApoapsisArcs(ej.AbstractThrottle):
+    """Thrust away from periapsis: a law of one's own, with no `on_at`."""
+
+    def switching(self, x, y, vx, vy):
+        return -ej.PerigeeArcs(2.0).switching(x, y, vx, vy)
+
+
 def _columns(r):
     return {q: np.asarray(getattr(r, q)) for q in (*ej.QUANTITIES, "flight_path_angle")}
 
@@ -134,8 +141,9 @@ def test_statuses_and_refusals():
         ej.solve(2e-2, 1.0, 1.0, throttle=ej.PerigeeArcs(-1.0))
     with pytest.raises(ValueError, match=r"throttle must be a throttle law.*throttle=0.5"):
         ej.solve(2e-2, 1.0, 1.0, throttle=0.5)
+    # A law that says nothing of where its coasts end has them integrated in time.
     with pytest.raises(ValueError, match="engine='fast'"):
-        ej.solve(2e-2, 1.0, 1.0, throttle=ej.PerigeeArcs(1.0), engine="fast")
+        ej.solve(2e-2, 1.0, 1.0, throttle=_ApoapsisArcs(), engine="fast")
     # Continuous() is no law at all: the seed's case, bit for bit.
     seed, cont = ej.solve(5e-3, 7e6), ej.solve(5e-3, 7e6, throttle=ej.Continuous())
     assert np.array_equal(np.asarray(seed.delta_v), np.asarray(cont.delta_v))
@@ -154,3 +162,18 @@ def test_a_skipped_element_does_not_hold_up_its_bucket():
     # From an unbound start, perigee arcs are refused (their coasts are an ellipse's).
     with pytest.raises(ValueError, match="from an unbound start"):
         ej.solve(2e-2, 1.0, 1.0, eccentricity=1.2, v_inf=0.9, throttle=ej.PerigeeArcs(1.0))
+
+
+def test_fast_engine_against_the_run_in_time():
+    # The fast engine's arcs (the energy system, each coast a jump) against the diffrax
+    # run in time at rtol = atol = 1e-13 (which shares only the coasts' Kepler formulas):
+    # a start off the arcs (it coasts first), an apoapsis limit reached during the run
+    # (then thrust on all round), and a hyperbolic target, whose last arcs the limit
+    # keeps thrusting.
+    kw = dict(eccentricity=[0.6, 0.3, 0.7], true_anomaly=[2.5, 0.0, -0.5], v_inf=[0.0, 0.3, 0.0],
+              throttle=ej.PerigeeArcs([1.0, 2.0, 0.5], max_apoapsis=[4.0, 1e6, 6.0]))  # fmt: skip
+    fast = ej.solve([2e-2, 3e-2, 2e-2], 1.0, 1.0, **kw)
+    ref = ej.solve([2e-2, 3e-2, 2e-2], 1.0, 1.0, engine="diffrax", **kw)
+    for q, x in _columns(fast).items():
+        tol = dict(rtol=0, atol=1e-9) if q == "flight_path_angle" else dict(rtol=1e-9)
+        np.testing.assert_allclose(x, _columns(ref)[q], **tol, err_msg=q)

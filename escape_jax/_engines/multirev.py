@@ -458,7 +458,7 @@ class MultirevEngine(AbstractEngine):
     def __call__(self, problem):
         check_known(problem)
         d = self.direct
-        if problem.steering is not None:  # macro steps average tangential thrust only
+        if problem.laws:  # macro steps average continuous tangential thrust only
             return d(problem)
         if problem.is_seed:
             eps = problem.eps
@@ -494,7 +494,7 @@ class MultirevEngine(AbstractEngine):
         if problem.is_seed:
             return estimated_steps_multirev(problem.eps)
         direct = self.direct.estimated_steps(problem)
-        if problem.steering is not None:
+        if problem.laws:
             return direct
         if problem.e0 is not None:
             from .multirev_elliptic import estimated_steps_elliptic
@@ -507,8 +507,9 @@ class MultirevEngine(AbstractEngine):
     def for_group(self, problem):
         # No macro step in the group: the direct engine gives the same results, and is a
         # smaller function to trace and compile; no eccentric one: the circular engine.
+        # A steering or throttle law runs on the direct engine.
         d = self.direct
-        if problem.steering is not None:
+        if problem.laws:
             return self.direct
         if problem.e0 is None:
             return self.direct if concrete_min(problem.eps) >= MACRO_BELOW else self
