@@ -4,24 +4,13 @@ energy system's perigee arcs (`escape_jax._engines.arcs`) share.
 A coast keeps its osculating ellipse (`mu = 1`): from the true anomaly `nu0` it turns
 to the anomaly `nu_on` where the next thrust arc begins, the next time it is reached.
 The time of flight is Kepler's equation, the path `a int sqrt(1 - e^2 cos^2 E) dE` over
-the eccentric anomaly by Gauss-Legendre quadrature on each side of the apoapsis;
-nothing is integrated or located.
+the eccentric anomaly an incomplete elliptic integral of the second kind, evaluated by
+Carlson's symmetric integrals (`ellipeinc`); nothing is integrated or located.
 """
 
 import jax.numpy as jnp
-import numpy as np
 
 from .._core import x64 as _x64  # noqa: F401 (switches JAX to 64-bit floats; see _x64)
-
-
-# Gauss-Legendre nodes for a coast's path length, on each side of the apoapsis. The
-# integrand sqrt(1 - e^2 cos^2 E) is analytic, with branch points at a distance
-# acosh(1/e) from the real axis at the apsides; a coast keeps clear of periapsis, and
-# split at the apoapsis the nearest branch point is at an end of each part, where the
-# rule converges faster: 48 nodes a side give the path to 4e-15 (relative) up to e =
-# 0.99 and 1e-11 at 0.999, against 2e-10 and 4e-5 for 96 nodes over the whole coast
-# (against SciPy's quad, coasts from nu = 0.3, 1.5 and 3 to minus those).
-_NODES, _WEIGHTS = (jnp.asarray(x) for x in np.polynomial.legendre.leggauss(48))
 
 
 def coast(h, e, semi, nu0, nu_on):
@@ -42,20 +31,61 @@ def coast(h, e, semi, nu0, nu_on):
 
     big0, big1 = anomaly(nu0), anomaly(nu1)
     mean = (big1 - e * jnp.sin(big1)) - (big0 - e * jnp.sin(big0))
-    # The apoapsis (an odd multiple of pi) within the coast, else its middle.
-    apo = jnp.pi * (2.0 * jnp.ceil(0.5 * (big0 / jnp.pi - 1.0)) + 1.0)
-    split = jnp.where(apo < big1, apo, 0.5 * (big0 + big1))
-    path = semi * (_legendre(e, big0, split) + _legendre(e, split, big1))
+    # int sqrt(1 - e^2 cos^2 E) dE = int sqrt(1 - e^2 sin^2 phi) dphi, phi = E + pi/2.
+    m = e * e
+    path = semi * (ellipeinc(big1 + 0.5 * jnp.pi, m) - ellipeinc(big0 + 0.5 * jnp.pi, m))
     r1 = h * h / (1.0 + e * jnp.cos(nu1))
     return turn, nu1, r1, mean * semi**1.5, path
 
 
-def _legendre(e, lo, hi):
-    # int_lo^hi sqrt(1 - e^2 cos^2 E) dE by the Gauss-Legendre rule.
-    half, mid = 0.5 * (hi - lo), 0.5 * (hi + lo)
-    cos_e = jnp.cos(mid[..., None] + half[..., None] * _NODES)
-    root = jnp.sqrt(1.0 - (e * e)[..., None] * cos_e * cos_e)
-    return half * jnp.sum(_WEIGHTS * root, axis=-1)
+_DUPLICATIONS = 8
+
+
+def _carlson_rf_rd(x, y, z):
+    """Carlson's `R_F(x, y, z)` and `R_D(x, y, z)` (Carlson, Numer. Algorithms 10, 1995),
+    both from one sequence of `_DUPLICATIONS` duplication steps and the series to third
+    order. Each step divides the spread of the arguments by about four, and the
+    series' error is of the order of the spread's fourth power: eight give the coast's
+    integral to 3e-15 (relative, against SciPy's `ellipeinc`) for eccentricities up to
+    0.999 and 2e-14 at 0.99999, seven 3e-13 and 5e-12."""
+    rd_sum, scale = jnp.zeros_like(x), jnp.ones_like(x)
+    for _ in range(_DUPLICATIONS):
+        sx, sy, sz = jnp.sqrt(x), jnp.sqrt(y), jnp.sqrt(z)
+        lam = sx * (sy + sz) + sy * sz
+        rd_sum = rd_sum + scale / (sz * (z + lam))
+        scale = 0.25 * scale
+        x, y, z = 0.25 * (x + lam), 0.25 * (y + lam), 0.25 * (z + lam)
+    a = (x + y + z) / 3.0
+    dx, dy = 1.0 - x / a, 1.0 - y / a
+    dz = -(dx + dy)
+    e2, e3 = dx * dy - dz * dz, dx * dy * dz
+    rf = (1.0 - e2 / 10.0 + e3 / 14.0 + e2 * e2 / 24.0 - 3.0 * e2 * e3 / 44.0) / jnp.sqrt(a)
+    a = (x + y + 3.0 * z) / 5.0
+    dx, dy = (a - x) / a, (a - y) / a
+    dz = -(dx + dy) / 3.0
+    ea, eb = dx * dy, dz * dz
+    ec, ed, ee = ea - eb, ea - 6.0 * eb, ea + eb + eb
+    series = 1.0 + ed * (-3.0 / 14.0 + 9.0 / 88.0 * ed - 4.5 / 26.0 * dz * ee)
+    series = series + dz * (ee / 6.0 + dz * (-9.0 / 22.0 * ec + dz * 3.0 / 26.0 * ea))
+    rd = 3.0 * rd_sum + scale * series / (a * jnp.sqrt(a))
+    return rf, rd
+
+
+def ellipeinc(phi, m):
+    """The incomplete elliptic integral of the second kind, `int_0^phi sqrt(1 - m
+    sin^2 t) dt` for any real `phi` and `0 <= m < 1`: `phi` reduced to `[-pi/2, pi/2]`
+    by whole half-periods (each adds the complete integral twice over), then Carlson's
+    form `sin R_F(cos^2, 1 - m sin^2, 1) - (m/3) sin^3 R_D(cos^2, 1 - m sin^2, 1)`."""
+    k = jnp.round(phi / jnp.pi)
+    s, c = jnp.sin(phi - k * jnp.pi), jnp.cos(phi - k * jnp.pi)
+    one = jnp.ones_like(s)
+    # The reduced angle and the complete integral (phi = pi/2) in one evaluation.
+    x = jnp.stack([c * c, jnp.zeros_like(c)])
+    y = jnp.stack([1.0 - m * s * s, 1.0 - m * one])
+    rf, rd = _carlson_rf_rd(x, y, jnp.stack([one, one]))
+    sines = jnp.stack([s, one])
+    parts = sines * rf - m / 3.0 * sines**3 * rd
+    return parts[0] + 2.0 * k * parts[1]
 
 
 def polar_coast(r, gamma, energy, nu_on):
