@@ -49,6 +49,9 @@ def _carlson_rf_rd(x, y, z):
     integral to 3e-15 (relative, against SciPy's `ellipeinc`) for eccentricities up to
     0.999 and 2e-14 at 0.99999, seven 3e-13 and 5e-12."""
     rd_sum, scale = jnp.zeros_like(x), jnp.ones_like(x)
+    # An argument of zero (the complete integral, or an angle of pi/2): the same value,
+    # and a derivative that is not 0/0 (the square root's at zero).
+    x = jnp.maximum(x, 1e-300)
     for _ in range(_DUPLICATIONS):
         sx, sy, sz = jnp.sqrt(x), jnp.sqrt(y), jnp.sqrt(z)
         lam = sx * (sy + sz) + sy * sz
