@@ -10,9 +10,10 @@ half-width.
 import jax
 import numpy as np
 import pytest
-from scipy.integrate import solve_ivp
+from scipy.integrate import quad, solve_ivp
 
 import escape_jax as ej
+from escape_jax._physics.cartesian import kepler_coast
 
 
 def perigee_arcs_reference(eps, e0, half_width, kappa=0.0, lam=0.0):
@@ -154,3 +155,47 @@ def test_a_skipped_element_does_not_hold_up_its_bucket():
     # From an unbound start, perigee arcs are refused (their coasts are an ellipse's).
     with pytest.raises(ValueError, match="from an unbound start"):
         ej.solve(2e-2, 1.0, 1.0, eccentricity=1.2, v_inf=0.9, throttle=ej.PerigeeArcs(1.0))
+
+
+@pytest.mark.parametrize("e", [0.7, 1.0 - 1e-4, 1.0 - 1e-6])
+def test_kepler_coast_near_a_parabola(e):
+    # The path of a coast from nu = 2 to nu = -2 (the arcs of PerigeeArcs(2)), against
+    # SciPy's adaptive quadrature of a sqrt(sin^2 E + (1 - e^2) cos^2 E) over the
+    # eccentric anomaly, split around apoapsis and the ends (where, as at periapsis, it is
+    # sharp as e nears 1: 96 Gauss-Legendre nodes left 1.5e-4 at e = 1 - 1e-4); the time
+    # against Kepler's equation. The elements are those of the start state as rounded
+    # to float64, in long double; in float64, `a = 1/(2/r - v^2)` loses about 1e-16/(1 -
+    # e) of itself (the conditioning of a Cartesian state, not the coast's).
+    w, p = 2.0, 1.0 + e  # the half-width; the periapsis radius 1
+    h = np.sqrt(p)
+    r, c, s = p / (1.0 + e * np.cos(w)), np.cos(w), np.sin(w)
+    vr, vt = e * s / h, h / r
+    y0 = np.array([r * c, r * s, vr * c - vt * s, vr * s + vt * c, 0.0, 0.0, 0.0])
+    coasted, dt = jax.jit(kepler_coast)(y0, -w)
+
+    x, yy, vx, vy = y0[:4].astype(np.longdouble)
+    r = np.sqrt(x * x + yy * yy)
+    h, rv = x * vy - yy * vx, x * vx + yy * vy
+    semi = 1 / (2 / r - (vx * vx + vy * vy))
+    one_minus_e2 = h * h / semi
+    e = np.sqrt(1 - one_minus_e2)
+    ratio = np.sqrt(one_minus_e2) / (1 + e)  # sqrt((1 - e)/(1 + e))
+    nu0 = np.arctan2(h * rv / r, h * h / r - 1)
+    big0 = 2 * np.arctan(ratio * np.tan(nu0 / 2))
+    big1 = 2 * np.pi - 2 * np.arctan(ratio * np.tan(np.longdouble(w) / 2))
+    mean = (big1 - e * np.sin(big1)) - (big0 - e * np.sin(big0))
+    e, one_minus_e2, semi = float(e), float(one_minus_e2), float(semi)
+
+    def speed(big):
+        return np.sqrt(np.sin(big) ** 2 + one_minus_e2 * np.cos(big) ** 2)
+
+    # Split where the integrand turns, within sqrt(1 - e^2) of periapsis and apoapsis.
+    turns = np.sqrt(one_minus_e2) * np.array([1.0, 10.0, 100.0])
+    points = np.concatenate([float(big0) + turns, np.pi - turns, [np.pi], np.pi + turns])
+    points = np.concatenate([points, float(big1) - turns])
+    kw = dict(points=points[points < float(big1)], epsabs=0.0, epsrel=1e-13, limit=500)
+    path = semi * quad(speed, float(big0), float(big1), **kw)[0]
+    rtol = 1e-12 + 3e-16 / (1.0 - e)
+    np.testing.assert_allclose(float(coasted[4]), path, rtol=rtol)
+    np.testing.assert_allclose(float(dt), float(mean * np.longdouble(semi) ** 1.5), rtol=rtol)
+    np.testing.assert_allclose(float(coasted[5]), 2.0 * np.pi - 2.0 * w, rtol=1e-14)
