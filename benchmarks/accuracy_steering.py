@@ -4,7 +4,8 @@ Every steering and throttle law at `escape_jax.solve`'s defaults (the fast engin
 energy system for circumferential and fixed-angle thrust, the Cartesian run in time
 through diffrax for radial thrust and perigee arcs) against an independent reference:
 heyoka's Taylor integrator in 80-bit long double (`numpy.longdouble`) at tol 1e-19 (a
-second run at `--check-tol` bounds the reference's own error), on Newton's equations
+second run at `--check-tol` on the corners below bounds the reference's own error; a
+run in float64 at 1e-15 says where that would do), on Newton's equations
 in the plane written symbolically here, with the mass as a state (`m' = -eps kappa`,
 the rocket equation for the exhaust velocity `1/kappa`), the delta-v as a state (`w' =
 eps/m`), the path and the polar angle as quadratures, and terminal events for the
@@ -37,10 +38,10 @@ the same problems (the default engine, and the direct fast engine); for perigee 
 cost per revolution flown against continuous thrust (the same problems, the default
 engine and the same Cartesian run in time).
 
-    python benchmarks/accuracy_steering.py [--n 24] [--repeats 3] [--laws ...]
+    python benchmarks/accuracy_steering.py [--n 12] [--repeats 2] [--laws ...]
 
-Writes benchmarks/results/accuracy_steering.json. About 15 minutes on the shared 2-core
-machine.
+Writes benchmarks/results/accuracy_steering.json. About half an hour on the shared
+2-core machine, most of it the long-double references at eps near 1e-5.
 """
 
 import argparse
@@ -242,7 +243,7 @@ def reference(ta, run: _Run, kind: str, value, row, fp) -> dict:
     else:
         run.reset(0, 0)
         # Well past the delta-v of any escape here, and before the mass runs out.
-        t_max = fp(60) / eps if kappa == 0 else min(fp(60) / eps, fp(0.999) / (eps * kappa))
+        t_max = fp(60) / eps if kappa == 0 else min(fp(60) / eps, (1 - fp(1e-9)) / (eps * kappa))
     ta.pars[:] = np.array([pars[n] for n in PARS], dtype=fp)[: len(ta.pars)]
     start = time.perf_counter()
     res = ta.propagate_until(t_max, max_delta_t=fp(1e30))
@@ -351,13 +352,14 @@ def one_law(ej, hy, name, n, seed, check_tol, repeats) -> dict:
     t0 = time.perf_counter()
     ref = references(hy, kind, value, rows, LD, 1e-19)
     ref_wall = time.perf_counter() - t0
-    check = references(hy, kind, value, rows, LD, check_tol)
+    corners = rows[-4:]  # the reference against itself where it is hardest
+    check = references(hy, kind, value, corners, LD, check_tol)
     f64 = references(hy, kind, value, rows, float, 1e-15)
     got = outputs(solve(ej, rows, **law))
     ok_ref = np.isfinite(ref["time"])
     ok = (got["status"] == 0) & ok_ref
     err = {q: np.where(ok, e, np.nan) for q, e in general_errors(got, ref).items()}
-    err_check = general_errors(check, ref)
+    err_check = general_errors(check, {q: v[-4:] for q, v in ref.items()})
     err_f64 = general_errors(f64, ref)
     report = {
         "rows": rows.tolist(),
@@ -377,9 +379,9 @@ def one_law(ej, hy, name, n, seed, check_tol, repeats) -> dict:
 
 def main():
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--n", type=int, default=24)
+    p.add_argument("--n", type=int, default=12)
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--repeats", type=int, default=3)
+    p.add_argument("--repeats", type=int, default=2)
     p.add_argument("--check-tol", type=float, default=1e-17)
     p.add_argument("--laws", nargs="+", default=list(LAWS), choices=list(LAWS))
     p.add_argument("--out", default="accuracy_steering.json")
@@ -401,7 +403,9 @@ def main():
         worst_out = {q: w["error"] for q, w in rep["worst"].items()}
         c = rep["cost"]
         print(f"{name}: {rep['escaped']} escaped, {time.perf_counter() - t0:.0f} s", flush=True)
-        print("  worst: " + ", ".join(f"{q} {e:.1e}" for q, e in worst_out.items() if e is not None))
+        print(
+            "  worst: " + ", ".join(f"{q} {e:.1e}" for q, e in worst_out.items() if e is not None)
+        )
         print("  reference against itself: " + ", ".join(
             f"{q} {e:.1e}" for q, e in rep["reference_self"].items()))  # fmt: skip
         for k, v in c.items():
