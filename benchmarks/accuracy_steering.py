@@ -50,8 +50,8 @@ import time
 
 import numpy as np
 from _common import (  # this folder is on sys.path when run as a script
-    GENERAL_OUTPUTS,
     general_errors,
+    GENERAL_OUTPUTS,
     interleaved,
     machine,
     write_json,
