@@ -40,8 +40,11 @@ engine and the same Cartesian run in time).
 
     python benchmarks/accuracy_steering.py [--n 12] [--repeats 2] [--laws ...]
 
-Writes benchmarks/results/accuracy_steering.json. About half an hour on the shared
-2-core machine, most of it the long-double references at eps near 1e-5.
+Writes benchmarks/results/accuracy_steering.json. On the shared 2-core machine the five
+steering laws took 17 minutes, most of it the long-double references at eps near 1e-5;
+the first half-width of perigee arcs had not finished after 25 minutes (thousands of
+coasts at eps 1e-5, each integrated in long double), so run them on their own
+(`--laws perigee_arcs_0.5 ...`, `--out`).
 """
 
 import argparse
