@@ -99,7 +99,7 @@ def kepler_coast(y, nu_on):
     """A coast on the fixed osculating ellipse of the state `y = (x, y, vx, vy, s,
     theta, tau)` (energy below zero, prograde) to the true anomaly `nu_on`, the next
     time it is reached: the state there and the time of flight (`kepler.coast`: Kepler's
-    equation, the path by Gauss-Legendre quadrature). The polar angle sweeps the change
+    equation, the path an elliptic integral). The polar angle sweeps the change
     of true anomaly; the burn time stays.
     """
     x, yy, vx, vy, s, theta, tau = y
