@@ -348,9 +348,9 @@ def cost(ej, rows, law: dict, repeats: int) -> dict:
 # --- the report --------------------------------------------------------------------------
 
 
-def one_law(ej, hy, name, n, seed, check_tol, repeats) -> dict:
+def one_law(ej, hy, name, n, seed, check_tol, repeats, eps_min=1e-5) -> dict:
     kind, value = LAWS[name]
-    rows = sample(n, seed, RADIAL_EPS if kind == "radial" else (1e-5, 1.0))
+    rows = sample(n, seed, RADIAL_EPS if kind == "radial" else (eps_min, 1.0))
     law = make_law(ej, name)
     t0 = time.perf_counter()
     ref = references(hy, kind, value, rows, LD, 1e-19)
@@ -388,6 +388,9 @@ def main():
     p.add_argument("--check-tol", type=float, default=1e-17)
     p.add_argument("--laws", nargs="+", default=list(LAWS), choices=list(LAWS))
     p.add_argument("--out", default="accuracy_steering.json")
+    p.add_argument(
+        "--eps-min", type=float, default=1e-5, help="the sample's lower end of eps (not radial)"
+    )
     args = p.parse_args()
     import heyoka as hy
 
@@ -401,7 +404,7 @@ def main():
     for name in args.laws:
         t0 = time.perf_counter()
         rep = report["laws"][name] = one_law(
-            ej, hy, name, args.n, args.seed, args.check_tol, args.repeats
+            ej, hy, name, args.n, args.seed, args.check_tol, args.repeats, args.eps_min
         )
         worst_out = {q: w["error"] for q, w in rep["worst"].items()}
         c = rep["cost"]
