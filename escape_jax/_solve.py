@@ -179,6 +179,14 @@ def _estimated_steps(run, problem):
 
 
 @eqx.filter_jit
+def _sort_key(run, rows, layout):
+    # What the rows of a generalised problem are sorted by: steps grow like 1/key. One
+    # compiled function (eagerly, about 30 operations: as many compilations on a first
+    # call).
+    return 1.0 / run.estimated_steps(Problem.from_rows(jnp.asarray(rows), layout))
+
+
+@eqx.filter_jit
 def _prepare(problem, bad, run, max_steps):
     flat_bad = bad.reshape(-1)
     over = jnp.where(flat_bad, False, run.estimated_steps(problem) > max_steps)
@@ -411,7 +419,7 @@ def solve(
     else:
 
         def key_of(rows):
-            return 1.0 / run.estimated_steps(Problem.from_rows(jnp.asarray(rows), problem.layout))
+            return _sort_key(run, rows, problem.layout)
 
     out = dimensionless(work, OnRows(run, problem.layout), bucket_size, devices, key_of, progress)
 

@@ -29,9 +29,13 @@ USERS = "--xla_backend_extra_options=xla_cpu_use_thunk_runtime=true"
 SCRIPT = """
 import json, logging, os, sys
 import jax, jax.monitoring
-hits = []
+hits, traced = [], []
 jax.monitoring.register_event_listener(
     lambda name, **kw: hits.append(name) if name == "/jax/compilation_cache/cache_hits" else None
+)
+jax.monitoring.register_event_duration_secs_listener(  # bucket solves traced
+    lambda name, _, fun_name="", **kw: traced.append(fun_name)
+    if name == "/jax/core/compile/jaxpr_trace_duration" and "bucket" in fun_name else None
 )
 logging.basicConfig(level=logging.INFO, stream=sys.stderr)
 import numpy as np
@@ -46,6 +50,7 @@ if "solve" in sys.argv:
     out["values"] = [np.asarray(r.radius).tolist(), np.asarray(r.time).tolist(),
                      np.asarray(r.num_steps).tolist()]
     out["hits"] = len(hits)
+    out["traced"] = len(traced)
 print(json.dumps(out))
 """
 
@@ -152,6 +157,15 @@ def test_compilation_cache_reused_by_a_second_process(runs):
     assert second["values"] == first["values"]
 
 
+def test_executables_reused_by_a_second_process(runs):
+    # The bucket solves' executables (escape_jax._core.executables): the second process
+    # loads them, tracing none, and gets the same bits.
+    first, second = runs["cold"][0], runs["warm"][0]
+    assert list((runs["tmp"] / "xla" / "executables").glob("*.bin"))
+    assert first["traced"] >= 1 and second["traced"] == 0
+    assert second["values"] == first["values"] == runs["untuned"][0]["values"]
+
+
 def test_unwritable_cache_directory_still_solves(runs):
     out, stderr = runs["unwritable"]
     assert out["cache_dir"] is None
@@ -219,7 +233,9 @@ def test_fused_compilation_asks_for_wide_vectors_and_keeps_a_users_overrides():
     assert list(outside.env_option_overrides) == []
 
 
-def test_solve_is_fused_eagerly_and_plain_inside_a_users_jit():
+def test_solve_is_fused_eagerly_and_plain_inside_a_users_jit(monkeypatch):
+    # Traced as this test sees it, not loaded from the executable cache.
+    monkeypatch.setenv("ESCAPE_JAX_NO_EXECUTABLE_CACHE", "1")
     import escape_jax as ej
     from escape_jax._engines import schedule as _schedule
 

@@ -49,7 +49,9 @@ _EXTRA_OPTIONS = "xla_backend_extra_options"
 MIN_COMPILE_TIME_S = 0.0
 
 
-def _set(name: str) -> bool:
+def env_flag(name: str) -> bool:
+    """Whether the environment variable `name` is set to something other than empty, 0,
+    false or no."""
     return os.environ.get(name, "").strip().lower() not in ("", "0", "false", "no")
 
 
@@ -66,7 +68,7 @@ def _backends_initialized() -> bool:
 
 def tune_xla() -> bool:
     """Add the XLA:CPU loop option to `XLA_FLAGS`; whether it was added."""
-    if _set("ESCAPE_JAX_NO_XLA_TUNING"):
+    if env_flag("ESCAPE_JAX_NO_XLA_TUNING"):
         return False
     flags = os.environ.get("XLA_FLAGS", "")
     if _EXTRA_OPTIONS in flags:
@@ -174,7 +176,7 @@ def fused_compilation():
     function, not by this context: what is called in it must be a function of its own,
     never also called outside it (`schedule._solve_bucket_fused`).
     """
-    if _set("ESCAPE_JAX_NO_FUSION") or not _install_compile_options_hook():
+    if env_flag("ESCAPE_JAX_NO_FUSION") or not _install_compile_options_hook():
         yield False
         return
     token = _FUSED.set(True)
@@ -218,7 +220,7 @@ def enable_compilation_cache() -> Path | None:
     """Use JAX's persistent compilation cache; the directory, or None if off or the user's."""
     import jax
 
-    if _set("ESCAPE_JAX_NO_CACHE") or jax.config.jax_compilation_cache_dir is not None:
+    if env_flag("ESCAPE_JAX_NO_CACHE") or jax.config.jax_compilation_cache_dir is not None:
         return None
     path = default_cache_dir()
     if not _writable(path):

@@ -20,7 +20,7 @@ import numpy as np
 from jax.sharding import Mesh, PartitionSpec
 from jaxtyping import Array, Float
 
-from .._core import x64 as _x64  # noqa: F401 (switches JAX to 64-bit floats; see _x64)
+from .._core import executables, x64 as _x64  # noqa: F401 (_x64: JAX to 64-bit floats)
 from .._core.config import fused_compilation
 
 
@@ -115,6 +115,12 @@ def run_group(
     return _run_group(chunk, run, per_device, devices, False)
 
 
+def run_bucket(eps, run):
+    """One bucket through an engine, for the executable cache (`_core.executables`):
+    keyed by this function's name, it is the same for either compile context."""
+    return run(eps)
+
+
 def _run_group(chunk, run, per_device, devices, fused):
     # Concrete work is dealt and gathered back in NumPy: as JAX operations these would
     # be a dispatch each, most of the time of a small solve.
@@ -127,7 +133,10 @@ def _run_group(chunk, run, per_device, devices, fused):
     # device d: items d, d+num, ...
     dealt = padded.reshape(per_device, num, *rest).swapaxes(0, 1).reshape(size, *rest)
     if num == 1:
-        out = (_solve_bucket_fused if fused else solve_bucket)(dealt, run)
+        # Concrete work: compiled once and kept on disk between processes, where it can be.
+        out = executables.call(run_bucket, dealt, run) if xp is np else None
+        if out is None:
+            out = (_solve_bucket_fused if fused else solve_bucket)(dealt, run)
     else:
         out = _sharded(tuple(devices), fused)(dealt, run)
     if xp is np:
