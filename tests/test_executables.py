@@ -15,6 +15,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from jax.experimental.compilation_cache.compilation_cache import reset_cache
 
 from escape_jax._core import config, executables
 from escape_jax._engines.derivative import OnRows
@@ -34,12 +35,18 @@ EXPECTED = np.array([3.0, 5.0, 7.0])  # 2 x + 1
 
 @pytest.fixture
 def cache(monkeypatch, tmp_path):
-    """An empty cache directory, this process's executables forgotten."""
+    """An empty cache directory, this process's executables forgotten, and JAX's own
+    persistent cache off (what it supplies is not written: see `_compile`)."""
     monkeypatch.setenv("ESCAPE_JAX_CACHE_DIR", str(tmp_path))
     monkeypatch.delenv("ESCAPE_JAX_NO_CACHE", raising=False)
     monkeypatch.delenv("ESCAPE_JAX_NO_EXECUTABLE_CACHE", raising=False)
     monkeypatch.setattr(executables, "_MEMORY", {})
-    return tmp_path / "executables"
+    before = jax.config.jax_enable_compilation_cache
+    jax.config.update("jax_enable_compilation_cache", False)
+    reset_cache()
+    yield tmp_path / "executables"
+    jax.config.update("jax_enable_compilation_cache", before)
+    reset_cache()
 
 
 def _entries(folder):
@@ -149,3 +156,21 @@ def test_eviction_keeps_the_folder_under_its_limit(tmp_path):
     assert len(_entries(tmp_path)) == 6
     executables._evict(tmp_path, limit=500)  # over it: down to 250, oldest first
     assert [p.name for p in _entries(tmp_path)] == ["4.bin", "5.bin"]
+
+
+def test_an_executable_from_jaxs_cache_is_used_not_written(cache, monkeypatch, tmp_path):
+    # Serialized again, such an executable would fail when called (jaxlib 0.10.2, CPU).
+    before = jax.config.jax_compilation_cache_dir
+    jax.config.update("jax_compilation_cache_dir", str(tmp_path / "jax"))
+    jax.config.update("jax_enable_compilation_cache", True)
+    reset_cache()
+    try:
+        executables.call(scaled, X, SCALE)  # compiled: written to both caches
+        (entry,) = _entries(cache)
+        entry.unlink()
+        _fresh(monkeypatch)
+        out = executables.call(scaled, X, SCALE)  # from JAX's cache
+    finally:
+        jax.config.update("jax_compilation_cache_dir", before)
+    np.testing.assert_array_equal(np.asarray(out), EXPECTED)
+    assert not _entries(cache)

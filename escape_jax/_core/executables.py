@@ -3,34 +3,35 @@ lowers them.
 
 JAX's persistent compilation cache (`config.enable_compilation_cache`) saves XLA's
 compilation only: a fresh process still traces each bucket function to a jaxpr and
-lowers it to StableHLO before the cache can even be asked (its key is the lowered
-module's hash). For the seed's standard sweep that was 1.2 s of a warm first call's
-1.5 s of overhead (benchmarks/bench_first_call.py). This cache keys the *compiled
-executable* on what the computation is made of, without tracing it:
+lowers it to StableHLO before that cache can be asked (its key is the lowered module's
+hash). For the seed's standard sweep that was 1.2 s of a warm first call's 1.5 s of
+overhead (`benchmarks/bench_first_call.py`). This cache keys the *compiled executable*
+on what the computation is made of, without tracing it:
 
 - the function (module and name) and the tree structure of its arguments, every static
   field included (engines, layouts, laws: only escape_jax's own classes and plain
   values; anything else, a law or an engine of the user's own, is not cached, since
   its code is no part of the key), and the shape and dtype of every array leaf;
 - whether it compiles with `config.fused_compilation` (and its options), `XLA_FLAGS`,
-  the JAX settings that change tracing (`jax._src.config.trace_context`);
+  and the JAX settings that change tracing (`jax._src.config.trace_context`);
 - the versions of JAX, jaxlib, equinox, diffrax and NumPy, escape_jax's version and a
-  hash of its source files; the device (platform, its version, kind, id) and, on a
-  CPU, the processor's model and feature flags (XLA compiles for the host's features).
+  hash of the source files of its engines and the layers below them (`_TRACED`);
+- the device (platform, its version, kind, id) and, on a CPU, the processor's model
+  and feature flags (XLA compiles for the host's features).
 
-An entry is the executable as `jax.experimental.serialize_executable` writes it, after
-a header of the key's hash and the payload's SHA-256. An entry whose header, checksum
-or deserialization fails, or whose argument shapes differ from the call's, is ignored:
-the call compiles as it would without the cache (and writes a good entry in its
-place). Entries are written to a temporary file in the same folder and renamed, so a
-concurrent reader sees a whole entry or none. The folder is `executables` inside the
-compilation cache directory (`config.default_cache_dir`); `ESCAPE_JAX_NO_CACHE=1` or
-`ESCAPE_JAX_NO_EXECUTABLE_CACHE=1` turn it off, and a folder that cannot be written
-leaves entries unwritten. Loading an executable runs code it contains: like JAX's own
-cache, this one trusts its folder (the user's cache directory).
+An entry is the executable as `jax.experimental.serialize_executable` writes it,
+compressed, after a header of the key's hash and the payload's SHA-256. One that JAX's
+persistent cache supplied is not written (see `_compile`). An entry whose header,
+checksum or deserialization fails, or whose argument shapes differ from the call's, is
+ignored: the call compiles as it would without this cache, and writes a good entry in
+its place. Entries are written to a temporary file in the same folder and renamed, so
+that a concurrent reader sees a whole entry or none. The folder is `executables` inside
+the compilation cache directory (`config.default_cache_dir`), at most `MAX_BYTES`;
+`ESCAPE_JAX_NO_CACHE=1` or `ESCAPE_JAX_NO_EXECUTABLE_CACHE=1` turn it off, and a folder
+that cannot be written leaves entries unwritten. Loading an executable runs the code it
+holds: like JAX's own cache, this one trusts its folder (the user's cache directory).
 """
 
-import contextlib
 import enum
 import functools
 import hashlib
@@ -84,12 +85,19 @@ def cache_dir() -> Path:
     return default_cache_dir() / "executables"
 
 
+# What a bucket solve is made of: the engines and the layers below them, which alone they
+# may import (the layers are checked by import-linter, pyproject.toml). An edit of the
+# front door, the workflows, the CLI or the plots leaves every entry valid.
+_TRACED = ("_core", "_io", "_physics", "_engines")
+
+
 @functools.cache
 def source_hash() -> str:
-    """SHA-256 over escape_jax's own files (`.py`, `.json`), by relative path."""
+    """SHA-256 over the source files of the engines and the layers below them, by
+    relative path."""
     digest = hashlib.sha256()
-    for path in sorted(_PACKAGE.rglob("*")):
-        if path.suffix in (".py", ".json") and "__pycache__" not in path.parts:
+    for layer in _TRACED:
+        for path in sorted((_PACKAGE / layer).rglob("*.py")):
             digest.update(str(path.relative_to(_PACKAGE)).encode() + b"\0")
             digest.update(path.read_bytes() + b"\0")
     return digest.hexdigest()
@@ -328,31 +336,6 @@ def _listening() -> bool:
     return True
 
 
-@contextlib.contextmanager
-def _without_persistent_cache():
-    """JAX's persistent compilation cache neither read nor written inside.
-
-    An executable that it loaded cannot be serialized again: in jaxlib 0.10.2 on a CPU
-    the copy lacks its kernels, and a call of it fails ("Function ... not found"). So
-    the executables written here are compiled afresh. Private JAX state: where it has
-    moved, the cache stays on, and `_compile` writes no entry after a hit.
-    """
-    try:
-        from jax._src import compilation_cache as cc
-
-        lock, state = cc._cache_initialized_mutex, (cc._cache_checked, cc._cache_used)
-    except (ImportError, AttributeError):
-        yield
-        return
-    with lock:
-        cc._cache_checked, cc._cache_used = True, False
-    try:
-        yield
-    finally:
-        with lock:
-            cc._cache_checked, cc._cache_used = state
-
-
 def _compile(function, leaves, treedef, path, key):
     def flat(*leaves):
         return function(*jax.tree.unflatten(treedef, leaves))
@@ -360,8 +343,11 @@ def _compile(function, leaves, treedef, path, key):
     flat.__name__ = flat.__qualname__ = function.__name__  # jit_run_bucket in JAX's logs
     _listening()
     before = getattr(_HITS, "count", 0)
-    with _without_persistent_cache():
-        compiled = jax.jit(flat).lower(*leaves).compile()
+    compiled = jax.jit(flat).lower(*leaves).compile()
+    # An executable that JAX's persistent cache loaded cannot be serialized again: in
+    # jaxlib 0.10.2 on a CPU the copy lacks its kernels, and a call of it fails
+    # ("Function ... not found"). Such a one is used, not written: the next process
+    # finds it in JAX's cache as this one did (no slower than without this cache).
     loaded = getattr(_HITS, "count", 0) != before
     if loaded or compiled.out_tree != jax.tree.structure(0):
         return compiled
