@@ -211,11 +211,16 @@ def test_engine_choice_errors():
             ej.solve(0.1, 1.0, 1.0, engine=engine, formulation=ej.Cartesian())
 
 
-def test_compiled_kernel_is_reused_across_buckets_and_calls(caplog):
+def test_compiled_kernel_is_reused_across_buckets_and_calls(caplog, monkeypatch, tmp_path):
     import logging
 
+    from escape_jax._core import executables
+
     # 48 distinct eps within a factor 1.5: two buckets of 24 lanes (a size no other test
-    # uses, so that this test's compilation is its own), one compiled kernel.
+    # uses, so that this test's compilation is its own), one compiled kernel. An empty
+    # executable cache (escape_jax._core.executables), so that it is compiled here.
+    monkeypatch.setenv("ESCAPE_JAX_CACHE_DIR", str(tmp_path))
+    monkeypatch.setattr(executables, "_MEMORY", {})
     eps = np.geomspace(0.1, 0.15, 48)
     with jax.log_compiles(), caplog.at_level(logging.WARNING):
         ej.solve(eps, 1.0, 1.0, bucket_size=24)
@@ -225,10 +230,11 @@ def test_compiled_kernel_is_reused_across_buckets_and_calls(caplog):
         # The tolerances are arrays of the engine, not constants of its compilation.
         ej.solve(eps, 1.0, 1.0, bucket_size=24, rtol=1.25e-12, atol=1e-12)
         second = [r.getMessage() for r in caplog.records if "XLA compilation" in r.getMessage()]
-    # An eager solve compiles its buckets itself, with multi-output fusion (config).
-    assert sum("jit(_solve_bucket_fused)" in m for m in first) == 1, first
-    assert not any("jit(solve_bucket)" in m for m in first), first
-    assert not any("_solve_bucket" in m for m in second), second
+    # An eager solve compiles its buckets itself, through the executable cache (with
+    # multi-output fusion: test_config, test_executables).
+    assert sum("jit(run_bucket)" in m for m in first) == 1, first
+    assert not any("solve_bucket" in m for m in first), first
+    assert not any("bucket" in m for m in second), second
 
 
 def test_accuracy_is_met_from_small_to_large_thrust():
