@@ -101,6 +101,9 @@ def test_statuses_and_refusals(front):
     assert list(np.asarray(t.status)) == [ej.Status.unreachable_target, ej.Status.ok]
     assert np.isnan(float(t.half_width[0])) and bool(t.at_bound[1])
     assert float(t.half_width[1]) == 0.2
+    assert "status: 1 of 2 ok (ok, unreachable_target)" in repr(t)
+    with pytest.raises(ValueError, match="needs the thrust acceleration"):
+        ej.tradeoff(r0=1.0, mu=1.0, time_limit=1.0)
     with pytest.raises(ValueError, match="at most one of time_limit"):
         ej.tradeoff(EPS, **KW, time_limit=1.0, delta_v_limit=1.0)
     with pytest.raises(ValueError, match=r"half_width must be a range 0 < low < high <= pi"):

@@ -115,6 +115,20 @@ class Tradeoff:
     def ok(self) -> jax.Array:
         return self.status == Status.ok
 
+    def __repr__(self) -> str:
+        status = np.asarray(self.status).reshape(-1)
+        names = ", ".join(sorted({Status(int(x)).name for x in status}))
+        limit = "" if self.limit is None else f", limit={_short(self.limit)}"
+        return (
+            f"Tradeoff(objective={self.objective!r}{limit}, half_width={_short(self.half_width)}"
+            f" rad, status: {int((status == Status.ok).sum())} of {status.size} ok ({names}), "
+            f"{self.front.half_width.size} samples)"
+        )
+
+
+def _short(x) -> str:
+    return np.array2string(np.asarray(x), precision=6, threshold=6, separator=", ")
+
 
 def pareto_mask(cost: np.ndarray, time: np.ndarray) -> np.ndarray:
     """Along the last axis, the points that no other finite point beats in both `cost`
@@ -221,8 +235,9 @@ def tradeoff(
 
     **Returns:** a `Tradeoff`.
     """
-    limits = {"time_limit": time_limit, "propellant_limit": propellant_limit}
-    limits["delta_v_limit"] = delta_v_limit
+    limits = dict(
+        time_limit=time_limit, propellant_limit=propellant_limit, delta_v_limit=delta_v_limit
+    )
     named = [k for k, v in limits.items() if v is not None]
     if len(named) > 1:
         raise ValueError(
@@ -240,6 +255,8 @@ def tradeoff(
             f"xtol must be a positive number below the range's width, got xtol={xtol!r}"
         )
     a, exhaust_velocity = spacecraft(a, thrust, mass, exhaust_velocity, isp)
+    if a is None:
+        raise ValueError("tradeoff needs the thrust acceleration: a, or thrust with mass")
     v_inf = v_inf_of_c3(v_inf, c3, throw=True)
     values = {
         "a": a, "r0": r0, "mu": mu, "exhaust_velocity": exhaust_velocity, "v_inf": v_inf,
