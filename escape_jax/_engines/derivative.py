@@ -1,12 +1,23 @@
 """The one derivative rule, above every engine, and the batched solve it wraps.
 
 Every output of a trajectory depends on its own parameters alone, so forward mode is the
-cheap derivative: one tangent solve per active parameter alongside the primal gives the
-Jacobian of the whole bucket (one tangent in the seed's case, where `eps` is the only
-parameter). The rule sits above the scheduler rather than on each bucket: under
-`jax.jvp` or `jax.grad` of an eager call its primals are concrete, so the tangent solve
-is deduplicated and cut into buckets by cost just as the solve is. It returns `J @ dP`,
-linear in the tangent `dP`, so JAX transposes it for reverse mode.
+cheap derivative: a tangent solve alongside the primal, one pass (`jax.jvp` of the
+engine: its loops carry state and tangent together, and each Runge-Kutta stage of the
+tangent is the field's derivative at the primal's stage, with the primal's step sizes),
+gives the derivatives of a whole bucket. The rule sits above the scheduler rather than
+on each bucket: under `jax.jvp` or `jax.grad` of an eager call its primals are concrete,
+so the tangent solve is deduplicated and cut into buckets by cost just as the solve is.
+
+How many tangents a trajectory carries:
+
+- where the tangent `dP` is concrete (an eager `jax.jvp`), one: the derivative along
+  its own row of `dP` (`AlongTangent`), whatever the number of parameters;
+- otherwise (`jax.grad`, `jax.jacfwd`, under `jit`) one per active parameter: the
+  Jacobian `J` (`WithTangents`), and the rule returns `J @ dP`, linear in `dP`, so that
+  JAX transposes it for reverse mode. In the seed's case, where `eps` is the only
+  parameter, that is one tangent too.
+
+On CPU a solve with tangents runs in buckets of half the lanes (`tangent_bucket_size`).
 """
 
 from collections.abc import Callable
@@ -23,6 +34,21 @@ from .._io.progress import progress_bar
 from .._physics.formulation import WIDTH
 from .base import AbstractEngine
 from .schedule import run_sorted
+
+
+def tangent_bucket_size(bucket_size: int, devices) -> int:
+    """The bucket size of a solve with tangents: on CPU half of `bucket_size`.
+
+    The tangent doubles the state each stage writes and the next ones read: at 128
+    lanes, XLA:CPU's stages then outgrow the caches, and a step with one tangent costs
+    2.1-2.7x one without, against 1.8-2.4x at 64 lanes (while the solve alone is as
+    fast at 64 lanes as at 128; measured on this project's 2-core machine,
+    benchmarks/README.md, Derivatives). Elsewhere (GPU, TPU) `bucket_size` as it is.
+    """
+    devices = jax.local_devices() if devices is None else devices
+    if devices[0].platform == "cpu":
+        return max(1, bucket_size // 2)
+    return bucket_size
 
 
 class OnRows(eqx.Module):
@@ -84,6 +110,34 @@ class WithTangents(eqx.Module):
         return jnp.concatenate([out, jac.transpose(1, 2, 0).reshape(work.shape[0], -1)], axis=1)
 
 
+class AlongTangent(eqx.Module):
+    """An engine's outputs and their derivative along a direction per row.
+
+    Its work is `[rows, directions]` (`2 p` columns: each row's parameters, then the
+    direction of its tangent); columns: the outputs, then their derivatives along the
+    direction. One tangent per trajectory for any number of parameters, where
+    `WithTangents` carries one per parameter.
+    """
+
+    run: OnRows
+
+    @property
+    def width(self) -> int:
+        return 2 * WIDTH
+
+    @property
+    def fusable(self) -> bool:
+        return self.run.fusable
+
+    def for_group(self, chunk: np.ndarray) -> "AlongTangent":
+        return AlongTangent(self.run.for_group(chunk[:, : chunk.shape[1] // 2]))
+
+    def __call__(self, work):
+        p = work.shape[1] // 2
+        out, tangent = jax.jvp(self.run, (work[:, :p],), (work[:, p:],))
+        return jnp.concatenate([out, tangent], axis=1)
+
+
 def solve_work(work, run, bucket_size, devices, key_of: Callable, progress=False):
     """Every element of `work` through `run`, deduplicated and in sorted buckets.
 
@@ -99,7 +153,7 @@ def solve_work(work, run, bucket_size, devices, key_of: Callable, progress=False
     unique, inverse = np.unique(np.asarray(work), axis=0, return_inverse=True)
     key = np.asarray(key_of(unique))
     order = np.argsort(key, kind="stable")
-    desc = "solve" if run.width == WIDTH else "solve with derivatives"
+    desc = "solve" if isinstance(run, OnRows) else "solve with derivatives"
     with progress_bar(progress, total=unique.shape[0], desc=desc, unit=" trajectories") as bar:
         on_group = bar.update if progress else None
         out = run_sorted(
@@ -120,7 +174,18 @@ def dimensionless(
     @outputs.defjvp
     def outputs_jvp(primals, tangents):
         (w,), (dw,) = primals, tangents
-        both = solve_work(w, WithTangents(run), bucket_size, devices, key_of, progress)
+        size = tangent_bucket_size(bucket_size, devices)
+        concrete = not isinstance(w, jax.core.Tracer) and not isinstance(dw, jax.core.Tracer)
+        if concrete and w.ndim == 2 and w.shape[1] > 1:
+            # One tangent along each row's own direction, solved once per distinct
+            # (row, direction); sorted and cut into groups by the row's cost.
+            p = w.shape[1]
+            along = np.concatenate([np.asarray(w), np.asarray(dw, dtype=np.float64)], axis=1)
+            both = solve_work(
+                along, AlongTangent(run), size, devices, lambda x: key_of(x[:, :p]), progress
+            )
+            return both[:, :WIDTH], both[:, WIDTH:]
+        both = solve_work(w, WithTangents(run), size, devices, key_of, progress)
         out, jac = both[:, :WIDTH], both[:, WIDTH:]
         if w.ndim == 1:
             return out, jac * dw[:, None]
