@@ -26,7 +26,7 @@ import escape_jax as ej
 eps = np.geomspace(1e-3, 3.0, 300)
 r = ej.solve(eps, 1.0, 1.0, bucket_size=16)
 radius = lambda e: ej.solve(e, 1.0, 1.0, bucket_size=16).radius
-g = jax.grad(lambda e: radius(e).sum())(eps[::50])  # each process solves all
+g = jax.grad(lambda e: radius(e).sum())(eps[::50])  # split too (top-level solve)
 _, t = jax.jvp(radius, (eps[::50],), (np.ones(6),))  # split between processes
 print(json.dumps({"devices": len(jax.devices()), "local": len(jax.local_devices()),
                   "processes": jax.process_count(), "radius": np.asarray(r.radius).tolist(),

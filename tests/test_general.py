@@ -491,6 +491,31 @@ def test_grad_equals_jacfwd_and_each_distinct_row_is_solved_once(monkeypatch):
     np.testing.assert_array_equal(g[0], g[2])
 
 
+def test_eager_jvp_carries_one_tangent_along_each_rows_direction(monkeypatch):
+    # An eager jax.jvp hands the rule concrete tangents: each trajectory then carries one
+    # tangent, along its own row of the direction (the work holds the rows and the
+    # directions, 2 x 5 columns), not one per parameter; the same derivative as the
+    # Jacobian's (jacfwd, one tangent per parameter) times the direction.
+    seen = []
+    real = derivative.run_sorted
+
+    def spy(work, run, *args, **kwargs):
+        inner = type(run.run.engine).__name__
+        seen.append((type(run).__name__, inner, isinstance(work, jax.core.Tracer), work.shape))
+        return real(work, run, *args, **kwargs)
+
+    p = jnp.asarray(GRAD_P)
+    dp = jnp.asarray([[1e-3, 0.1, 0.2, 0.05, 0.3], [2e-4, -0.2, 0.1, 0.1, -0.5]])
+    plain, jf = _outputs(p), jax.jacfwd(_outputs)(p)
+    monkeypatch.setattr(derivative, "run_sorted", spy)
+    out, t = jax.jvp(_outputs, (p,), (dp,))
+    assert seen == [("AlongTangent", "MultirevEngine", False, (2, 10))]
+    # The primal, compiled with its tangent (rounded otherwise than the solve's).
+    np.testing.assert_allclose(out, plain, rtol=1e-12)
+    n = np.arange(len(GRAD_P))
+    np.testing.assert_allclose(t, jnp.einsum("mnj,nj->mn", jf[:, n, n], dp), rtol=1e-11)
+
+
 def test_jit_matches_eager():
     p = jnp.asarray(GRAD_P)
     np.testing.assert_allclose(jax.jit(_outputs)(p), _outputs(p), rtol=1e-13)

@@ -153,10 +153,12 @@ def test_eager_derivatives_solve_each_distinct_eps_once(monkeypatch):
     seen = []
     real = derivative.run_sorted
 
-    def spy(work, run, *args, **kwargs):
+    def spy(work, run, bucket_size, *args, **kwargs):
         seen.append((type(run).__name__, isinstance(work, jax.core.Tracer), work.size))
-        return real(work, run, *args, **kwargs)
+        sizes.append(bucket_size)
+        return real(work, run, bucket_size, *args, **kwargs)
 
+    sizes = []
     monkeypatch.setattr(derivative, "run_sorted", spy)
     eps = np.array([0.05, 2e-3, 0.05, 0.2])
     jax.grad(lambda e: ej.solve(e, 1.0, 1.0).radius.sum())(eps)
@@ -164,6 +166,8 @@ def test_eager_derivatives_solve_each_distinct_eps_once(monkeypatch):
     seen.clear()
     jax.jacfwd(lambda e: ej.solve(e, 1.0, 1.0).radius)(eps)
     assert seen == [("WithTangents", False, 3)]
+    # On CPU the solve with tangents runs in buckets of half the default 128 lanes.
+    assert sizes == [64, 64]
 
 
 def test_second_derivative_matches_differences_of_the_gradient():

@@ -151,14 +151,20 @@ def solve_work(work, run, bucket_size, devices, key_of: Callable, progress=False
     # mode this runs inside JAX's partial evaluation, where `jnp.asarray` of a constant
     # would hand the scheduler a tracer.
     unique, inverse = np.unique(np.asarray(work), axis=0, return_inverse=True)
-    key = np.asarray(key_of(unique))
-    order = np.argsort(key, kind="stable")
     desc = "solve" if isinstance(run, OnRows) else "solve with derivatives"
-    with progress_bar(progress, total=unique.shape[0], desc=desc, unit=" trajectories") as bar:
-        on_group = bar.update if progress else None
-        out = run_sorted(
-            unique[order], run, bucket_size, devices, key=key[order], on_group=on_group
-        )
+    # Evaluated as at the top level (`eval_context`): there, under `jax.grad`, each
+    # compiled call (a group's bucket, the sort key) is dispatched directly instead of
+    # through the partial evaluation's trace, whose per-call overhead cost the standard
+    # sweep's gradient about 6% of its time (80 groups).
+    with jax.core.eval_context():
+        key = np.asarray(key_of(unique))
+        order = np.argsort(key, kind="stable")
+        total = unique.shape[0]
+        with progress_bar(progress, total=total, desc=desc, unit=" trajectories") as bar:
+            on_group = bar.update if progress else None
+            out = run_sorted(
+                unique[order], run, bucket_size, devices, key=key[order], on_group=on_group
+            )
     return jnp.asarray(out[np.argsort(order)][inverse.reshape(-1)])
 
 

@@ -136,12 +136,13 @@ def _run_group(chunk, run, per_device, devices, fused):
 
 
 def _no_transformation_active() -> bool:
-    """Whether JAX traces nothing now: an eager solve or the rule of an eager `jax.jvp`.
+    """Whether JAX traces nothing now: an eager solve or the rule of an eager `jax.jvp`
+    or `jax.grad` (which solves at the top level, `jax.core.eval_context`).
 
-    Gathering between processes needs it. Under `jax.grad` the derivative rule runs
-    inside JAX's partial evaluation with concrete eps; then every process solves the
-    whole batch itself (same results, no split). JAX has no public test for this; it
-    is the one `jax.set_mesh` makes.
+    Gathering between processes needs it. Under `jax.jacfwd` the derivative rule runs
+    inside JAX's batching with concrete eps; then every process solves the whole batch
+    itself (same results, no split). JAX has no public test for this; it is the one
+    `jax.set_mesh` makes.
     """
     try:
         from jax._src.core import trace_state_clean
