@@ -39,11 +39,11 @@ from .schedule import run_sorted
 def tangent_bucket_size(bucket_size: int, devices) -> int:
     """The bucket size of a solve with tangents: on CPU half of `bucket_size`.
 
-    The tangent doubles the state each stage writes and the next ones read: at 128
-    lanes, XLA:CPU's stages then outgrow the caches, and a step with one tangent costs
-    2.1-2.7x one without, against 1.8-2.4x at 64 lanes (while the solve alone is as
-    fast at 64 lanes as at 128; measured on this project's 2-core machine,
-    benchmarks/README.md, Derivatives). Elsewhere (GPU, TPU) `bucket_size` as it is.
+    The tangent doubles the state each stage writes and the next ones read: a step
+    with one tangent cost 1.8-2.7x one without at 128 lanes, 1.8-2.4x at 64, each
+    engine 10-19% less per lane at 64 (while the solve alone is as fast at 64 lanes as
+    at 128; measured on this project's 2-core machine, benchmarks/README.md,
+    Derivatives). Elsewhere (GPU, TPU, not measured) `bucket_size` as it is.
     """
     devices = jax.local_devices() if devices is None else devices
     if devices[0].platform == "cpu":
