@@ -298,7 +298,7 @@ def test_statuses_per_element_in_a_mixed_batch(engine):
             [6.15e-4, 0.4809, 0.0, 0.0, 0.0],  # Isp 1600 s from 7000 km: 33.9 % spent
             [0.05, 0.5, 0.3, 1.2, 0.0],  # hyperbolic start: no escape needed
             [0.05, -1.0, 0.3, 0.2, 0.0],  # negative exhaust velocity
-            [1e-8, 0.5, 0.0, 0.5, 0.0],  # elliptic, integrated directly: over the budget
+            [1e-8, 0.5, 0.0, 0.5, 0.0],  # elliptic, 4e6 revolutions (see below)
             [0.01, 1.5, 0.7, 0.5, 4.0],  # fine
         ]
     )
@@ -306,15 +306,18 @@ def test_statuses_per_element_in_a_mixed_batch(engine):
     r = general(p, engine=engine, max_propellant_fraction=bound, throw=False)
     S = ej.Status
     expected = [S.ok, S.propellant_exhausted, S.no_escape_needed, S.invalid_input]
-    expected += [S.budget_exceeded, S.ok]
+    # Integrated directly (diffrax), the elliptic start at eps 1e-8 is over the budget;
+    # the multi-revolution engine's macro steps for elliptic starts solve it.
+    expected += [S.ok if engine == "auto" else S.budget_exceeded, S.ok]
     assert np.asarray(r.status).tolist() == [int(x) for x in expected]
     ok = np.asarray(r.status) == 0
     for q in (*Q, "flight_path_angle"):
         values = np.asarray(getattr(r, q))
         assert np.all(np.isfinite(values[ok])) and np.all(np.isnan(values[~ok])), q
-    alone = general(p[ok], engine="diffrax")
+    both = ok & (np.arange(len(p)) != 4)
+    alone = general(p[both], engine="diffrax")
     for q in Q:
-        np.testing.assert_allclose(getattr(r, q)[ok], getattr(alone, q), rtol=1e-12, err_msg=q)
+        np.testing.assert_allclose(getattr(r, q)[both], getattr(alone, q), rtol=1e-12, err_msg=q)
 
 
 def test_engines_report_the_step_budget_alike():

@@ -23,6 +23,7 @@ SMALL = {
     "boundary_eps_min": 1e-4,
     "points_per_decade": 2,
     "real_points": 8,
+    "strategy_points": 4,
 }
 G0 = 9.80665  # m/s^2, standard gravity: exhaust velocity = Isp * G0
 
@@ -84,10 +85,11 @@ def read_table(path):
     with open(path, newline="") as f:
         rows = list(csv.DictReader(f))
     names = {k: header_name(k)[0] for k in rows[0]}
+    words = {"True": 1.0, "False": 0.0}
     return {
-        names[k]: np.array([float(r[k]) if r[k] else np.nan for r in rows])
+        names[k]: np.array([words[r[k]] if r[k] in words else float(r[k] or "nan") for r in rows])
         for k in rows[0]
-        if k != "status_name"
+        if k not in ("status_name", "steering")
     }
 
 
@@ -151,6 +153,28 @@ def test_real_spacecraft_stage(study):
         gto_dv, float(ej.solve(0.005, 6678e3, eccentricity=e0).delta_v), rtol=1e-12
     )
     assert gto_dv < 0.55 * circular_dv  # 3.29 km/s against 6.77 km/s
+
+
+def test_thrust_strategies_stage(study):
+    out, summary = study
+    for name in ("14_steering_delta_v.png", "15_tradeoff_front.png"):
+        assert (out / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    laws = read_table(out / "strategies_steering.csv")
+    steering = np.loadtxt(out / "strategies_steering.csv", delimiter=",", skiprows=1,
+                          usecols=0, dtype=str)  # fmt: skip
+    radial = np.char.startswith(steering, "radial")
+    # Radial thrust escapes only above eps = 1/8 (Tsien): no_escape below, solved above.
+    below = radial & (laws["eps"] <= 0.125)
+    assert below.any() and np.all(laws["status"][below] == ej.Status.no_escape)
+    assert np.all(laws["status"][radial & ~below] == 0)
+    # The trade: within the year, for less propellant than continuous thrust.
+    trade = summary["tradeoff"]
+    for isp in ("1000", "1600", "3000"):
+        x = trade[isp]
+        assert x["status"] == 0 and x["time"] <= trade["time_limit"]
+        assert x["propellant_fraction"] < x["continuous"]["propellant_fraction"]
+    front = read_table(out / "strategies_front.csv")
+    assert set(np.unique(front["isp"])) == {1000.0, 1600.0, 3000.0}
 
 
 def test_real_spacecraft_plots_take_axes():

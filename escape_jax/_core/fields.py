@@ -212,6 +212,7 @@ _BASE = [
         "largest apoapsis of a coast",
     ),
     _f("thrust_angle", "thrust angle from the velocity", r"$\alpha$", "rad", "rad", "thrust angle"),
+    _f("steering", "how the thrust is pointed (the steering law)", "", "", "", "steering"),
     _f("time_limit", "longest time of flight allowed", "", "s", "sqrt(r0^3/mu)", "time limit"),
     _f("delta_v_limit", "largest delta-v allowed", "", "m/s", "sqrt(mu/r0)", "delta-v limit"),
     _f("propellant_limit", "largest fraction of the mass to spend", "", "1", "1"),

@@ -145,29 +145,41 @@ def real_spacecraft(points: int) -> dict:
 
 
 def thrust_strategies(points: int) -> dict:
-    """The steering laws against tangential thrust over `points` values of eps from a
-    circular orbit (1e-4 to 0.5; radial thrust only above its critical 1/8, below which
-    it never escapes), and the propellant-time trade of perigee arcs from the GTO.
+    """The steering laws against tangential thrust over `points` values of eps from the
+    seed's circular orbit (7000 km; eps 1e-4 to 0.5; radial thrust only above its
+    critical 1/8, below which it never escapes), and the propellant-time trade of
+    perigee arcs from the GTO.
 
     **Returns:** a dict with `eps`, `tangential` (its `EscapeResult`), `laws` (label ->
     result; radial's NaN below 1/8) and `trade` (Isp -> `Tradeoff`, the least propellant
-    within `TRADE_TIME_LIMIT`, with its front over 12 half-widths).
+    within `TRADE_TIME_LIMIT`, with its front over 12 half-widths; below 8 `points`, a
+    quick look: `points // 2 + 1` half-widths, and no polish).
     """
     eps = np.geomspace(*STRATEGY_EPS, points)
+    a = eps * MU_EARTH / SEED_R0**2  # from the seed's orbit, 7000 km
     laws = {}
     for label, law in STRATEGY_LAWS.items():
         use = eps > 0.125 if isinstance(law, Radial) else np.ones(eps.shape, bool)
-        laws[label] = solve(np.where(use, eps, 0.5), 1.0, 1.0, steering=law, throw=False)
+        stand_in = 0.5 * MU_EARTH / SEED_R0**2
+        laws[label] = solve(np.where(use, a, stand_in), SEED_R0, MU_EARTH, steering=law,
+                            throw=False)  # fmt: skip
         if not use.all():  # (solved at a stand-in, then set aside)
             laws[label] = _masked(laws[label], ~use)
     gto = {"eccentricity": GTO_ECCENTRICITY, "true_anomaly": 0.0}
     isp = np.asarray(TRADE_ISP)
     found = tradeoff(
         TRADE_A, r0=GTO_PERIGEE, mu=MU_EARTH, isp=isp, **gto, time_limit=TRADE_TIME_LIMIT,
-        max_apoapsis=TRADE_MAX_APOAPSIS, samples=12, refine=6,
+        max_apoapsis=TRADE_MAX_APOAPSIS, **_trade_sizes(points),
     )  # fmt: skip
     trade = {float(i): _element(found, k) for k, i in enumerate(isp)}
-    return {"eps": eps, "tangential": solve(eps, 1.0, 1.0), "laws": laws, "trade": trade}
+    tangential = solve(a, SEED_R0, MU_EARTH)
+    return {"eps": eps, "tangential": tangential, "laws": laws, "trade": trade}
+
+
+def _trade_sizes(points: int) -> dict:
+    if points >= 8:
+        return {"samples": 12, "refine": 6}
+    return {"samples": points // 2 + 1, "refine": 2, "teeth": 1, "polish_steps": 0}
 
 
 def _element(t: Tradeoff, k: int) -> Tradeoff:
@@ -208,6 +220,8 @@ def strategy_tables(strategies: dict) -> dict[str, dict[str, np.ndarray]]:
     laws = {
         "steering": np.repeat([label for label, _ in parts], eps.size),
         "eps": np.tile(eps, len(parts)),
+        "a": np.tile(eps * MU_EARTH / SEED_R0**2, len(parts)),
+        "r0": np.full(eps.size * len(parts), SEED_R0),
         "status": np.concatenate([np.asarray(r.status) for _, r in parts]),
         **{k: np.concatenate([np.asarray(getattr(r, k)) for _, r in parts]) for k in OUTPUTS},
     }
