@@ -5,7 +5,8 @@ perigee of a 6,678 x 42,164 km GTO to C3 = 0, coasting while the apoapsis is bel
 Moon's distance: the least propellant that escapes within a year. The thrust runs from
 0.3 to 3 N (3e-4 to 3e-3 m/s^2: 150 to 1,500 revolutions with narrow arcs), the Isp
 from 1,000 to 4,000 s. Two settings: the defaults (16 samples, 8 more in the window, 3
-teeth, 8 polish steps), and a survey (`--survey`: 8 samples, 4, 2 teeth, 4 steps).
+teeth, 8 polish steps, xtol 1e-4), and a survey (`--survey`: 8 samples, 4, the frontier
+pair only, 2 steps, xtol 1e-3).
 
 A hand check of two grid points: the optimum's solve is repeated alone, and a dense
 scan of the half-width around it (`--check 64` points over the window of two sample
@@ -27,7 +28,7 @@ from _common import machine, write_json  # this folder is on sys.path when run a
 PERIGEE, APOGEE, MASS = 6678e3, 42164e3, 1000.0
 THRUST, ISP = (0.3, 3.0), (1000.0, 4000.0)
 LIMIT, MAX_APOAPSIS = 365.25 * 86400.0, 384.4e6
-SURVEY = dict(samples=8, refine=4, teeth=2, polish_steps=4)
+SURVEY = dict(samples=8, refine=4, teeth=1, polish_steps=2, xtol=1e-3)
 
 
 def grid(n: int):

@@ -199,11 +199,14 @@ def _prepare(problem, bad, run, max_steps):
     if problem.is_seed:
         return over, jnp.where(skip, 1.0, problem.eps)
     rows = problem.rows()
-    dummy = jnp.array([1.0] + [0.0] * (problem.layout.width - 1))
-    if problem.laws:
-        # A law's parameters at 0 may be no trajectory at all (a half-width of 0 never
-        # fires the engine, and its run would take the whole step budget, holding up
-        # its bucket): a skipped element takes the first valid element's row instead.
+    layout = problem.layout
+    # eps = 1, the problem's defaults, and a law's parameters at 1 (at 0 a law may be no
+    # trajectory at all: a half-width of 0 never fires the engine, and its run would
+    # take the whole step budget, holding up its bucket).
+    laws = layout.width - len(layout.active)
+    dummy = jnp.array([1.0] + [0.0] * (len(layout.active) - 1) + [1.0] * laws)
+    if problem.laws and rows.shape[0]:
+        # Better still, the first valid element's row: a trajectory of the bucket's kind.
         dummy = jnp.where(jnp.any(~skip), rows[jnp.argmax(~skip)], dummy)
     return over, jnp.where(skip[:, None], dummy, rows)
 
@@ -218,7 +221,9 @@ def _status(out, bad, input_code, over, max_pf):
 
 
 @eqx.filter_jit
-def _assemble(out, a, r0, mu, bad, status, inputs, constant_acceleration: bool) -> EscapeResult:
+def _assemble(
+    out, a, r0, mu, bad, over, status, inputs, constant_acceleration: bool
+) -> EscapeResult:
     ok = status == Status.ok
     shape = bad.shape
     # NaN in value and in every derivative where an element has no result: the masks
@@ -241,7 +246,10 @@ def _assemble(out, a, r0, mu, bad, status, inputs, constant_acceleration: bool) 
         revolutions=col("revolutions"),
         flight_path_angle=col("flight_path_angle"),
         status=status,
-        num_steps=out[:, COL["num_steps"]].reshape(shape).astype(jnp.int32),
+        # 0 for an element never solved (another row stood in for it).
+        num_steps=jnp.where(
+            bad | over.reshape(shape), 0, out[:, COL["num_steps"]].reshape(shape)
+        ).astype(jnp.int32),
         propellant_fraction=col("propellant_fraction"),
     )
 
@@ -440,7 +448,7 @@ def solve(
     # Constant acceleration, the engine always on: the delta-v is `a t` exactly.
     constant = problem.kappa is None and problem.throttle is None
     inputs = (*given.values(), *(() if max_pf is None else (max_pf,)), *jax.tree.leaves(laws))
-    result = _assemble(out, a, r0, mu, bad, status, inputs, constant)
+    result = _assemble(out, a, r0, mu, bad, over, status, inputs, constant)
     if raise_now and not concrete:
         # Under jit the status is known only at run time; the error names it. It guards
         # the returned arrays themselves, so that XLA cannot drop the check where it

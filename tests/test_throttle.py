@@ -16,10 +16,11 @@ import escape_jax as ej
 from escape_jax._physics.cartesian import kepler_coast
 
 
-def perigee_arcs_reference(eps, e0, half_width, kappa=0.0, lam=0.0):
+def perigee_arcs_reference(eps, e0, half_width, kappa=0.0, lam=0.0, max_step=np.inf):
     """Tangential thrust on `|nu| <= half_width`, from the periapsis of an orbit of
     eccentricity `e0` (`r = 1` there, `mu = 1`), to the energy `lam^2/2`: DOP853 at
-    rtol = atol = 1e-12, arc by arc, each switch located by SciPy's event finder."""
+    rtol = atol = 1e-12, arc by arc, each switch located by SciPy's event finder (which
+    sees a sign change at step ends only: `max_step` below the shortest coast)."""
 
     def switching(y):
         x, yy, vx, vy = y[:4]
@@ -56,7 +57,7 @@ def perigee_arcs_reference(eps, e0, half_width, kappa=0.0, lam=0.0):
             e.terminal = True
         # Skip the switch just located at the start of the arc.
         sol = solve_ivp(field(on), (t, t + 1e7), y, method="DOP853", rtol=1e-12, atol=1e-12,
-                        events=ends, first_step=1e-6)  # fmt: skip
+                        events=ends, first_step=1e-6, max_step=max_step)  # fmt: skip
         t, y = sol.t[-1], sol.y[:, -1]
         if on and sol.t_events[0].size:
             x, yy, vx, vy, s, theta, tau = y
@@ -222,3 +223,14 @@ def test_kepler_coast_near_a_parabola(e):
     np.testing.assert_allclose(float(coasted[4]), path, rtol=rtol)
     np.testing.assert_allclose(float(dt), float(mean * np.longdouble(semi) ** 1.5), rtol=rtol)
     np.testing.assert_allclose(float(coasted[5]), 2.0 * np.pi - 2.0 * w, rtol=1e-14)
+
+
+def test_a_short_coast_is_not_stepped_over():
+    # Arcs of 3.13 rad leave coasts of 0.023 rad around apoapsis, shorter than a step:
+    # from an arc, the fast engine's steps end before the apoapsis, so a step that passes
+    # a switch ends on a coast, where the switch is seen (without that, 0.5805 of v0
+    # instead of 0.5834). The reference takes steps shorter than the coasts.
+    r = ej.solve(1e-3, 1.0, 1.0, eccentricity=0.5, throttle=ej.PerigeeArcs(3.13))
+    ref = perigee_arcs_reference(1e-3, 0.5, 3.13, max_step=0.01)
+    for q in ("delta_v", "time", "revolutions"):
+        np.testing.assert_allclose(float(getattr(r, q)), ref[q], rtol=1e-8, err_msg=q)

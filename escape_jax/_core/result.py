@@ -1,6 +1,7 @@
 """The one result type that every path returns, and the per-element status codes."""
 
 import equinox as eqx
+import jax
 import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float, Int
@@ -250,6 +251,19 @@ def with_nan_derivatives(result: EscapeResult, bad, inputs) -> EscapeResult:
             *fields.values(),
         ),
     )
+
+
+def without_answer(result: EscapeResult, lost, status) -> EscapeResult:
+    """`result` with NaN outputs and `status` (one code, or one per element) where
+    `lost`: the elements a workflow found no answer for, whose solve only stood in."""
+    lost = jnp.asarray(lost)
+
+    def nan(x):
+        return jnp.where(lost, jnp.nan, x) if jnp.issubdtype(x.dtype, jnp.floating) else x
+
+    out = jax.tree_util.tree_map(nan, result)
+    code = jnp.where(lost, jnp.asarray(status, jnp.int32), out.status).astype(jnp.int32)
+    return eqx.tree_at(lambda r: r.status, out, code)
 
 
 def relative_error(numeric, approximate) -> dict[str, Array]:

@@ -63,6 +63,12 @@ class AbstractThrottle(eqx.Module):
         """Which trajectories never fire the engine (`Status.no_escape` at once)."""
         return False
 
+    def coast_middle(self):
+        """A true anomaly (rad) inside every coast, where the law says so (the fast
+        engine then never steps over a whole coast, however short); `None` (the
+        default) where it does not."""
+        return None
+
 
 class Continuous(AbstractThrottle):
     """The engine always on: the default."""
@@ -126,6 +132,9 @@ class PerigeeArcs(AbstractThrottle):
 
     def on_at(self):
         return -self.half_width
+
+    def coast_middle(self):
+        return jnp.pi  # the coasts are centred on apoapsis
 
 
 THROTTLES = {"continuous": Continuous, "perigee-arcs": PerigeeArcs}

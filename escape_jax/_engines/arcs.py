@@ -107,6 +107,24 @@ class Switch:
     def _like(y, out):
         return out if isinstance(y, tuple) else jnp.stack(out)
 
+    def cap(self, sigma, y, k):
+        """The largest next step from a state on an arc: one that ends before the
+        middle of the coast ahead (`throttle.coast_middle()`, in true anomaly), so that
+        no step passes over a whole coast (the switching function positive at both of
+        its ends) however short the coast. `k` the field at `y`; no cap for a law that
+        does not say where its coasts are."""
+        middle = self.throttle.coast_middle()
+        if middle is None:
+            return jnp.inf
+        r, gamma = y[0], y[2]
+        v = jnp.sqrt(2.0 * (self.energy0 + self.span * sigma + 1.0 / r))
+        h = r * v * jnp.cos(gamma)
+        nu = jnp.arctan2(h * v * jnp.sin(gamma), h * h / r - 1.0)
+        ahead = jnp.mod(middle - nu, 2.0 * jnp.pi)
+        # The polar angle's rate in sigma falls toward apoapsis (as 1/r): its value here
+        # overestimates the angle a step sweeps.
+        return jax.lax.stop_gradient(0.9 * ahead / jnp.abs(k[1]))
+
     def init(self, y0):
         zero = jnp.zeros_like(y0[0])
         mode = jnp.zeros(zero.shape, jnp.int32)
@@ -175,6 +193,7 @@ class Switch:
             accept, jnp.minimum(hs * factor, 1.0 - sigma_acc), jnp.where(stepping, hs * factor, h)
         )
         h_new = jnp.where(finding & ~located, h_next, jnp.where(moved | fresh, resume, h_new))
+        h_new = jnp.where(accept & ~held1, jnp.minimum(h_new, self.cap(sigma1, y1, k1)), h_new)
         sigma_new = jnp.where(accept, sigma_acc, jnp.where(moved, sigma_j, sigma))
         y_new = where(accept, y1, where(go, coasted, where(hold, y_j, y)))
         if m.fsal:

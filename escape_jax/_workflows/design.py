@@ -42,7 +42,7 @@ import numpy as np
 from .._core import x64 as _x64  # noqa: F401 (switches JAX to 64-bit floats; see _x64)
 from .._core.bodies import G0, MU_EARTH
 from .._core.inputs import as_si, spacecraft, v_inf_of_c3
-from .._core.result import EscapeResult, Status
+from .._core.result import EscapeResult, Status, without_answer
 from .._solve import solve
 from .roots import newton_bracketed
 
@@ -480,11 +480,7 @@ def design(
     r = solve(
         known.pop("a"), known.pop("r0"), known.pop("mu"), throw=False, **known, **solve_kwargs
     )
-    okj = jnp.asarray(ok.reshape(shape))
-    solution = jax.tree_util.tree_map(
-        lambda f: jnp.where(okj, f, jnp.nan) if jnp.issubdtype(f.dtype, jnp.floating) else f, r
-    )
-    solution = _with_status(solution, jnp.where(okj, r.status, jnp.asarray(status.reshape(shape))))
+    solution = without_answer(r, ~ok.reshape(shape), status.reshape(shape))
     return DesignResult(
         value=jnp.asarray(found_as(value.reshape(shape))),
         solve_for=asked,
@@ -547,9 +543,3 @@ def _good_targets(quantity, target, shape, solve_kwargs) -> np.ndarray:
             f"target must be {why} for quantity={quantity!r}, got target={float(target[0])!r}"
         )
     return good
-
-
-def _with_status(result: EscapeResult, status) -> EscapeResult:
-    import equinox as eqx
-
-    return eqx.tree_at(lambda r: r.status, result, status.astype(jnp.int32))

@@ -18,11 +18,13 @@ spent) costs in time, delta-v and propellant; what a target C3 (`v_inf > 0`) add
 how escape from a GTO (from its perigee) compares with a circular start there.
 """
 
+import dataclasses
 import json
 import math
 import time
 from pathlib import Path
 
+import jax
 import numpy as np
 
 from .._core.bodies import BODIES, G0, MU_EARTH
@@ -37,6 +39,7 @@ from .._core.defaults import (
     DEFAULT_STUDY_STRATEGY_POINTS,
 )
 from .._core.fields import document, FIELDS, OUTPUTS, QUANTITIES
+from .._core.result import Status, without_answer
 from .._core.steering import Circumferential, FixedAngle, Radial
 from .._io.files import write_csv
 from .._io.progress import logger, progress_bar
@@ -164,7 +167,7 @@ def thrust_strategies(points: int) -> dict:
         laws[label] = solve(np.where(use, a, stand_in), SEED_R0, MU_EARTH, steering=law,
                             throw=False)  # fmt: skip
         if not use.all():  # (solved at a stand-in, then set aside)
-            laws[label] = _masked(laws[label], ~use)
+            laws[label] = without_answer(laws[label], ~use, Status.no_escape)
     gto = {"eccentricity": GTO_ECCENTRICITY, "true_anomaly": 0.0}
     isp = np.asarray(TRADE_ISP)
     found = tradeoff(
@@ -184,10 +187,6 @@ def _trade_sizes(points: int) -> dict:
 
 def _element(t: Tradeoff, k: int) -> Tradeoff:
     """Element `k` of a one-dimensional `Tradeoff`."""
-    import dataclasses
-
-    import jax
-
     front = dataclasses.replace(t.front, **{
         f.name: getattr(t.front, f.name)[k]
         for f in dataclasses.fields(t.front) if f.name != "half_width"
@@ -195,22 +194,6 @@ def _element(t: Tradeoff, k: int) -> Tradeoff:
     parts = {n: getattr(t, n)[k] for n in ("half_width", "status", "at_bound", "evaluations")}
     solution = jax.tree_util.tree_map(lambda x: x[k], t.solution)
     return dataclasses.replace(t, front=front, solution=solution, limit=t.limit[k], **parts)
-
-
-def _masked(result, where):
-    """`result` with NaN outputs and `Status.no_escape` at `where` (a law that never
-    escapes there)."""
-    import equinox as eqx
-    import jax
-    import jax.numpy as jnp
-
-    from .._core.result import Status
-
-    def nan(x):
-        return jnp.where(where, jnp.nan, x) if jnp.issubdtype(x.dtype, jnp.floating) else x
-
-    out = jax.tree_util.tree_map(nan, result)
-    return eqx.tree_at(lambda r: r.status, out, jnp.where(where, Status.no_escape, out.status))
 
 
 def strategy_tables(strategies: dict) -> dict[str, dict[str, np.ndarray]]:

@@ -52,7 +52,7 @@ import numpy as np
 from .._core import x64 as _x64  # noqa: F401 (switches JAX to 64-bit floats; see _x64)
 from .._core.bodies import MU_EARTH
 from .._core.inputs import as_si, spacecraft, v_inf_of_c3
-from .._core.result import EscapeResult, Status
+from .._core.result import EscapeResult, Status, without_answer
 from .._core.throttle import PerigeeArcs
 from .._io.progress import progress_bar
 from .._solve import solve
@@ -95,9 +95,9 @@ class Tradeoff:
     - `solution`: the `EscapeResult` there (None for the front alone).
     - `status`: `Status.ok`; `Status.unreachable_target` where no half-width in the
       range meets the limit; or the solve's status where no sample escapes.
-    - `at_bound`: True where the optimum is an end of the searched range (the limit is
-      not active: even the narrowest arcs escape in time, or the widest stay within
-      the propellant).
+    - `at_bound`: True where the optimum is the range's end that the limit would
+      otherwise move it from (the limit is not active: even the narrowest arcs escape
+      in time, or the widest stay within the propellant).
     - `front`: the `TradeFront`.
     - `evaluations`: solves each element took.
     """
@@ -330,11 +330,11 @@ def tradeoff(
     if least_propellant:
         edge = np.argmax(feasible, axis=1)
         ends = np.stack([np.maximum(edge - 2, 0), np.maximum(edge, 1)], -1)
-        at_bound = edge == 0
+        at_end = edge == 0
     else:
         edge = samples - 1 - np.argmax(feasible[:, ::-1], axis=1)
         ends = np.stack([np.minimum(edge, samples - 2), np.minimum(edge + 2, samples - 1)], -1)
-        at_bound = edge == samples - 1
+        at_end = edge == samples - 1
     window = widths[ends]
     constrained = np.where(good, t if least_propellant else dv, np.inf)
     k = np.nonzero(best.found)[0]
@@ -363,7 +363,7 @@ def tradeoff(
         # The `teeth - 1` drops nearest the frontier, and the frontier pair itself.
         nearest = np.cumsum(drop[:, ::-1], axis=1)[:, ::-1] <= teeth - 1
         frontier = np.arange(m - 1)[None, :] == (first - 1)[:, None]
-        rows, i = np.nonzero(((drop & nearest) | frontier) & ~at_bound[k, None])
+        rows, i = np.nonzero(((drop & nearest) | frontier) & ~at_end[k, None])
         theta = np.where(i == first[rows] - 1, limit[k[rows]], q2[rows, i])
         if rows.size:
             its = _bisect(trade, k[rows], w2[rows, i], w2[rows, i + 1], theta, best, xtol,
@@ -375,13 +375,11 @@ def tradeoff(
                                       progress)  # fmt: skip
     best_w = best.w
     ok = status == Status.ok
+    at_bound = best_w <= lo_w if least_propellant else best_w >= hi_w
     where = np.where(ok, best_w, 0.5 * (lo_w + hi_w))
     (_, _, _, final_status), _, r = trade.solve(where, idx)
-    okj = jnp.asarray(ok)
-    solution = jax.tree_util.tree_map(
-        lambda f: jnp.where(okj, f, jnp.nan) if jnp.issubdtype(f.dtype, jnp.floating) else f, r
-    )
     status = np.where(ok, final_status, status)
+    solution = without_answer(r, ~ok, status)
     solution = jax.tree_util.tree_map(lambda f: f.reshape(shape), solution)
     return Tradeoff(
         objective=objective,
@@ -389,7 +387,7 @@ def tradeoff(
         half_width=jnp.asarray(np.where(ok, best_w, np.nan).reshape(shape)),
         solution=solution,
         status=jnp.asarray(status.reshape(shape)),
-        at_bound=jnp.asarray((ok & ((best_w <= lo_w) | (best_w >= hi_w))).reshape(shape)),
+        at_bound=jnp.asarray((ok & at_bound).reshape(shape)),
         front=front,
         evaluations=jnp.asarray(evaluations.reshape(shape)),
     )

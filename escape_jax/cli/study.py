@@ -130,8 +130,9 @@ def run(args) -> int:
         f"{trade['time_limit'] / DAY:.0f} days (coasting while the apoapsis is below "
         f"{trade['max_apoapsis'] / 1e3:,.0f} km):"
     )
-    for isp in ("1000", "1600", "3000"):
-        x = trade[isp]
+    for isp, x in trade.items():
+        if not isinstance(x, dict):  # the settings beside the results
+            continue
         if x["status"] != 0:
             print(f"  Isp {isp} s: no half-width escapes within the limit")
             continue

@@ -139,9 +139,7 @@ def run(args) -> int:
         return 0 if status == Status.ok else 3
     c = given["exhaust_velocity"]
     engine = "constant acceleration" if math.isinf(c) else f"Isp {c / G0:,.6g} s"
-    strategy["perigee_arcs"] = half_width[1]
-    print(f"{strategy_text(strategy).split(' on arcs')[0]} on perigee arcs: a = {a:g} m/s^2, "
-          f"{engine} ({body})")  # fmt: skip
+    print(f"{strategy_text(strategy)} on perigee arcs: a = {a:g} m/s^2, {engine} ({body})")
     print(f"\n{'half-width':>12}{'delta-v':>14}{'propellant':>12}{'time':>14}{'revs':>10}")
     for i, w in enumerate(front.half_width):
         st = Status(int(front.status[i]))
