@@ -226,6 +226,7 @@ def test_the_macro_step_budget_rises_with_max_steps(monkeypatch):
     from escape_jax._engines.fast import FastEngine
     from escape_jax._physics.formulation import COL
 
+    monkeypatch.setenv("ESCAPE_JAX_NO_EXECUTABLE_CACHE", "1")  # (the patch is traced)
     monkeypatch.setattr(multirev, "MAX_MACRO_STEPS", 4)
     assert multirev.macro_budget(4096) == 9 and multirev.macro_budget(2**14) == 39
     assert multirev.macro_budget(2**24) == 2**24 // 416

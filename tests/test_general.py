@@ -185,6 +185,8 @@ def test_defaults_take_the_seed_path_bit_for_bit(monkeypatch):
     def refuse(*args, **kwargs):
         raise AssertionError("the energy system ran with every new parameter at its default")
 
+    # A cached executable would skip the trace, and the patch with it.
+    monkeypatch.setenv("ESCAPE_JAX_NO_EXECUTABLE_CACHE", "1")
     monkeypatch.setattr(fast, "fast_general", refuse)
     monkeypatch.setattr(multirev, "multirev_general", refuse)
     after = ej.solve(

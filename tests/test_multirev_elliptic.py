@@ -28,6 +28,9 @@ ORBIT = {
 
 
 def test_elliptic_starts_agree_with_direct_integration(monkeypatch):
+    # A patched routing is traced into the program: keep it out of the executable
+    # cache, which keys on the source, not on what a test patches.
+    monkeypatch.setenv("ESCAPE_JAX_NO_EXECUTABLE_CACHE", "1")
     monkeypatch.setattr(multirev_elliptic, "takes_elliptic", lambda rows: rows[3] > 0.0)
     m = ej.solve(EPS, 1.0, 1.0, engine="multirev", **ORBIT)
     d = ej.solve(EPS, 1.0, 1.0, engine="fast", rtol=1e-14, atol=1e-14, **ORBIT)

@@ -19,6 +19,12 @@ on what the computation is made of, without tracing it:
 - the device (platform, its version, kind, id) and, on a CPU, the processor's model
   and feature flags (XLA compiles for the host's features).
 
+The source, not the objects in memory: a module's constant or function replaced at
+run time (a test's monkeypatch, an experiment with `multirev.MICRO_STEPS`) is traced
+into the program but is no part of the key. Turn the cache off around such a change
+(`ESCAPE_JAX_NO_EXECUTABLE_CACHE=1`), or an entry of the changed program could be
+stored, or read, under the key of the unchanged one.
+
 An entry is the executable as `jax.experimental.serialize_executable` writes it,
 compressed, after a header of the key's hash and the payload's SHA-256. One that JAX's
 persistent cache supplied is not written (see `_compile`). An entry whose header,
