@@ -29,7 +29,7 @@ from ._engines.base import AbstractEngine
 from ._engines.derivative import dimensionless, OnRows
 from ._engines.diffrax import DiffraxEngine
 from ._engines.fast import FastEngine
-from ._engines.multirev import MultirevEngine
+from ._engines.multirev_engine import MultirevEngine
 from ._physics.arclength import ArcLength
 from ._physics.cartesian import Cartesian
 from ._physics.estimates import problem_revolutions, problem_steps

@@ -224,6 +224,7 @@ def test_the_macro_step_budget_rises_with_max_steps(monkeypatch):
     from escape_jax._core.problem import Problem
     from escape_jax._engines import multirev
     from escape_jax._engines.fast import FastEngine
+    from escape_jax._engines.multirev_engine import MultirevEngine
     from escape_jax._physics.formulation import COL
 
     monkeypatch.setenv("ESCAPE_JAX_NO_EXECUTABLE_CACHE", "1")  # (the patch is traced)
@@ -233,7 +234,7 @@ def test_the_macro_step_budget_rises_with_max_steps(monkeypatch):
     problem = Problem(eps=jnp.array([1e-6]))
     codes = []
     for max_steps in (4096, 2**14):
-        out = multirev.MultirevEngine(FastEngine(1e-13, 1e-13, max_steps, "dopri8"))(problem)
+        out = MultirevEngine(FastEngine(1e-13, 1e-13, max_steps, "dopri8"))(problem)
         codes.append(int(out[0, COL["code"]]))
     assert codes == [ej.Status.max_steps_reached, ej.Status.ok]
     reference = ej.solve(1e-6, 1.0, 1.0, engine="multirev")

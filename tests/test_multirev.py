@@ -265,7 +265,7 @@ def test_generalised_jacobian_has_every_parameter_at_a_circular_start():
     from escape_jax._core.problem import PARAMETERS
     from escape_jax._engines.derivative import OnRows, WithTangents
     from escape_jax._engines.fast import FastEngine
-    from escape_jax._engines.multirev import MultirevEngine
+    from escape_jax._engines.multirev_engine import MultirevEngine
 
     rows = jnp.array([[2e-5, 0.5, 0.3, 0.0, 0.0]])
     fast = FastEngine(1e-13, 1e-13, 2**24)

@@ -39,7 +39,8 @@ same field covers a finite exhaust velocity (the rocket equation, as in the ener
 `multirev_general` runs the generalised problem from circular starts, handing over to
 the energy formulation, which also carries it to a target energy `lam^2/2 > 0`.
 Elliptic starts take the same macro loop on osculating elements
-(`multirev_elliptic`) where that is cheaper than direct integration.
+(`multirev_elliptic`) where that is cheaper than direct integration; `multirev_engine`
+holds the engine that routes each trajectory (`MultirevEngine`).
 
 Everything is a pure JAX function of eps: `jax.jvp` goes through the while loops and
 scans (the step sizes are not differentiated, as in diffrax), and `_solve`'s custom JVP
@@ -49,27 +50,21 @@ rule makes `jax.grad` work on top.
 import functools
 from typing import NamedTuple
 
-import equinox as eqx
 import jax
 import jax.numpy as jnp
-import numpy as np
 from jaxtyping import Array, Bool, Float
 
 from .._core import x64 as _x64  # noqa: F401 (switches JAX to 64-bit floats; see _x64)
 from .._core.config import fused
 from .._physics.arclength import arc_length_outputs, arc_length_parts
 from .._physics.energy import (
-    Energy,
     energy_field_batched,
     energy_outputs,
     growth_from_delta_v,
     initial_energy,
 )
-from .._physics.estimates import tolerance_for_accuracy
 from .._physics.formulation import CODE_FAILED, CODE_MAX_STEPS, CODE_OK
 from .._physics.theta import theta_field
-from .base import AbstractEngine, concrete_min
-from .fast import check_known, FastEngine
 from .rk import combine, integrate, METHODS, rms, step_factor
 
 
@@ -432,107 +427,3 @@ def energy_tail(rows: tuple, handover: Handover, rtol, atol, max_steps: int, met
     )
     steps = direct_steps + handover.evaluations
     return energy_outputs(eps, kappa, y1, done & handover.ok, steps)
-
-
-class MultirevEngine(AbstractEngine):
-    """The multi-revolution engine: macro steps of many revolutions while the local
-    thrust ratio `a r^2` is below `HANDOVER`, then the `direct` engine's stepper to the
-    target.
-
-    Macro steps are taken from circular starts with eps below `MACRO_BELOW`, and from
-    eccentric starts where `multirev_elliptic.takes_elliptic` finds them cheaper
-    (`elliptic`, `circular`: whether a bucket's program has either macro phase,
-    `for_group`); every other trajectory is integrated directly from the start, exactly
-    as by `direct` (a group with no macro step is handed to it, `for_group`). `direct`'s tolerances
-    govern the direct part and `macro_tol` the macro steps. With `direct.accuracy`: in
-    the seed's case the tolerance law on the revolutions left at the hand-over,
-    otherwise the problem's law from the start; the macro tolerance is `accuracy / 10`.
-    """
-
-    direct: FastEngine
-    macro_tol: float = eqx.field(static=True, default=DEFAULT_MACRO_TOL)
-    elliptic: bool = eqx.field(static=True, default=True)
-    circular: bool = eqx.field(static=True, default=True)
-    fusable = True
-
-    def __call__(self, problem):
-        check_known(problem)
-        d = self.direct
-        if problem.laws:  # macro steps average continuous tangential thrust only
-            return d(problem)
-        if problem.is_seed:
-            eps = problem.eps
-            budget = macro_budget(d.max_steps)
-            if d.accuracy is None:
-                return multirev_solve(
-                    eps, d.rtol, d.atol, d.max_steps, self.macro_tol, d.method, budget
-                )
-            accuracy = d.accuracy
-
-            def tol(eps, radius):  # the law on the revolutions left after the hand-over
-                left = 1.0 / (8.0 * jnp.pi * eps * radius * radius)
-                return jax.lax.stop_gradient(tolerance_for_accuracy(eps, accuracy, left))
-
-            return multirev_solve(eps, tol, tol, d.max_steps, accuracy / 10.0, d.method, budget)
-        rtol, atol = d.tolerances(problem)
-        macro_tol = self.macro_tol if d.accuracy is None else d.accuracy / 10.0
-        rows = tuple(problem.full(n) for n in Energy.parameters)
-        if problem.e0 is not None and self.elliptic:
-            from .multirev_elliptic import multirev_eccentric  # it builds on this module
-
-            return multirev_eccentric(
-                rows, _takes_elliptic(problem), rtol, atol, d.max_steps,
-                jax.lax.stop_gradient(macro_tol), d.method, macro_budget(d.max_steps),
-                d.accuracy, d.ceiling, self.circular,
-            )  # fmt: skip
-        return multirev_general(
-            rows, rtol, atol, d.max_steps, jax.lax.stop_gradient(macro_tol), d.method,
-            macro_budget(d.max_steps),
-        )  # fmt: skip
-
-    def estimated_steps(self, problem):
-        if problem.is_seed:
-            return estimated_steps_multirev(problem.eps)
-        direct = self.direct.estimated_steps(problem)
-        if problem.laws:
-            return direct
-        if problem.e0 is not None:
-            from .multirev_elliptic import estimated_steps_elliptic
-
-            direct = jnp.where(
-                _takes_elliptic(problem), estimated_steps_elliptic(_rows(problem)), direct
-            )
-        return jnp.where(_takes_macro(problem), 2.0 * estimated_steps_multirev(problem.eps), direct)
-
-    def for_group(self, problem):
-        # No macro step in the group: the direct engine gives the same results, and is a
-        # smaller function to trace and compile; no eccentric one: the circular engine.
-        # A steering or throttle law runs on the direct engine.
-        d = self.direct
-        if problem.laws:
-            return self.direct
-        if problem.e0 is None:
-            return self.direct if concrete_min(problem.eps) >= MACRO_BELOW else self
-        takes = np.asarray(_takes_macro(problem))
-        elliptic = bool(np.asarray(_takes_elliptic(problem)).any())
-        if not (takes.any() or elliptic):
-            return self.direct
-        circular = bool(takes.any())
-        return MultirevEngine(d, self.macro_tol, elliptic, circular or not elliptic)
-
-
-def _takes_macro(problem):
-    """Which trajectories take macro steps: circular starts below `MACRO_BELOW`."""
-    return (problem.value("e0") == 0.0) & (problem.eps < MACRO_BELOW)
-
-
-def _rows(problem):
-    return tuple(problem.full(n) for n in Energy.parameters)
-
-
-def _takes_elliptic(problem):
-    """Which trajectories take `multirev_elliptic`'s macro steps: eccentric starts
-    where its estimate is below direct integration's (`takes_elliptic`)."""
-    from .multirev_elliptic import takes_elliptic
-
-    return takes_elliptic(_rows(problem))
